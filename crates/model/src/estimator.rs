@@ -1,0 +1,206 @@
+//! The estimator component: the Kalman filter with its timing. At each base
+//! step `k` it propagates from `t_{k−1}` with the previous gyro sample, then
+//! updates with the observations valid at `t_k`, then reports the estimate
+//! and the calibrated rate `ω̃_k = w̄_k − b̂_k`. The first horizon sample
+//! initialises the angles (yaw from the Sun sensor if valid, else 0), with
+//! `b̂₀ = 0` and `P₀ = diag(σ_a0²·I₃, σ_b0²·I₃)`.
+
+use nalgebra::Vector3;
+
+use crate::kf::Kf;
+use crate::params::Params;
+use crate::types::{Estimate, GyroSample, HorizonSample, SunSample, status};
+use crate::{DEG, DEG_PER_H, ns_to_s};
+
+/// The estimator.
+#[derive(Debug, Clone)]
+pub struct EstimatorModel {
+    kf: Kf,
+    p0_diag: [f64; 6],
+    initialised: bool,
+    trapezoidal: bool,
+    last_gyro: Option<[f64; 3]>,
+}
+
+impl EstimatorModel {
+    pub fn new(p: &Params) -> Self {
+        let e = &p.estimator;
+        let sv = e.arw_rad_sqrt_s.unwrap_or(p.gyro.arw_rad_sqrt_s);
+        let su = e.drift_rw_rad_s15.unwrap_or(p.gyro.drift_rw_rad_s15);
+        let sh = e.horizon_noise_deg.unwrap_or(p.horizon.noise_deg) * DEG;
+        let ss = e.sun_noise_deg.unwrap_or(p.sun.noise_deg) * DEG;
+        let sa = e.angle_sigma0_deg * DEG;
+        let sb = e
+            .drift_sigma0_deg_h
+            .unwrap_or(p.gyro.initial_drift_sigma_deg_h)
+            * DEG_PER_H;
+        let dt = ns_to_s(p.base_step_ns());
+        Self {
+            kf: Kf::new(
+                p.orbit.w0_rps(),
+                dt,
+                sv,
+                su,
+                e.q_scale,
+                [sh * sh, sh * sh, ss * ss],
+            ),
+            p0_diag: [sa * sa, sa * sa, sa * sa, sb * sb, sb * sb, sb * sb],
+            initialised: false,
+            trapezoidal: e.trapezoidal,
+            last_gyro: None,
+        }
+    }
+
+    /// The filter (read-only).
+    pub fn kf(&self) -> &Kf {
+        &self.kf
+    }
+
+    /// One base step: `gyro` is the sample at `t_k`; `horizon`/`sun` are the
+    /// observations taken at `t_k`, if any.
+    pub fn step(
+        &mut self,
+        gyro: &GyroSample,
+        horizon: Option<&HorizonSample>,
+        sun: Option<&SunSample>,
+    ) -> Estimate {
+        let mut st = 0;
+        if let (true, Some(prev)) = (self.initialised, self.last_gyro) {
+            let mut w = Vector3::from(prev);
+            if self.trapezoidal {
+                w = (w + Vector3::from(gyro.rate_b_rps)) * 0.5;
+            }
+            self.kf.propagate(&w);
+        }
+        let h = horizon.filter(|h| h.valid && h.roll_rad.is_finite() && h.pitch_rad.is_finite());
+        let s = sun.filter(|s| s.valid && s.yaw_rad.is_finite());
+        let mut upd = crate::kf::Update::default();
+        if !self.initialised {
+            if let Some(h) = h {
+                let yaw = s.map_or(0.0, |s| s.yaw_rad);
+                self.kf
+                    .init([h.roll_rad, h.pitch_rad, yaw], [0.0; 3], self.p0_diag);
+                self.initialised = true;
+                st |= status::HORIZON_USED;
+                if s.is_some() {
+                    st |= status::SUN_USED;
+                }
+            }
+        } else if h.is_some() || s.is_some() {
+            let y = [
+                h.map_or(0.0, |h| h.roll_rad),
+                h.map_or(0.0, |h| h.pitch_rad),
+                s.map_or(0.0, |s| s.yaw_rad),
+            ];
+            upd = self.kf.update(y, [h.is_some(), h.is_some(), s.is_some()]);
+            if h.is_some() {
+                st |= status::HORIZON_USED;
+            }
+            if s.is_some() {
+                st |= status::SUN_USED;
+            }
+        }
+        self.last_gyro = Some(gyro.rate_b_rps);
+        if self.initialised {
+            st |= status::INITIALISED;
+        }
+        let x = &self.kf.x;
+        let mut p = [0.0; 36];
+        for r in 0..6 {
+            for c in 0..6 {
+                p[r * 6 + c] = self.kf.p[(r, c)];
+            }
+        }
+        let drift = [x[3], x[4], x[5]];
+        Estimate {
+            k: gyro.k,
+            t_ns: gyro.t_ns,
+            angles_rad: [x[0], x[1], x[2]],
+            drift_b_rps: drift,
+            p_row_major: p,
+            rate_cal_b_rps: [
+                gyro.rate_b_rps[0] - drift[0],
+                gyro.rate_b_rps[1] - drift[1],
+                gyro.rate_b_rps[2] - drift[2],
+            ],
+            innovation_rad: upd.innovation_rad,
+            nis: upd.nis,
+            n_obs: upd.n_obs,
+            status: st,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! T3 of method.md §10.2: √P after the update, baseline, against §7.
+    use super::*;
+    use crate::rng::stream;
+    use crate::sensors::{GyroModel, HorizonModel, SunModel};
+    use crate::types::Truth;
+
+    const TABLE: [(f64, [f64; 6]); 4] = [
+        (100.0, [0.01468, 0.01467, 0.02370, 0.781, 0.780, 0.928]),
+        (500.0, [0.00896, 0.00890, 0.01740, 0.115, 0.111, 0.216]),
+        (1000.0, [0.00651, 0.00635, 0.01220, 0.0458, 0.0402, 0.0761]),
+        (6000.0, [0.00351, 0.00349, 0.00466, 0.0137, 0.0095, 0.0112]),
+    ];
+
+    #[test]
+    fn covariance_matches_the_deterministic_table_within_one_percent() {
+        let p = Params::default();
+        let mut est = EstimatorModel::new(&p);
+        let mut gyro = GyroModel::new(&p, stream(1, "gyro"));
+        let mut hor = HorizonModel::new(&p, stream(1, "horizon"));
+        let mut sun = SunModel::new(&p, stream(1, "sun"));
+        let step = p.base_step_ns();
+        let mut next = 0;
+        for k in 0..=60_000u64 {
+            let truth = Truth {
+                k,
+                t_ns: k * step,
+                ..Truth::default()
+            };
+            let (g, _) = gyro.sample(&truth);
+            let h = hor.sample(&truth);
+            let s = sun.sample(&truth);
+            let e = est.step(&g, h.as_ref(), s.as_ref());
+            if next < TABLE.len() && truth.t_ns == (TABLE[next].0 as u64) * 1_000_000_000 {
+                let want = TABLE[next].1;
+                for i in 0..6 {
+                    let sd = e.p_row_major[i * 7].sqrt() / if i < 3 { DEG } else { DEG_PER_H };
+                    let rel = (sd / want[i] - 1.0).abs();
+                    assert!(
+                        rel < 0.01,
+                        "t {} state {i}: √P {sd} vs {} ({:.2} %)",
+                        TABLE[next].0,
+                        want[i],
+                        rel * 100.0
+                    );
+                }
+                next += 1;
+            }
+        }
+        assert_eq!(next, TABLE.len());
+    }
+
+    #[test]
+    fn unobserved_yaw_is_left_alone_and_nis_counts_two_dof() {
+        let p = Params::default();
+        let mut est = EstimatorModel::new(&p);
+        let g = GyroSample::default();
+        let h = HorizonSample {
+            valid: true,
+            ..Default::default()
+        };
+        let s = SunSample {
+            valid: false,
+            ..Default::default()
+        };
+        est.step(&g, Some(&h), Some(&s));
+        let e = est.step(&g, Some(&h), Some(&s));
+        assert_eq!(e.n_obs, 2);
+        assert_eq!(e.innovation_rad[2], 0.0);
+        assert_eq!(e.status & status::SUN_USED, 0);
+    }
+}

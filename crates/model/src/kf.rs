@@ -1,0 +1,136 @@
+//! The 6-state kinematic Kalman filter of the paper (eqs. 5–16, method.md §7).
+//!
+//! State `x = [ax, ay, az, bx, by, bz]` (rad, rad/s). Propagation with the
+//! gyro rate held over the step, `x⁻ = Φ6 x + [Γ; 0](w̄ − D)`,
+//! `P⁻ = Φ6 P Φ6ᵀ + Qd`; update with `H = [I₃ 0]` on whichever of roll,
+//! pitch, yaw are observed, in Joseph form.
+
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+
+use crate::discrete::Discrete;
+
+/// Result of one measurement update.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Update {
+    /// Innovation `y − H x⁻` per axis (0 where not observed), rad.
+    pub innovation_rad: [f64; 3],
+    /// Innovation variance `(H P⁻ Hᵀ + R)_ii` per axis (0 where not observed), rad².
+    pub innovation_var_rad2: [f64; 3],
+    /// Normalised innovation squared `νᵀ S⁻¹ ν`.
+    pub nis: f64,
+    /// Number of scalar observations used.
+    pub n_obs: u32,
+}
+
+/// The filter.
+#[derive(Debug, Clone)]
+pub struct Kf {
+    pub x: Vector6<f64>,
+    pub p: Matrix6<f64>,
+    phi: Matrix3<f64>,
+    gamma: Matrix3<f64>,
+    qd: Matrix6<f64>,
+    d: Vector3<f64>,
+    r_diag: [f64; 3],
+}
+
+impl Kf {
+    /// A filter propagating at step `dt_s`, with gyro noise densities
+    /// `sigma_v` (rad/√s), `sigma_u` (rad/s^1.5), scaled by `q_scale`, and
+    /// observation variances `r_diag` (rad²).
+    pub fn new(
+        w0_rps: f64,
+        dt_s: f64,
+        sigma_v: f64,
+        sigma_u: f64,
+        q_scale: f64,
+        r_diag: [f64; 3],
+    ) -> Self {
+        let d = Discrete::new(w0_rps, dt_s);
+        Self {
+            x: Vector6::zeros(),
+            p: Matrix6::identity(),
+            phi: d.phi,
+            gamma: d.gamma,
+            qd: d.qd(sigma_v, sigma_u) * q_scale,
+            d: Vector3::new(0.0, w0_rps, 0.0),
+            r_diag,
+        }
+    }
+
+    /// Initialise angles, drifts and covariance.
+    pub fn init(&mut self, angles_rad: [f64; 3], drift_rps: [f64; 3], p0_diag: [f64; 6]) {
+        self.x = Vector6::new(
+            angles_rad[0],
+            angles_rad[1],
+            angles_rad[2],
+            drift_rps[0],
+            drift_rps[1],
+            drift_rps[2],
+        );
+        self.p = Matrix6::from_diagonal(&Vector6::from(p0_diag));
+    }
+
+    /// Propagate one step with the gyro rate `w_bar` held over it.
+    pub fn propagate(&mut self, w_bar_rps: &Vector3<f64>) {
+        let a = self.x.fixed_rows::<3>(0).into_owned();
+        let b = self.x.fixed_rows::<3>(3).into_owned();
+        let a1 = self.phi * a + self.gamma * (w_bar_rps - b - self.d);
+        self.x.fixed_rows_mut::<3>(0).copy_from(&a1);
+        // P⁻ = Φ6 P Φ6ᵀ + Qd, with Φ6 = [[Φ, −Γ], [0, I]], by blocks:
+        // T = [Φ P11 − Γ P21, Φ P12 − Γ P22]; P11' = T1 Φᵀ − T2 Γᵀ; P12' = T2; P22' = P22
+        let p11 = self.p.fixed_view::<3, 3>(0, 0).into_owned();
+        let p12 = self.p.fixed_view::<3, 3>(0, 3).into_owned();
+        let p22 = self.p.fixed_view::<3, 3>(3, 3).into_owned();
+        let t1 = self.phi * p11 - self.gamma * p12.transpose();
+        let t2 = self.phi * p12 - self.gamma * p22;
+        let n11 = t1 * self.phi.transpose() - t2 * self.gamma.transpose();
+        let n11 = (n11 + n11.transpose()) * 0.5;
+        self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&n11);
+        self.p.fixed_view_mut::<3, 3>(0, 3).copy_from(&t2);
+        self.p
+            .fixed_view_mut::<3, 3>(3, 0)
+            .copy_from(&t2.transpose());
+        self.p += self.qd;
+    }
+
+    /// Update with the observed components of `y` (roll, pitch, yaw, rad),
+    /// Joseph form `P⁺ = (I − KH) P⁻ (I − KH)ᵀ + K R Kᵀ`.
+    pub fn update(&mut self, y_rad: [f64; 3], observed: [bool; 3]) -> Update {
+        let mut out = Update::default();
+        // H has a zero row for an unobserved axis, so that axis decouples:
+        // its S row is R's (set to 1), its innovation 0, its gain column 0.
+        let mut h = nalgebra::Matrix3x6::<f64>::zeros();
+        let mut r = Matrix3::<f64>::identity();
+        let mut nu = Vector3::zeros();
+        for i in 0..3 {
+            if observed[i] {
+                h[(i, i)] = 1.0;
+                r[(i, i)] = self.r_diag[i];
+                nu[i] = y_rad[i] - self.x[i];
+                out.n_obs += 1;
+            }
+        }
+        if out.n_obs == 0 {
+            return out;
+        }
+        let pht = self.p * h.transpose();
+        let s = h * pht + r;
+        let Some(s_inv) = s.try_inverse() else {
+            return Update::default();
+        };
+        let k = pht * s_inv;
+        self.x += k * nu;
+        let ikh = Matrix6::identity() - k * h;
+        let p = ikh * self.p * ikh.transpose() + k * r * k.transpose();
+        self.p = (p + p.transpose()) * 0.5;
+        out.nis = (nu.transpose() * s_inv * nu)[0];
+        for i in 0..3 {
+            if observed[i] {
+                out.innovation_rad[i] = nu[i];
+                out.innovation_var_rad2[i] = s[(i, i)];
+            }
+        }
+        out
+    }
+}

@@ -1,0 +1,459 @@
+//! Truth dynamics: rigid body with three reaction wheels on the body axes,
+//! gravity gradient, environmental torques, circular orbit, Sun and eclipse.
+//!
+//! State: `q_bi` (no small-angle approximation), `ω_BI_B`, wheel momenta `h`
+//! (absolute axial momenta). Dynamics (method.md §6):
+//! `I ω̇ = N_e + u − ω × (I ω + h)`, `ḣ = −u`, `q̇_bi = −½ (0, ω) ⊗ q_bi`,
+//! integrated by RK4 at the base step (optionally sub-stepped), the
+//! quaternion renormalised after each step.
+
+use nalgebra::{Matrix3, Vector3};
+use rand_distr::{Distribution, Uniform};
+
+use crate::params::{Params, R_EARTH_M};
+use crate::rng::Stream;
+use crate::rot::{self, Quat};
+use crate::types::Truth;
+use crate::{DEG, ns_to_s};
+
+/// Why an applied command differs from the commanded one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Limits {
+    /// Bit i: axis i clamped to the torque limit.
+    pub torque_clamped: u32,
+    /// Bit i: axis i zeroed because its wheel is at the momentum limit.
+    pub momentum_limited: u32,
+    /// Bit i: axis i zeroed because the command was not a finite number.
+    pub not_finite: u32,
+}
+
+/// The truth plant.
+#[derive(Debug, Clone)]
+pub struct PlantModel {
+    w0: f64,
+    inertia: Matrix3<f64>,
+    inertia_inv: Matrix3<f64>,
+    step_ns: u64,
+    substeps: u32,
+    gg: bool,
+    dist_const: Vector3<f64>,
+    dist_amp: f64,
+    tau_max: f64,
+    h_max: f64,
+    sun_i: Vector3<f64>,
+    eclipse: bool,
+    shadow_sin: f64,
+    k: u64,
+    q_bi: Quat,
+    omega: Vector3<f64>,
+    h: Vector3<f64>,
+    applied: Vector3<f64>,
+}
+
+#[derive(Clone, Copy)]
+struct State {
+    q: Quat,
+    w: Vector3<f64>,
+    h: Vector3<f64>,
+}
+
+impl PlantModel {
+    /// A plant at step 0. Initial attitude and rates are drawn from `rng`
+    /// unless fixed in `p.initial`.
+    pub fn new(p: &Params, rng: &mut Stream) -> Self {
+        let w0 = p.orbit.w0_rps();
+        let inertia =
+            Matrix3::from_fn(|r, c| p.spacecraft.inertia_kgm2[r][c]) * p.spacecraft.inertia_scale;
+        let a_max = p.initial.angle_max_deg * DEG;
+        let r_max = p.initial.rate_max_deg_s * DEG;
+        let mut draw = |m: f64| -> [f64; 3] {
+            if m == 0.0 {
+                return [0.0; 3];
+            }
+            let u = Uniform::new_inclusive(-m, m).expect("finite, validated bound");
+            [u.sample(rng), u.sample(rng), u.sample(rng)]
+        };
+        let angles = draw(a_max);
+        let rates = draw(r_max);
+        let angles = p
+            .initial
+            .angles_deg
+            .map(|a| a.map(|x| x * DEG))
+            .unwrap_or(angles);
+        let rates = p
+            .initial
+            .rates_deg_s
+            .map(|a| a.map(|x| x * DEG))
+            .unwrap_or(rates);
+        let phi = p.sun.sun_phase_deg * DEG;
+        let r = p.orbit.radius_m();
+        let mut plant = Self {
+            w0,
+            inertia,
+            inertia_inv: inertia.try_inverse().expect("validated positive definite"),
+            step_ns: p.base_step_ns(),
+            substeps: p.plant.substeps,
+            gg: p.disturbance.gravity_gradient,
+            dist_const: Vector3::from(p.disturbance.constant_nm) * p.disturbance.scale,
+            dist_amp: p.disturbance.amplitude_nm * p.disturbance.scale,
+            tau_max: p.spacecraft.max_torque_nm,
+            h_max: p.spacecraft.max_momentum_nms,
+            sun_i: Vector3::new(phi.sin(), 0.0, phi.cos()),
+            eclipse: p.sun.eclipse,
+            shadow_sin: R_EARTH_M / r,
+            k: 0,
+            q_bi: [1.0, 0.0, 0.0, 0.0],
+            omega: Vector3::zeros(),
+            h: Vector3::from(p.initial.wheel_momentum_nms),
+            applied: Vector3::zeros(),
+        };
+        plant.set_orbit_relative(&angles, &rates);
+        plant
+    }
+
+    /// Set the attitude from small angles of B relative to O (as a rotation
+    /// vector: `R_BO = exp(−[a×])`) and the rate relative to O, at the current time.
+    pub fn set_orbit_relative(&mut self, angles_rad: &[f64; 3], omega_bo_b_rps: &[f64; 3]) {
+        let a = Vector3::from(*angles_rad);
+        let r_bo = rot::rotvec_to_dcm(&(-a));
+        let t = ns_to_s(self.t_ns());
+        let r_bi = r_bo * rot::r_io(self.w0 * t).transpose();
+        self.q_bi = rot::dcm_to_quat(&r_bi);
+        self.omega = Vector3::from(*omega_bo_b_rps) + r_bo * Vector3::new(0.0, self.w0, 0.0);
+    }
+
+    /// Set the inertial state directly (validation runs).
+    pub fn set_inertial(&mut self, q_bi: Quat, omega_bi_b_rps: [f64; 3], h_wheel_b_nms: [f64; 3]) {
+        self.q_bi = rot::quat_normalize(&q_bi);
+        self.omega = Vector3::from(omega_bi_b_rps);
+        self.h = Vector3::from(h_wheel_b_nms);
+    }
+
+    /// Orbit rate, rad/s.
+    pub fn w0_rps(&self) -> f64 {
+        self.w0
+    }
+
+    /// Base step index.
+    pub fn k(&self) -> u64 {
+        self.k
+    }
+
+    /// Simulated time, ns.
+    pub fn t_ns(&self) -> u64 {
+        self.k * self.step_ns
+    }
+
+    /// True inertia, kg m².
+    pub fn inertia(&self) -> &Matrix3<f64> {
+        &self.inertia
+    }
+
+    /// Environmental torque (without gravity gradient) in B at time `t_s`,
+    /// given `(sin, cos)` of `w0·t`.
+    #[inline]
+    fn env_torque(&self, s: f64, c: f64) -> Vector3<f64> {
+        let a = self.dist_amp;
+        self.dist_const + Vector3::new(a * s, a * 2.0 * s * c, a * c)
+    }
+
+    /// The radial (zenith) unit vector in B for `(sin, cos)` of `w0·t`:
+    /// `R_BI·(sin, 0, cos)`.
+    #[inline]
+    fn zenith_b(q: &Quat, s: f64, c: f64) -> Vector3<f64> {
+        let [w, x, y, z] = *q;
+        let col0 = Vector3::new(
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y + w * z),
+            2.0 * (x * z - w * y),
+        );
+        let col2 = Vector3::new(
+            2.0 * (x * z + w * y),
+            2.0 * (y * z - w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        );
+        col0 * s + col2 * c
+    }
+
+    #[inline]
+    fn deriv(&self, st: &State, u: &Vector3<f64>, env: &Vector3<f64>, sc: (f64, f64)) -> State {
+        let mut torque = env + u;
+        if self.gg {
+            let n = Self::zenith_b(&st.q, sc.0, sc.1);
+            torque += 3.0 * self.w0 * self.w0 * n.cross(&(self.inertia * n));
+        }
+        let hb = self.inertia * st.w + st.h;
+        let wdot = self.inertia_inv * (torque - st.w.cross(&hb));
+        let w = [0.0, st.w.x, st.w.y, st.w.z];
+        let qp = rot::quat_mul(&w, &st.q);
+        State {
+            q: [-0.5 * qp[0], -0.5 * qp[1], -0.5 * qp[2], -0.5 * qp[3]],
+            w: wdot,
+            h: -u,
+        }
+    }
+
+    #[inline]
+    fn axpy(st: &State, d: &State, a: f64) -> State {
+        State {
+            q: [
+                st.q[0] + a * d.q[0],
+                st.q[1] + a * d.q[1],
+                st.q[2] + a * d.q[2],
+                st.q[3] + a * d.q[3],
+            ],
+            w: st.w + d.w * a,
+            h: st.h + d.h * a,
+        }
+    }
+
+    /// Apply the actuator limits to a commanded body torque: clamp to
+    /// ±τ_max; zero an axis whose wheel is at ±h_max when the command would
+    /// increase |h| (u = −ḣ); zero a non-finite command.
+    pub fn limit(&self, cmd_b_nm: &[f64; 3]) -> ([f64; 3], Limits) {
+        let mut out = [0.0; 3];
+        let mut lim = Limits::default();
+        for i in 0..3 {
+            let u = cmd_b_nm[i];
+            if !u.is_finite() {
+                lim.not_finite |= 1 << i;
+                continue;
+            }
+            let mut v = u.clamp(-self.tau_max, self.tau_max);
+            if v != u {
+                lim.torque_clamped |= 1 << i;
+            }
+            if self.h[i].abs() >= self.h_max && self.h[i] * v < 0.0 {
+                v = 0.0;
+                lim.momentum_limited |= 1 << i;
+            }
+            out[i] = v;
+        }
+        (out, lim)
+    }
+
+    /// Advance one base step from `t_k` to `t_{k+1}` holding the body torque
+    /// `cmd_b_nm` (after [`PlantModel::limit`]).
+    pub fn step(&mut self, cmd_b_nm: &[f64; 3]) -> Limits {
+        let (u, lim) = self.limit(cmd_b_nm);
+        let u = Vector3::from(u);
+        let n = self.substeps as u64;
+        let t0_ns = self.t_ns();
+        let sub_ns = self.step_ns / n;
+        let h = ns_to_s(sub_ns);
+        let mut st = State {
+            q: self.q_bi,
+            w: self.omega,
+            h: self.h,
+        };
+        let mut sc0 = (self.w0 * ns_to_s(t0_ns)).sin_cos();
+        for j in 0..n {
+            let ta = ns_to_s(t0_ns + j * sub_ns);
+            let tb = ns_to_s(t0_ns + (j + 1) * sub_ns);
+            let scm = (self.w0 * (0.5 * (ta + tb))).sin_cos();
+            let sc1 = (self.w0 * tb).sin_cos();
+            let e0 = self.env_torque(sc0.0, sc0.1);
+            let em = self.env_torque(scm.0, scm.1);
+            let e1 = self.env_torque(sc1.0, sc1.1);
+            let k1 = self.deriv(&st, &u, &e0, sc0);
+            let k2 = self.deriv(&Self::axpy(&st, &k1, 0.5 * h), &u, &em, scm);
+            let k3 = self.deriv(&Self::axpy(&st, &k2, 0.5 * h), &u, &em, scm);
+            let k4 = self.deriv(&Self::axpy(&st, &k3, h), &u, &e1, sc1);
+            let h6 = h / 6.0;
+            for i in 0..4 {
+                st.q[i] += h6 * (k1.q[i] + 2.0 * k2.q[i] + 2.0 * k3.q[i] + k4.q[i]);
+            }
+            st.w += (k1.w + 2.0 * k2.w + 2.0 * k3.w + k4.w) * h6;
+            st.h -= u * h;
+            st.q = rot::quat_normalize(&st.q);
+            sc0 = sc1;
+        }
+        self.q_bi = st.q;
+        self.omega = st.w;
+        self.h = st.h;
+        self.applied = u;
+        self.k += 1;
+        lim
+    }
+
+    /// The truth sample at the current step.
+    pub fn truth(&self) -> Truth {
+        let t = ns_to_s(self.t_ns());
+        let (s, c) = (self.w0 * t).sin_cos();
+        let r_bi = rot::quat_to_dcm(&self.q_bi);
+        let r_bo = r_bi * rot::r_io(self.w0 * t);
+        let zen_b = Self::zenith_b(&self.q_bi, s, c);
+        let mut dist = self.env_torque(s, c);
+        if self.gg {
+            dist += 3.0 * self.w0 * self.w0 * zen_b.cross(&(self.inertia * zen_b));
+        }
+        let omega_bo = self.omega - r_bo * Vector3::new(0.0, self.w0, 0.0);
+        let sun_b = r_bi * self.sun_i;
+        let zen_i = Vector3::new(s, 0.0, c);
+        let cos_sun = zen_i.dot(&self.sun_i);
+        let in_eclipse =
+            self.eclipse && cos_sun < 0.0 && (1.0 - cos_sun * cos_sun).sqrt() < self.shadow_sin;
+        Truth {
+            k: self.k,
+            t_ns: self.t_ns(),
+            q_bi: self.q_bi,
+            omega_bi_b_rps: self.omega.into(),
+            omega_bo_b_rps: omega_bo.into(),
+            angles_bo_rad: rot::small_angles(&r_bo),
+            h_wheel_b_nms: self.h.into(),
+            sun_b: sun_b.into(),
+            in_eclipse,
+            torque_dist_b_nm: dist.into(),
+            torque_applied_b_nm: self.applied.into(),
+        }
+    }
+
+    /// Total angular momentum in I, N m s: `R_IB (I ω + h)`.
+    pub fn momentum_i_nms(&self) -> Vector3<f64> {
+        let r_bi = rot::quat_to_dcm(&self.q_bi);
+        r_bi.transpose() * (self.inertia * self.omega + self.h)
+    }
+
+    /// `½ ωᵀ I ω`, J: the energy integral of the torque-free gyrostat with
+    /// constant wheel momenta (d/dt = ωᵀ(−ω × H) = 0).
+    pub fn rotational_energy_j(&self) -> f64 {
+        0.5 * self.omega.dot(&(self.inertia * self.omega))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::stream;
+
+    fn torque_free() -> Params {
+        let mut p = Params::default();
+        p.disturbance.gravity_gradient = false;
+        p.disturbance.scale = 0.0;
+        p
+    }
+
+    #[test]
+    fn torque_free_gyrostat_conserves_momentum_and_energy_over_one_orbit() {
+        let p = torque_free();
+        let mut plant = PlantModel::new(&p, &mut stream(1, "plant"));
+        // a tumbling body with spinning wheels, far from small angles
+        plant.set_inertial(
+            [0.8, 0.2, -0.5, 0.26],
+            [0.02, -0.05, 0.03],
+            [0.3, -0.2, 0.5],
+        );
+        let h0 = plant.momentum_i_nms();
+        let e0 = plant.rotational_energy_j();
+        let steps = (6180.0 * p.plant.rate_hz) as usize;
+        for _ in 0..steps {
+            plant.step(&[0.0; 3]);
+        }
+        let dh = (plant.momentum_i_nms() - h0).norm() / h0.norm();
+        let de = (plant.rotational_energy_j() - e0).abs() / e0;
+        assert!(dh < 1e-10, "momentum drift {dh:e}");
+        assert!(de < 1e-10, "energy drift {de:e}");
+    }
+
+    #[test]
+    fn open_loop_small_angle_rates_follow_kinematics() {
+        // T2: with no torque, ȧ from the truth matches eqs. (1)–(3) to O(|a|²).
+        let mut p = torque_free();
+        p.initial.angles_deg = Some([2.0, -3.0, 2.5]);
+        p.initial.rates_deg_s = Some([0.01, -0.02, 0.015]);
+        let mut plant = PlantModel::new(&p, &mut stream(1, "plant"));
+        let w0 = plant.w0_rps();
+        let dt = 0.1;
+        for _ in 0..50 {
+            let t0 = plant.truth();
+            plant.step(&[0.0; 3]);
+            let t1 = plant.truth();
+            plant.step(&[0.0; 3]);
+            let t2 = plant.truth();
+            let a = t1.angles_bo_rad;
+            let w = t1.omega_bi_b_rps;
+            let model = [w[0] - w0 * a[2], w[1] - w0, w[2] + w0 * a[0]];
+            let amag = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+            for i in 0..3 {
+                let adot = (t2.angles_bo_rad[i] - t0.angles_bo_rad[i]) / (2.0 * dt);
+                let scale = model[i].abs().max(w0);
+                assert!(
+                    (adot - model[i]).abs() < 2.0 * amag * scale,
+                    "axis {i}: ȧ {adot:e} vs {:e}",
+                    model[i]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn inertially_fixed_body_pitches_at_minus_w0_and_exchanges_roll_and_yaw() {
+        let p = torque_free();
+        let mut plant = PlantModel::new(&p, &mut stream(1, "plant"));
+        let w0 = plant.w0_rps();
+        plant.set_inertial([1.0, 0.0, 0.0, 0.0], [0.0; 3], [0.0; 3]);
+        // pitch: ȧy = −w0
+        for _ in 0..100 {
+            plant.step(&[0.0; 3]);
+        }
+        let t = plant.truth();
+        // R_BO = Ry(w0 t): ay = −sin(w0 t) exactly, ≈ −w0 t
+        assert!((t.angles_bo_rad[1] + (w0 * 10.0).sin()).abs() < 1e-14);
+        // roll–yaw exchange at rate w0 (gyrocompassing): a body rolled by r
+        // that spins at w0 about its own pitch axis but is otherwise inertially
+        // fixed sees, relative to O, ax = r cos(w0 t), az = r sin(w0 t)
+        // (ȧx = −w0 az, ȧz = w0 ax). After a quarter orbit roll has become yaw.
+        // Principal axes, so that a spin about y stays about y.
+        let mut p = p;
+        p.spacecraft.inertia_kgm2 = [[40.0, 0.0, 0.0], [0.0, 30.0, 0.0], [0.0, 0.0, 35.0]];
+        let mut plant = PlantModel::new(&p, &mut stream(1, "plant"));
+        let r = 1.0 * DEG;
+        plant.set_orbit_relative(&[r, 0.0, 0.0], &[0.0; 3]);
+        let t = plant.truth();
+        plant.set_inertial(t.q_bi, [0.0, w0, 0.0], [0.0; 3]);
+        let quarter = (std::f64::consts::FRAC_PI_2 / w0 * 10.0).round() as usize;
+        for _ in 0..quarter {
+            plant.step(&[0.0; 3]);
+        }
+        let a = plant.truth().angles_bo_rad;
+        assert!((a[2] - r).abs() < 0.01 * r, "yaw {} vs {r}", a[2]);
+        assert!(a[0].abs() < 0.01 * r, "roll {}", a[0]);
+        assert!(a[1].abs() < 0.01 * r, "pitch {}", a[1]);
+    }
+
+    #[test]
+    fn limits_clamp_torque_and_protect_saturated_wheels() {
+        let mut p = Params::default();
+        p.initial.wheel_momentum_nms = [2.0, -2.0, 0.0];
+        let plant = PlantModel::new(&p, &mut stream(1, "plant"));
+        let (u, lim) = plant.limit(&[-0.01, -0.01, 0.2]);
+        // wheel 0 at +h_max: u < 0 would raise h (ḣ = −u > 0) → zeroed
+        assert_eq!(u[0], 0.0);
+        // wheel 1 at −h_max: u < 0 lowers |h| → allowed
+        assert_eq!(u[1], -0.01);
+        assert_eq!(u[2], 0.05);
+        assert_eq!(lim.momentum_limited, 1);
+        assert_eq!(lim.torque_clamped, 4);
+        let (u, lim) = plant.limit(&[f64::NAN, 0.0, f64::INFINITY]);
+        assert_eq!(u, [0.0; 3]);
+        assert_eq!(lim.not_finite, 5);
+    }
+
+    #[test]
+    fn eclipse_fraction_matches_cylindrical_shadow() {
+        let mut p = torque_free();
+        p.sun.eclipse = true;
+        let mut plant = PlantModel::new(&p, &mut stream(1, "plant"));
+        let n = 61_800;
+        let mut dark = 0;
+        for _ in 0..n {
+            if plant.truth().in_eclipse {
+                dark += 1;
+            }
+            plant.step(&[0.0; 3]);
+        }
+        let frac = dark as f64 / n as f64;
+        // 900 km, β = 0: 2·asin(R_E/r)/2π ≈ 0.340
+        assert!((frac - 0.340).abs() < 0.005, "eclipse fraction {frac}");
+    }
+}

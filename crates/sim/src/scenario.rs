@@ -1,0 +1,340 @@
+//! Scenario files: TOML, typed, defaults = the method.md §8 baseline,
+//! unknown keys rejected. A scenario also names the executable of each role
+//! for the multi-process launcher.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use atitude_model::params::{self, ParamError, Params};
+use serde::{Deserialize, Serialize};
+
+/// Which clock drives the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Clock {
+    /// The plant owns simulated time; deterministic, as fast as possible.
+    #[default]
+    Lockstep,
+    /// The plant paces itself to the wall clock.
+    Realtime,
+}
+
+/// Statistics settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SummaryCfg {
+    /// Start of the steady-state window, s.
+    pub steady_state_start_s: f64,
+    /// End of the steady-state window, s (`None` = end of run).
+    pub steady_state_end_s: Option<f64>,
+    /// Pointing requirement per axis (3σ), deg.
+    pub pointing_limit_deg: [f64; 3],
+    /// Residual-rate requirement per axis (3σ), deg/s.
+    pub rate_limit_deg_s: [f64; 3],
+    /// Settling threshold on every |angle|, deg.
+    pub settling_threshold_deg: f64,
+}
+
+impl Default for SummaryCfg {
+    fn default() -> Self {
+        Self {
+            steady_state_start_s: 500.0,
+            steady_state_end_s: None,
+            pointing_limit_deg: [1.0; 3],
+            rate_limit_deg_s: [3.0e-3, 3.0e-3, 5.0e-3],
+            settling_threshold_deg: 0.1,
+        }
+    }
+}
+
+/// Open-loop mode: a torque profile replaces the controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OpenLoop {
+    /// CSV `t_s,ux_Nm,uy_Nm,uz_Nm` (body torque, zero-order hold), relative
+    /// to the scenario file.
+    pub torque_profile: PathBuf,
+}
+
+/// How one role is played in a multi-process run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Role {
+    /// Executable (default: the shipped `atitude-<role>` next to `atitude`).
+    pub exec: Option<PathBuf>,
+    /// Extra arguments.
+    #[serde(default)]
+    pub args: Vec<String>,
+}
+
+/// A scenario file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// Short name (default: the file stem).
+    pub name: String,
+    /// What this scenario is for.
+    pub description: String,
+    /// Master seed; each component's stream is derived from it and its name.
+    pub seed: u64,
+    /// Simulated duration, s.
+    pub duration_s: f64,
+    /// Clock mode.
+    pub clock: Clock,
+    pub orbit: params::Orbit,
+    pub spacecraft: params::Spacecraft,
+    pub disturbance: params::Disturbance,
+    pub initial: params::Initial,
+    pub plant: params::Plant,
+    pub gyro: params::Gyro,
+    pub horizon: params::Horizon,
+    pub sun: params::Sun,
+    pub estimator: params::Estimator,
+    pub controller: params::Controller,
+    pub summary: SummaryCfg,
+    pub open_loop: Option<OpenLoop>,
+    /// Executable per role, for `atitude run`.
+    pub roles: BTreeMap<String, Role>,
+    /// Directory of the scenario file (for relative paths); not a key.
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        let p = Params::default();
+        Self {
+            name: "baseline".into(),
+            description: String::new(),
+            seed: 1,
+            duration_s: 1500.0,
+            clock: Clock::Lockstep,
+            orbit: p.orbit,
+            spacecraft: p.spacecraft,
+            disturbance: p.disturbance,
+            initial: p.initial,
+            plant: p.plant,
+            gyro: p.gyro,
+            horizon: p.horizon,
+            sun: p.sun,
+            estimator: p.estimator,
+            controller: p.controller,
+            summary: SummaryCfg::default(),
+            open_loop: None,
+            roles: BTreeMap::new(),
+            base_dir: PathBuf::from("."),
+        }
+    }
+}
+
+/// Why a scenario could not be loaded. Every variant names the file; the
+/// parse and value errors also the key and the line.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("cannot read scenario {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{path}:{line}: {source}")]
+    Value {
+        path: PathBuf,
+        line: usize,
+        source: ParamError,
+    },
+}
+
+/// The roles of the loop, in start order.
+pub const ROLES: [&str; 7] = [
+    "recorder",
+    "plant",
+    "gyro",
+    "horizon",
+    "sun",
+    "estimator",
+    "controller",
+];
+
+impl Scenario {
+    /// Read and validate a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parse and validate scenario text; `path` is used in messages and for
+    /// relative paths.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ScenarioError> {
+        let mut sc: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            path: path.to_owned(),
+            message: e.to_string().trim_end().replace('\n', "\n  "),
+        })?;
+        if sc.name.is_empty() || sc.name == "baseline" && !text.contains("name") {
+            sc.name = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "scenario".into());
+        }
+        sc.base_dir = path.parent().map(Path::to_owned).unwrap_or_default();
+        sc.validate().map_err(|source| ScenarioError::Value {
+            path: path.to_owned(),
+            line: find_line(text, &source.key),
+            source,
+        })?;
+        Ok(sc)
+    }
+
+    /// The model parameters.
+    pub fn params(&self) -> Params {
+        Params {
+            orbit: self.orbit.clone(),
+            spacecraft: self.spacecraft.clone(),
+            disturbance: self.disturbance.clone(),
+            initial: self.initial.clone(),
+            plant: self.plant.clone(),
+            gyro: self.gyro.clone(),
+            horizon: self.horizon.clone(),
+            sun: self.sun.clone(),
+            estimator: self.estimator.clone(),
+            controller: self.controller.clone(),
+        }
+    }
+
+    /// Number of base steps in the run.
+    pub fn n_steps(&self) -> u64 {
+        (self.duration_s * self.plant.rate_hz).round() as u64
+    }
+
+    /// Check every value.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let bad = |key: &str, v: String, reason: &str| ParamError {
+            key: key.into(),
+            value: v,
+            reason: reason.into(),
+        };
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 1e7) {
+            return Err(bad(
+                "duration_s",
+                format!("{}", self.duration_s),
+                "must be between 0 and 1e7 s",
+            ));
+        }
+        self.params().validate()?;
+        let s = &self.summary;
+        if !(s.steady_state_start_s.is_finite() && s.steady_state_start_s >= 0.0) {
+            return Err(bad(
+                "summary.steady_state_start_s",
+                format!("{}", s.steady_state_start_s),
+                "must be >= 0 s",
+            ));
+        }
+        for r in self.roles.keys() {
+            if !ROLES.contains(&r.as_str()) {
+                return Err(bad(
+                    &format!("roles.{r}"),
+                    r.clone(),
+                    &format!("unknown role; roles are {}", ROLES.join(", ")),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Override the seed, duration.
+    pub fn with_overrides(
+        mut self,
+        seed: Option<u64>,
+        duration_s: Option<f64>,
+    ) -> Result<Self, ParamError> {
+        if let Some(s) = seed {
+            self.seed = s;
+        }
+        if let Some(d) = duration_s {
+            self.duration_s = d;
+        }
+        self.validate()?;
+        Ok(self)
+    }
+}
+
+/// The 1-based line of a dotted key (`section.key` or `key`) in TOML text,
+/// or 0 if not found (the value came from a default).
+pub fn find_line(text: &str, dotted: &str) -> usize {
+    let key = dotted.split('[').next().unwrap_or(dotted);
+    let (section, leaf) = match key.rsplit_once('.') {
+        Some((s, l)) => (s, l),
+        None => ("", key),
+    };
+    let mut current = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let l = line.trim();
+        if l.starts_with('[') {
+            current = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+            continue;
+        }
+        let Some((k, _)) = l.split_once('=') else {
+            continue;
+        };
+        let k = k.trim();
+        if (current == section && k == leaf) || (current.is_empty() && k == key) {
+            return i + 1;
+        }
+    }
+    0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(t: &str) -> Result<Scenario, ScenarioError> {
+        Scenario::parse(t, Path::new("test.toml"))
+    }
+
+    #[test]
+    fn empty_file_is_the_baseline() {
+        let s = parse("").unwrap();
+        assert_eq!(s.params(), Params::default());
+        assert_eq!(s.name, "test");
+    }
+
+    #[test]
+    fn unknown_key_is_named_with_its_line() {
+        let e = parse("seed = 3\n[gyro]\narw = 1e-6\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("test.toml"), "{e}");
+        assert!(e.contains("line 3"), "{e}");
+        assert!(e.contains("arw"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_value_is_named_with_its_line() {
+        let e = parse("seed = 3\n\n[controller]\nperiod_s = -1.0\n").unwrap_err();
+        match &e {
+            ScenarioError::Value { line, source, .. } => {
+                assert_eq!(*line, 4);
+                assert_eq!(source.key, "controller.period_s");
+            }
+            other => panic!("{other}"),
+        }
+        assert!(
+            e.to_string()
+                .starts_with("test.toml:4: controller.period_s = -1"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn wrong_type_is_a_parse_error() {
+        let e = parse("[horizon]\nnoise_deg = \"0.1 deg\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 2"), "{e}");
+    }
+}

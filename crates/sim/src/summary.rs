@@ -1,0 +1,463 @@
+//! Summary statistics of a run (or of several pooled runs).
+//!
+//! Definitions (stated once, used by `atitude sim`, `atitude run` and the tests):
+//! - steady-state window: truth samples with `t ≥ summary.steady_state_start_s`
+//!   (and `≤ steady_state_end_s` if set);
+//! - pointing: |small angle of B relative to O| per axis; rate: |ω_BO_B| per
+//!   axis (rate relative to the orbit frame);
+//! - p99.7: nearest-rank 99.7th percentile of the pooled window samples
+//!   ("3σ" of method.md §10.3), at the 10 Hz truth rate;
+//! - settling: the earliest time after which every |angle| stays below the
+//!   threshold for the rest of the run (worst run when pooled);
+//! - saturated fraction: control instants in the window with any axis clamped;
+//! - ±1σ/±3σ: window epochs (10 Hz) with |â − a| ≤ k·√P_ii;
+//! - NEES: `x̃ᵀ P⁻¹ x̃` over the 6 states at window epochs with an update;
+//! - NIS: mean of the update's NIS over the same epochs, with its mean dof.
+
+use atitude_model::{DEG, DEG_PER_H, NS_PER_S};
+use nalgebra::{Matrix6, Vector6};
+use serde::{Deserialize, Serialize};
+
+use crate::harness::{Observer, StepRecord};
+use crate::scenario::SummaryCfg;
+
+/// Accumulates the statistics of one or more runs.
+#[derive(Debug, Clone)]
+pub struct Accumulator {
+    cfg: SummaryCfg,
+    start_ns: u64,
+    end_ns: u64,
+    angle_deg: [Vec<f64>; 3],
+    rate_deg_s: [Vec<f64>; 3],
+    est_err_sq: [f64; 3],
+    within1: [u64; 3],
+    within3: [u64; 3],
+    n_est: u64,
+    nees_sum: f64,
+    nees_n: u64,
+    nis_sum: f64,
+    nis_dof: u64,
+    ctl_n: u64,
+    sat_n: u64,
+    max_h: f64,
+    runs: u64,
+    /// Per run: time of the last sample outside the settling threshold.
+    unsettled_s: Vec<Option<f64>>,
+    step_s: f64,
+    last_t_s: f64,
+    drift_err_end: [f64; 3],
+    sqrt_p_end: [f64; 6],
+    drift_err_1000: Vec<[f64; 3]>,
+}
+
+fn nearest_rank(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let idx = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
+    *v.select_nth_unstable_by(idx, f64::total_cmp).1
+}
+
+fn rms(v: &[f64]) -> f64 {
+    (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt()
+}
+
+impl Accumulator {
+    /// A new accumulator for one run.
+    pub fn new(cfg: &SummaryCfg, expected_samples: usize) -> Self {
+        let v = || Vec::with_capacity(expected_samples);
+        Self {
+            cfg: cfg.clone(),
+            start_ns: (cfg.steady_state_start_s * 1e9).round() as u64,
+            end_ns: cfg
+                .steady_state_end_s
+                .map_or(u64::MAX, |e| (e * 1e9).round() as u64),
+            angle_deg: [v(), v(), v()],
+            rate_deg_s: [v(), v(), v()],
+            est_err_sq: [0.0; 3],
+            within1: [0; 3],
+            within3: [0; 3],
+            n_est: 0,
+            nees_sum: 0.0,
+            nees_n: 0,
+            nis_sum: 0.0,
+            nis_dof: 0,
+            ctl_n: 0,
+            sat_n: 0,
+            max_h: 0.0,
+            runs: 1,
+            unsettled_s: vec![None],
+            step_s: 0.0,
+            last_t_s: 0.0,
+            drift_err_end: [0.0; 3],
+            sqrt_p_end: [0.0; 6],
+            drift_err_1000: Vec::new(),
+        }
+    }
+
+    /// Pool another run into this one.
+    pub fn merge(&mut self, o: &Accumulator) {
+        for i in 0..3 {
+            self.angle_deg[i].extend_from_slice(&o.angle_deg[i]);
+            self.rate_deg_s[i].extend_from_slice(&o.rate_deg_s[i]);
+            self.est_err_sq[i] += o.est_err_sq[i];
+            self.within1[i] += o.within1[i];
+            self.within3[i] += o.within3[i];
+        }
+        self.n_est += o.n_est;
+        self.nees_sum += o.nees_sum;
+        self.nees_n += o.nees_n;
+        self.nis_sum += o.nis_sum;
+        self.nis_dof += o.nis_dof;
+        self.ctl_n += o.ctl_n;
+        self.sat_n += o.sat_n;
+        self.max_h = self.max_h.max(o.max_h);
+        self.runs += o.runs;
+        self.unsettled_s.extend_from_slice(&o.unsettled_s);
+        self.drift_err_1000.extend_from_slice(&o.drift_err_1000);
+        self.last_t_s = self.last_t_s.max(o.last_t_s);
+        // end-of-run figures: keep the worst (largest) per component
+        for i in 0..3 {
+            self.drift_err_end[i] = self.drift_err_end[i].max(o.drift_err_end[i]);
+        }
+        for i in 0..6 {
+            self.sqrt_p_end[i] = self.sqrt_p_end[i].max(o.sqrt_p_end[i]);
+        }
+    }
+
+    /// Compute the summary.
+    pub fn summary(&self) -> Summary {
+        let mut pointing_p997 = [0.0; 3];
+        let mut rate_p997 = [0.0; 3];
+        let mut pointing_rms = [0.0; 3];
+        let mut rate_rms = [0.0; 3];
+        let mut pointing_max = [0.0; 3];
+        let mut rate_max = [0.0; 3];
+        for i in 0..3 {
+            let mut a = self.angle_deg[i].clone();
+            let mut r = self.rate_deg_s[i].clone();
+            pointing_rms[i] = rms(&a);
+            rate_rms[i] = rms(&r);
+            pointing_max[i] = a.iter().copied().fold(0.0, f64::max);
+            rate_max[i] = r.iter().copied().fold(0.0, f64::max);
+            pointing_p997[i] = nearest_rank(&mut a, 0.997);
+            rate_p997[i] = nearest_rank(&mut r, 0.997);
+        }
+        let n_est = self.n_est.max(1) as f64;
+        let pointing_ok: [bool; 3] =
+            std::array::from_fn(|i| pointing_p997[i] <= self.cfg.pointing_limit_deg[i]);
+        let rate_ok: [bool; 3] =
+            std::array::from_fn(|i| rate_p997[i] <= self.cfg.rate_limit_deg_s[i]);
+        let samples = self.angle_deg[0].len() as u64;
+        let settled: Vec<Option<f64>> = self
+            .unsettled_s
+            .iter()
+            .map(|u| match u {
+                None => Some(0.0),
+                Some(t) if *t + self.step_s <= self.last_t_s => Some(t + self.step_s),
+                Some(_) => None,
+            })
+            .collect();
+        let settling_s = settled
+            .iter()
+            .try_fold(0.0f64, |acc, s| s.map(|s| acc.max(s)));
+        let drift_1000 = if self.drift_err_1000.is_empty() {
+            None
+        } else {
+            let n = self.drift_err_1000.len() as f64;
+            Some(std::array::from_fn(|i| {
+                (self.drift_err_1000.iter().map(|d| d[i] * d[i]).sum::<f64>() / n).sqrt()
+            }))
+        };
+        Summary {
+            runs: self.runs,
+            steady_state_start_s: self.cfg.steady_state_start_s,
+            steady_state_end_s: self.cfg.steady_state_end_s,
+            steady_state_samples: samples,
+            pointing_limit_deg: self.cfg.pointing_limit_deg,
+            rate_limit_deg_s: self.cfg.rate_limit_deg_s,
+            pointing_rms_deg: pointing_rms,
+            pointing_p997_deg: pointing_p997,
+            pointing_max_deg: pointing_max,
+            rate_rms_deg_s: rate_rms,
+            rate_p997_deg_s: rate_p997,
+            rate_max_deg_s: rate_max,
+            pointing_ok,
+            rate_ok,
+            requirements_met: samples > 0 && pointing_ok.iter().chain(rate_ok.iter()).all(|&b| b),
+            settling_threshold_deg: self.cfg.settling_threshold_deg,
+            settling_s,
+            saturated_fraction: if self.ctl_n == 0 {
+                0.0
+            } else {
+                self.sat_n as f64 / self.ctl_n as f64
+            },
+            max_wheel_momentum_nms: self.max_h,
+            estimation_error_rms_deg: std::array::from_fn(|i| (self.est_err_sq[i] / n_est).sqrt()),
+            within_1sigma_fraction: std::array::from_fn(|i| self.within1[i] as f64 / n_est),
+            within_3sigma_fraction: std::array::from_fn(|i| self.within3[i] as f64 / n_est),
+            sqrt_p_angles_deg: [self.sqrt_p_end[0], self.sqrt_p_end[1], self.sqrt_p_end[2]],
+            sqrt_p_drifts_deg_h: [self.sqrt_p_end[3], self.sqrt_p_end[4], self.sqrt_p_end[5]],
+            drift_error_end_deg_h: self.drift_err_end,
+            drift_error_rms_1000s_deg_h: drift_1000,
+            nees_mean: if self.nees_n == 0 {
+                f64::NAN
+            } else {
+                self.nees_sum / self.nees_n as f64
+            },
+            nees_epochs: self.nees_n,
+            nis_mean: if self.nees_n == 0 {
+                f64::NAN
+            } else {
+                self.nis_sum / self.nees_n as f64
+            },
+            nis_mean_dof: if self.nees_n == 0 {
+                f64::NAN
+            } else {
+                self.nis_dof as f64 / self.nees_n as f64
+            },
+        }
+    }
+}
+
+impl Observer for Accumulator {
+    fn on_step(&mut self, rec: &StepRecord<'_>) {
+        let t = rec.truth;
+        let t_s = atitude_model::ns_to_s(t.t_ns);
+        if self.step_s == 0.0 && t.t_ns > 0 {
+            self.step_s = t_s;
+        }
+        self.last_t_s = t_s;
+        let thr = self.cfg.settling_threshold_deg * DEG;
+        if t.angles_bo_rad.iter().any(|a| a.abs() >= thr) {
+            *self.unsettled_s.last_mut().expect("one run") = Some(t_s);
+        }
+        for h in t.h_wheel_b_nms {
+            self.max_h = self.max_h.max(h.abs());
+        }
+        let e = rec.estimate;
+        let b_true = rec.gyro_truth.drift_b_rps;
+        let drift_err: [f64; 3] =
+            std::array::from_fn(|i| (e.drift_b_rps[i] - b_true[i]) / DEG_PER_H);
+        if t.t_ns == 1000 * NS_PER_S {
+            self.drift_err_1000.push(drift_err);
+        }
+        self.drift_err_end = drift_err.map(f64::abs);
+        self.sqrt_p_end = std::array::from_fn(|i| {
+            e.p_row_major[i * 7].sqrt() / if i < 3 { DEG } else { DEG_PER_H }
+        });
+        if t.t_ns < self.start_ns || t.t_ns > self.end_ns {
+            return;
+        }
+        for i in 0..3 {
+            self.angle_deg[i].push(t.angles_bo_rad[i].abs() / DEG);
+            self.rate_deg_s[i].push(t.omega_bo_b_rps[i].abs() / DEG);
+            let err = e.angles_rad[i] - t.angles_bo_rad[i];
+            let sd = e.p_row_major[i * 7].sqrt();
+            self.est_err_sq[i] += (err / DEG) * (err / DEG);
+            if err.abs() <= sd {
+                self.within1[i] += 1;
+            }
+            if err.abs() <= 3.0 * sd {
+                self.within3[i] += 1;
+            }
+        }
+        self.n_est += 1;
+        if let Some(c) = rec.command {
+            self.ctl_n += 1;
+            if c.saturated != 0 {
+                self.sat_n += 1;
+            }
+        }
+        if e.n_obs > 0 {
+            let x = Vector6::new(
+                e.angles_rad[0] - t.angles_bo_rad[0],
+                e.angles_rad[1] - t.angles_bo_rad[1],
+                e.angles_rad[2] - t.angles_bo_rad[2],
+                e.drift_b_rps[0] - b_true[0],
+                e.drift_b_rps[1] - b_true[1],
+                e.drift_b_rps[2] - b_true[2],
+            );
+            let p = Matrix6::from_row_slice(&e.p_row_major);
+            if let Some(ch) = p.cholesky() {
+                self.nees_sum += x.dot(&ch.solve(&x));
+                self.nees_n += 1;
+                self.nis_sum += e.nis;
+                self.nis_dof += e.n_obs as u64;
+            }
+        }
+    }
+}
+
+/// The summary of a run, with stable field names (documented in
+/// `docs/summary.md`). Arrays are (roll, pitch, yaw) or (x, y, z).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub runs: u64,
+    pub steady_state_start_s: f64,
+    pub steady_state_end_s: Option<f64>,
+    pub steady_state_samples: u64,
+    pub pointing_limit_deg: [f64; 3],
+    pub rate_limit_deg_s: [f64; 3],
+    pub pointing_rms_deg: [f64; 3],
+    pub pointing_p997_deg: [f64; 3],
+    pub pointing_max_deg: [f64; 3],
+    pub rate_rms_deg_s: [f64; 3],
+    pub rate_p997_deg_s: [f64; 3],
+    pub rate_max_deg_s: [f64; 3],
+    pub pointing_ok: [bool; 3],
+    pub rate_ok: [bool; 3],
+    pub requirements_met: bool,
+    pub settling_threshold_deg: f64,
+    pub settling_s: Option<f64>,
+    pub saturated_fraction: f64,
+    pub max_wheel_momentum_nms: f64,
+    pub estimation_error_rms_deg: [f64; 3],
+    pub within_1sigma_fraction: [f64; 3],
+    pub within_3sigma_fraction: [f64; 3],
+    pub sqrt_p_angles_deg: [f64; 3],
+    pub sqrt_p_drifts_deg_h: [f64; 3],
+    pub drift_error_end_deg_h: [f64; 3],
+    pub drift_error_rms_1000s_deg_h: Option<[f64; 3]>,
+    pub nees_mean: f64,
+    pub nees_epochs: u64,
+    pub nis_mean: f64,
+    pub nis_mean_dof: f64,
+}
+
+fn row3(label: &str, v: [f64; 3], fmt: impl Fn(f64) -> String) -> String {
+    format!(
+        "  {label:<26}{:>12}{:>12}{:>12}",
+        fmt(v[0]),
+        fmt(v[1]),
+        fmt(v[2])
+    )
+}
+
+fn verdict(ok: [bool; 3]) -> &'static str {
+    if ok.iter().all(|&b| b) {
+        "pass"
+    } else {
+        "FAIL"
+    }
+}
+
+impl std::fmt::Display for Summary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let e = |x: f64| format!("{x:.3e}");
+        let d = |x: f64| format!("{x:.4}");
+        let pc = |x: f64| format!("{:.1} %", 100.0 * x);
+        let end = self
+            .steady_state_end_s
+            .map_or("end".to_string(), |e| format!("{e} s"));
+        writeln!(
+            f,
+            "steady state {} s to {end}: {} truth samples{}",
+            self.steady_state_start_s,
+            self.steady_state_samples,
+            if self.runs > 1 {
+                format!(", pooled over {} runs", self.runs)
+            } else {
+                String::new()
+            }
+        )?;
+        writeln!(f, "  {:<26}{:>12}{:>12}{:>12}", "", "roll", "pitch", "yaw")?;
+        writeln!(f, "{}", row3("|angle| rms [deg]", self.pointing_rms_deg, d))?;
+        writeln!(
+            f,
+            "{}   limit {} deg: {}",
+            row3("|angle| p99.7 [deg]", self.pointing_p997_deg, d),
+            self.pointing_limit_deg[0],
+            verdict(self.pointing_ok)
+        )?;
+        writeln!(f, "{}", row3("|angle| max [deg]", self.pointing_max_deg, d))?;
+        writeln!(f, "{}", row3("|rate| rms [deg/s]", self.rate_rms_deg_s, e))?;
+        writeln!(
+            f,
+            "{}   limit {:.0e}/{:.0e}/{:.0e} deg/s: {}",
+            row3("|rate| p99.7 [deg/s]", self.rate_p997_deg_s, e),
+            self.rate_limit_deg_s[0],
+            self.rate_limit_deg_s[1],
+            self.rate_limit_deg_s[2],
+            verdict(self.rate_ok)
+        )?;
+        writeln!(f, "{}", row3("|rate| max [deg/s]", self.rate_max_deg_s, e))?;
+        writeln!(
+            f,
+            "{}",
+            row3(
+                "estimation error rms [deg]",
+                self.estimation_error_rms_deg,
+                d
+            )
+        )?;
+        writeln!(
+            f,
+            "{}   ideal 68.3 %",
+            row3("within ±1σ", self.within_1sigma_fraction, pc)
+        )?;
+        writeln!(
+            f,
+            "{}   ideal 99.7 %",
+            row3("within ±3σ", self.within_3sigma_fraction, pc)
+        )?;
+        writeln!(
+            f,
+            "{}",
+            row3(
+                "√P angles at end [deg]",
+                self.sqrt_p_angles_deg,
+                |x| format!("{x:.5}")
+            )
+        )?;
+        writeln!(
+            f,
+            "{}",
+            row3("√P drifts at end [deg/h]", self.sqrt_p_drifts_deg_h, d)
+        )?;
+        writeln!(
+            f,
+            "{}",
+            row3("|drift error| end [deg/h]", self.drift_error_end_deg_h, d)
+        )?;
+        if let Some(v) = self.drift_error_rms_1000s_deg_h {
+            writeln!(f, "{}", row3("drift error @1000 s [deg/h]", v, d))?;
+        }
+        match self.settling_s {
+            Some(s) => writeln!(
+                f,
+                "  settling (all |angle| < {} deg): {s:.1} s",
+                self.settling_threshold_deg
+            )?,
+            None => writeln!(
+                f,
+                "  settling (all |angle| < {} deg): not settled",
+                self.settling_threshold_deg
+            )?,
+        }
+        writeln!(
+            f,
+            "  torque-saturated control steps: {:.2} %",
+            100.0 * self.saturated_fraction
+        )?;
+        writeln!(
+            f,
+            "  max |wheel momentum|: {:.4} N m s",
+            self.max_wheel_momentum_nms
+        )?;
+        writeln!(
+            f,
+            "  NEES mean {:.2} (ideal 6) over {} update epochs; NIS mean {:.2} ({:.1} dof)",
+            self.nees_mean, self.nees_epochs, self.nis_mean, self.nis_mean_dof
+        )?;
+        write!(
+            f,
+            "  requirements (3σ pointing and rate, method.md §8): {}",
+            if self.requirements_met {
+                "MET"
+            } else {
+                "NOT MET"
+            }
+        )
+    }
+}
