@@ -28,7 +28,7 @@ pub fn pooled(sc: &Scenario, seeds: impl IntoIterator<Item = u64>) -> (Summary, 
         let mut c = Components::new(&s).expect("components");
         let mut acc = Accumulator::new(&s.summary, s.n_steps() as usize + 1);
         atitude_sim::run(&mut c, s.n_steps(), &mut acc);
-        each.push(acc.summary());
+        each.push(acc.clone().summary());
         match &mut pool {
             None => pool = Some(acc),
             Some(p) => p.merge(&acc),

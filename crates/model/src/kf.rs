@@ -78,19 +78,48 @@ impl Kf {
         let a1 = self.phi * a + self.gamma * (w_bar_rps - b - self.d);
         self.x.fixed_rows_mut::<3>(0).copy_from(&a1);
         // P⁻ = Φ6 P Φ6ᵀ + Qd, with Φ6 = [[Φ, −Γ], [0, I]], by blocks:
-        // T = [Φ P11 − Γ P21, Φ P12 − Γ P22]; P11' = T1 Φᵀ − T2 Γᵀ; P12' = T2; P22' = P22
-        let p11 = self.p.fixed_view::<3, 3>(0, 0).into_owned();
-        let p12 = self.p.fixed_view::<3, 3>(0, 3).into_owned();
-        let p22 = self.p.fixed_view::<3, 3>(3, 3).into_owned();
-        let t1 = self.phi * p11 - self.gamma * p12.transpose();
-        let t2 = self.phi * p12 - self.gamma * p22;
-        let n11 = t1 * self.phi.transpose() - t2 * self.gamma.transpose();
-        let n11 = (n11 + n11.transpose()) * 0.5;
-        self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&n11);
-        self.p.fixed_view_mut::<3, 3>(0, 3).copy_from(&t2);
-        self.p
-            .fixed_view_mut::<3, 3>(3, 0)
-            .copy_from(&t2.transpose());
+        // T1 = Φ P11 − Γ P21, T2 = Φ P12 − Γ P22, P11' = T1 Φᵀ − T2 Γᵀ,
+        // P12' = T2, P22' = P22. Φ and Γ have the sparse form
+        // [[p, 0, −q], [0, d, 0], [q, 0, p]], which the products exploit.
+        let p = &mut self.p;
+        let blk = |r: usize, c: usize, p: &Matrix6<f64>| -> [[f64; 3]; 3] {
+            std::array::from_fn(|i| std::array::from_fn(|j| p[(r + i, c + j)]))
+        };
+        let p11 = blk(0, 0, p);
+        let p12 = blk(0, 3, p);
+        let p21 = blk(3, 0, p);
+        let p22 = blk(3, 3, p);
+        let (fp, fq, fd) = (self.phi[(0, 0)], self.phi[(2, 0)], self.phi[(1, 1)]);
+        let (gp, gq, gd) = (self.gamma[(0, 0)], self.gamma[(2, 0)], self.gamma[(1, 1)]);
+        // M X − N Y for M, N of the sparse form
+        let left = |x: &[[f64; 3]; 3], y: &[[f64; 3]; 3]| -> [[f64; 3]; 3] {
+            std::array::from_fn(|i| {
+                std::array::from_fn(|j| match i {
+                    0 => fp * x[0][j] - fq * x[2][j] - (gp * y[0][j] - gq * y[2][j]),
+                    1 => fd * x[1][j] - gd * y[1][j],
+                    _ => fq * x[0][j] + fp * x[2][j] - (gq * y[0][j] + gp * y[2][j]),
+                })
+            })
+        };
+        let t1 = left(&p11, &p21);
+        let t2 = left(&p12, &p22);
+        // X Mᵀ − Y Nᵀ
+        let n11: [[f64; 3]; 3] = std::array::from_fn(|i| {
+            let (x, y) = (&t1[i], &t2[i]);
+            [
+                fp * x[0] - fq * x[2] - (gp * y[0] - gq * y[2]),
+                fd * x[1] - gd * y[1],
+                fq * x[0] + fp * x[2] - (gq * y[0] + gp * y[2]),
+            ]
+        });
+        for i in 0..3 {
+            for j in 0..3 {
+                let v = 0.5 * (n11[i][j] + n11[j][i]);
+                p[(i, j)] = v;
+                p[(i, 3 + j)] = t2[i][j];
+                p[(3 + j, i)] = t2[i][j];
+            }
+        }
         self.p += self.qd;
     }
 

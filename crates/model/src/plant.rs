@@ -44,6 +44,8 @@ pub struct PlantModel {
     eclipse: bool,
     shadow_sin: f64,
     k: u64,
+    /// `(sin, cos)` of `w0·t_k`, carried from step to step.
+    sc_now: (f64, f64),
     q_bi: Quat,
     omega: Vector3<f64>,
     h: Vector3<f64>,
@@ -102,6 +104,7 @@ impl PlantModel {
             eclipse: p.sun.eclipse,
             shadow_sin: R_EARTH_M / r,
             k: 0,
+            sc_now: (0.0, 1.0),
             q_bi: [1.0, 0.0, 0.0, 0.0],
             omega: Vector3::zeros(),
             h: Vector3::from(p.initial.wheel_momentum_nms),
@@ -246,12 +249,15 @@ impl PlantModel {
             w: self.omega,
             h: self.h,
         };
-        let mut sc0 = (self.w0 * ns_to_s(t0_ns)).sin_cos();
+        let mut sc0 = self.sc_now;
         for j in 0..n {
-            let ta = ns_to_s(t0_ns + j * sub_ns);
             let tb = ns_to_s(t0_ns + (j + 1) * sub_ns);
-            let scm = (self.w0 * (0.5 * (ta + tb))).sin_cos();
             let sc1 = (self.w0 * tb).sin_cos();
+            // the mid-step angle bisects the two ends (exact to round-off for
+            // steps below half an orbit), which saves a sin_cos per step
+            let (ms, mc) = (sc0.0 + sc1.0, sc0.1 + sc1.1);
+            let inv = 1.0 / (ms * ms + mc * mc).sqrt();
+            let scm = (ms * inv, mc * inv);
             let e0 = self.env_torque(sc0.0, sc0.1);
             let em = self.env_torque(scm.0, scm.1);
             let e1 = self.env_torque(sc1.0, sc1.1);
@@ -268,6 +274,7 @@ impl PlantModel {
             st.q = rot::quat_normalize(&st.q);
             sc0 = sc1;
         }
+        self.sc_now = sc0;
         self.q_bi = st.q;
         self.omega = st.w;
         self.h = st.h;
@@ -278,10 +285,9 @@ impl PlantModel {
 
     /// The truth sample at the current step.
     pub fn truth(&self) -> Truth {
-        let t = ns_to_s(self.t_ns());
-        let (s, c) = (self.w0 * t).sin_cos();
+        let (s, c) = self.sc_now;
         let r_bi = rot::quat_to_dcm(&self.q_bi);
-        let r_bo = r_bi * rot::r_io(self.w0 * t);
+        let r_bo = r_bi * Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c);
         let zen_b = Self::zenith_b(&self.q_bi, s, c);
         let mut dist = self.env_torque(s, c);
         if self.gg {

@@ -53,16 +53,42 @@ fn main() {
         }
         let w = median(walls);
         rows.push((
-            if with_file { "loop + summary + trajectory.csv" } else { "loop + summary, no file" },
+            if with_file {
+                "loop + summary + trajectory.csv"
+            } else {
+                "loop + summary, no file"
+            },
             w,
             median(summary_share),
         ));
     }
-    let _ = std::fs::remove_dir_all(&dir);
-    println!("in-process loop, nominal scenario, one orbit ({ORBIT_S} s, {} base steps), median of {REPEATS}", n);
-    println!("{:<34} {:>12} {:>14} {:>12}", "variant", "wall [ms]", "sim s / wall s", "summary [ms]");
-    for (name, w, s) in rows {
-        println!("{name:<34} {:>12.2} {:>14.0} {:>12.2}", w * 1e3, ORBIT_S / w, s * 1e3);
+    // the loop alone, no observer
+    let mut walls = Vec::new();
+    for _ in 0..REPEATS {
+        let mut c = Components::new(&sc).expect("components");
+        let t0 = Instant::now();
+        atitude_sim::run(&mut c, n, &mut ());
+        walls.push(t0.elapsed().as_secs_f64());
     }
-    println!("target: >= 500000 sim s / wall s without the file (independent C++ simulator: ~5200)");
+    rows.push(("loop alone (no summary)", median(walls), 0.0));
+    let _ = std::fs::remove_dir_all(&dir);
+    println!(
+        "in-process loop, nominal scenario, one orbit ({ORBIT_S} s, {} base steps), median of {REPEATS}",
+        n
+    );
+    println!(
+        "{:<34} {:>12} {:>14} {:>12}",
+        "variant", "wall [ms]", "sim s / wall s", "summary [ms]"
+    );
+    for (name, w, s) in rows {
+        println!(
+            "{name:<34} {:>12.2} {:>14.0} {:>12.2}",
+            w * 1e3,
+            ORBIT_S / w,
+            s * 1e3
+        );
+    }
+    println!(
+        "target: >= 500000 sim s / wall s without the file (independent C++ simulator: ~5200)"
+    );
 }

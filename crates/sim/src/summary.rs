@@ -15,7 +15,6 @@
 //! - NIS: mean of the update's NIS over the same epochs, with its mean dof.
 
 use atitude_model::{DEG, DEG_PER_H, NS_PER_S};
-use nalgebra::{Matrix6, Vector6};
 use serde::{Deserialize, Serialize};
 
 use crate::harness::{Observer, StepRecord};
@@ -45,9 +44,45 @@ pub struct Accumulator {
     unsettled_s: Vec<Option<f64>>,
     step_s: f64,
     last_t_s: f64,
+    /// End-of-run figures of the runs merged so far (worst per component).
     drift_err_end: [f64; 3],
     sqrt_p_end: [f64; 6],
+    last: Option<([f64; 3], [f64; 3], [f64; 6])>,
     drift_err_1000: Vec<[f64; 3]>,
+}
+
+/// `xᵀ P⁻¹ x` for a symmetric positive-definite 6×6 `P` (row-major), by an
+/// in-place Cholesky factorisation; `None` if `P` is not positive definite.
+fn quad_form_inv(p: &[f64; 36], x: &[f64; 6]) -> Option<f64> {
+    let mut l = [0.0f64; 36];
+    for i in 0..6 {
+        for j in 0..=i {
+            let mut s = p[i * 6 + j];
+            for k in 0..j {
+                s -= l[i * 6 + k] * l[j * 6 + k];
+            }
+            if i == j {
+                if s.is_nan() || s <= 0.0 {
+                    return None;
+                }
+                l[i * 6 + i] = s.sqrt();
+            } else {
+                l[i * 6 + j] = s / l[j * 6 + j];
+            }
+        }
+    }
+    // forward substitution: L y = x, then xᵀP⁻¹x = |y|²
+    let mut y = [0.0f64; 6];
+    let mut q = 0.0;
+    for i in 0..6 {
+        let mut s = x[i];
+        for k in 0..i {
+            s -= l[i * 6 + k] * y[k];
+        }
+        y[i] = s / l[i * 6 + i];
+        q += y[i] * y[i];
+    }
+    Some(q)
 }
 
 fn nearest_rank(v: &mut [f64], q: f64) -> f64 {
@@ -91,12 +126,29 @@ impl Accumulator {
             last_t_s: 0.0,
             drift_err_end: [0.0; 3],
             sqrt_p_end: [0.0; 6],
+            last: None,
             drift_err_1000: Vec::new(),
+        }
+    }
+
+    /// The end-of-run figures from the last step seen.
+    fn end_figures(&self) -> ([f64; 3], [f64; 6]) {
+        match self.last {
+            None => (self.drift_err_end, self.sqrt_p_end),
+            Some((est, truth, var)) => (
+                std::array::from_fn(|i| ((est[i] - truth[i]) / DEG_PER_H).abs()),
+                std::array::from_fn(|i| var[i].sqrt() / if i < 3 { DEG } else { DEG_PER_H }),
+            ),
         }
     }
 
     /// Pool another run into this one.
     pub fn merge(&mut self, o: &Accumulator) {
+        let (d, p) = self.end_figures();
+        self.drift_err_end = d;
+        self.sqrt_p_end = p;
+        self.last = None;
+        let (od, op) = o.end_figures();
         for i in 0..3 {
             self.angle_deg[i].extend_from_slice(&o.angle_deg[i]);
             self.rate_deg_s[i].extend_from_slice(&o.rate_deg_s[i]);
@@ -118,15 +170,17 @@ impl Accumulator {
         self.last_t_s = self.last_t_s.max(o.last_t_s);
         // end-of-run figures: keep the worst (largest) per component
         for i in 0..3 {
-            self.drift_err_end[i] = self.drift_err_end[i].max(o.drift_err_end[i]);
+            self.drift_err_end[i] = self.drift_err_end[i].max(od[i]);
         }
         for i in 0..6 {
-            self.sqrt_p_end[i] = self.sqrt_p_end[i].max(o.sqrt_p_end[i]);
+            self.sqrt_p_end[i] = self.sqrt_p_end[i].max(op[i]);
         }
     }
 
-    /// Compute the summary.
-    pub fn summary(&self) -> Summary {
+    /// Compute the summary. (Reorders the stored samples, which changes
+    /// nothing for later calls.)
+    pub fn summary(&mut self) -> Summary {
+        let (drift_err_end, sqrt_p_end) = self.end_figures();
         let mut pointing_p997 = [0.0; 3];
         let mut rate_p997 = [0.0; 3];
         let mut pointing_rms = [0.0; 3];
@@ -134,14 +188,14 @@ impl Accumulator {
         let mut pointing_max = [0.0; 3];
         let mut rate_max = [0.0; 3];
         for i in 0..3 {
-            let mut a = self.angle_deg[i].clone();
-            let mut r = self.rate_deg_s[i].clone();
-            pointing_rms[i] = rms(&a);
-            rate_rms[i] = rms(&r);
+            let a = &mut self.angle_deg[i];
+            pointing_rms[i] = rms(a);
             pointing_max[i] = a.iter().copied().fold(0.0, f64::max);
+            pointing_p997[i] = nearest_rank(a, 0.997);
+            let r = &mut self.rate_deg_s[i];
+            rate_rms[i] = rms(r);
             rate_max[i] = r.iter().copied().fold(0.0, f64::max);
-            pointing_p997[i] = nearest_rank(&mut a, 0.997);
-            rate_p997[i] = nearest_rank(&mut r, 0.997);
+            rate_p997[i] = nearest_rank(r, 0.997);
         }
         let n_est = self.n_est.max(1) as f64;
         let pointing_ok: [bool; 3] =
@@ -196,9 +250,9 @@ impl Accumulator {
             estimation_error_rms_deg: std::array::from_fn(|i| (self.est_err_sq[i] / n_est).sqrt()),
             within_1sigma_fraction: std::array::from_fn(|i| self.within1[i] as f64 / n_est),
             within_3sigma_fraction: std::array::from_fn(|i| self.within3[i] as f64 / n_est),
-            sqrt_p_angles_deg: [self.sqrt_p_end[0], self.sqrt_p_end[1], self.sqrt_p_end[2]],
-            sqrt_p_drifts_deg_h: [self.sqrt_p_end[3], self.sqrt_p_end[4], self.sqrt_p_end[5]],
-            drift_error_end_deg_h: self.drift_err_end,
+            sqrt_p_angles_deg: [sqrt_p_end[0], sqrt_p_end[1], sqrt_p_end[2]],
+            sqrt_p_drifts_deg_h: [sqrt_p_end[3], sqrt_p_end[4], sqrt_p_end[5]],
+            drift_error_end_deg_h: drift_err_end,
             drift_error_rms_1000s_deg_h: drift_1000,
             nees_mean: if self.nees_n == 0 {
                 f64::NAN
@@ -242,10 +296,11 @@ impl Observer for Accumulator {
         if t.t_ns == 1000 * NS_PER_S {
             self.drift_err_1000.push(drift_err);
         }
-        self.drift_err_end = drift_err.map(f64::abs);
-        self.sqrt_p_end = std::array::from_fn(|i| {
-            e.p_row_major[i * 7].sqrt() / if i < 3 { DEG } else { DEG_PER_H }
-        });
+        self.last = Some((
+            e.drift_b_rps,
+            b_true,
+            std::array::from_fn(|i| e.p_row_major[i * 7]),
+        ));
         if t.t_ns < self.start_ns || t.t_ns > self.end_ns {
             return;
         }
@@ -253,12 +308,12 @@ impl Observer for Accumulator {
             self.angle_deg[i].push(t.angles_bo_rad[i].abs() / DEG);
             self.rate_deg_s[i].push(t.omega_bo_b_rps[i].abs() / DEG);
             let err = e.angles_rad[i] - t.angles_bo_rad[i];
-            let sd = e.p_row_major[i * 7].sqrt();
-            self.est_err_sq[i] += (err / DEG) * (err / DEG);
-            if err.abs() <= sd {
+            let (e2, var) = (err * err, e.p_row_major[i * 7]);
+            self.est_err_sq[i] += e2 / (DEG * DEG);
+            if e2 <= var {
                 self.within1[i] += 1;
             }
-            if err.abs() <= 3.0 * sd {
+            if e2 <= 9.0 * var {
                 self.within3[i] += 1;
             }
         }
@@ -270,17 +325,16 @@ impl Observer for Accumulator {
             }
         }
         if e.n_obs > 0 {
-            let x = Vector6::new(
+            let x = [
                 e.angles_rad[0] - t.angles_bo_rad[0],
                 e.angles_rad[1] - t.angles_bo_rad[1],
                 e.angles_rad[2] - t.angles_bo_rad[2],
                 e.drift_b_rps[0] - b_true[0],
                 e.drift_b_rps[1] - b_true[1],
                 e.drift_b_rps[2] - b_true[2],
-            );
-            let p = Matrix6::from_row_slice(&e.p_row_major);
-            if let Some(ch) = p.cholesky() {
-                self.nees_sum += x.dot(&ch.solve(&x));
+            ];
+            if let Some(nees) = quad_form_inv(&e.p_row_major, &x) {
+                self.nees_sum += nees;
                 self.nees_n += 1;
                 self.nis_sum += e.nis;
                 self.nis_dof += e.n_obs as u64;
