@@ -11,7 +11,9 @@ use atitude_model::DEG;
 use atitude_sim::harness::{Observer, StepRecord};
 use atitude_sim::summary::Summary;
 use atitude_sim::{Components, Scenario};
-use atitude_tests::{pooled, root, scenario};
+mod common;
+
+use common::{pooled, root, scenario};
 
 /// T6: regression thresholds at about 2× the reference simulation, baseline,
 /// law C, ρ = 1, Δt = 1 s, pooled over seeds 101–110.

@@ -1,20 +1,27 @@
 //! `atitude`: attitude control flight software of Ferraresi & Orlando (INPE)
 //! as separate processes over iceoryx2, and its in-process twin.
 
-use std::fs;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
-use anyhow::Context;
-use atitude_sim::summary::Summary;
-use atitude_sim::trajectory::Trajectory;
-use atitude_sim::{Accumulator, Components, Scenario, ScenarioError};
+use atitude::launch::{self, Outcome};
+use atitude::runlog;
+use atitude_sim::{Components, Scenario, ScenarioError};
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "atitude", version, about = "Three-axis attitude control from the small-angle kinematics alone (Ferraresi & Orlando, INPE)", long_about = None)]
+#[command(
+    name = "atitude",
+    version,
+    about = "Three-axis attitude control from the small-angle kinematics alone (Ferraresi & Orlando, INPE)",
+    long_about = "Three-axis attitude control from the small-angle kinematics alone (Ferraresi & Orlando, INPE).\n\n\
+`atitude sim` runs a scenario in one process; `atitude run` runs the same scenario as seven processes \
+(plant, gyro, horizon, sun, estimator, controller, recorder) over iceoryx2 shared memory, and gives the \
+same trajectory bit for bit.\n\nExit codes: 0 done, 1 error, 2 bad scenario or arguments, \
+3-9 a role of `atitude run` failed (3 recorder, 4 plant, 5 gyro, 6 horizon, 7 sun, 8 estimator, 9 controller), \
+130 interrupted."
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -22,12 +29,18 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Run a scenario in one process (the reference the multi-process loop must match bit for bit).
+    /// Run a scenario in one process (the reference the multi-process loop matches bit for bit).
     Sim(SimArgs),
+    /// Run a scenario as separate processes over iceoryx2 shared memory.
+    Run(RunArgs),
+    /// Turn a recorder log into one CSV file per topic.
+    Export(ExportArgs),
+    /// Remove iceoryx2 resources left by runs that were killed.
+    Clean(CleanArgs),
 }
 
 #[derive(clap::Args)]
-struct SimArgs {
+struct Common {
     /// Scenario file (TOML), e.g. launch/nominal.toml.
     scenario: PathBuf,
     /// Override the scenario's seed.
@@ -36,10 +49,7 @@ struct SimArgs {
     /// Override the simulated duration, s.
     #[arg(long)]
     duration: Option<f64>,
-    /// Write trajectory.csv, summary.txt and summary.json to this folder.
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Write the summary as JSON to this file.
+    /// Write the summary as JSON to this file too.
     #[arg(long)]
     summary_json: Option<PathBuf>,
     /// Exit with status 1 when the requirements are not met.
@@ -47,97 +57,186 @@ struct SimArgs {
     check: bool,
 }
 
-/// A configuration error: exit code 2.
-struct ConfigError(String);
-
-fn load(path: &Path, seed: Option<u64>, duration: Option<f64>) -> Result<Scenario, ConfigError> {
-    let sc = Scenario::load(path).map_err(|e: ScenarioError| ConfigError(e.to_string()))?;
-    sc.with_overrides(seed, duration)
-        .map_err(|e| ConfigError(format!("{}: command line: {e}", path.display())))
+#[derive(clap::Args)]
+struct SimArgs {
+    #[command(flatten)]
+    common: Common,
+    /// Write trajectory.csv, summary.txt and summary.json to this folder.
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
-fn header(sc: &Scenario) -> String {
-    let mode = if sc.open_loop.is_some() {
-        "open loop (torque profile)".to_string()
+#[derive(clap::Args)]
+struct RunArgs {
+    #[command(flatten)]
+    common: Common,
+    /// Run folder [default: runs/<scenario name>].
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct ExportArgs {
+    /// A recorder log (record.log in a run folder).
+    log: PathBuf,
+    /// Folder for the CSV files [default: <log folder>/export].
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct CleanArgs {
+    /// Remove the resources of every atitude domain, not only those of dead launchers.
+    #[arg(long)]
+    all: bool,
+}
+
+/// How a command ended.
+enum End {
+    Ok,
+    RequirementsNotMet,
+    Config(String),
+    Code(u8),
+}
+
+fn load(c: &Common) -> Result<Scenario, End> {
+    let sc = Scenario::load(&c.scenario).map_err(|e: ScenarioError| End::Config(e.to_string()))?;
+    sc.with_overrides(c.seed, c.duration)
+        .map_err(|e| End::Config(format!("{}: command line: {e}", c.scenario.display())))
+}
+
+fn finish(c: &Common, s: &atitude_sim::Summary) -> anyhow::Result<End> {
+    if let Some(p) = &c.summary_json {
+        runlog::write_json(p, s)?;
+    }
+    Ok(if c.check && !s.requirements_met {
+        End::RequirementsNotMet
     } else {
-        format!(
-            "law {:?}, Δt {} s",
-            sc.controller.law, sc.controller.period_s
-        )
-    };
-    format!(
-        "{}: seed {}, {} s simulated, {mode}",
-        sc.name, sc.seed, sc.duration_s
-    )
+        End::Ok
+    })
 }
 
-fn write_summary(dir: &Path, sc: &Scenario, s: &Summary) -> anyhow::Result<()> {
-    fs::write(dir.join("summary.txt"), format!("{}\n{s}\n", header(sc)))
-        .with_context(|| format!("writing {}", dir.join("summary.txt").display()))?;
-    write_json(&dir.join("summary.json"), s)
-}
-
-fn write_json(path: &Path, s: &Summary) -> anyhow::Result<()> {
-    let text = serde_json::to_string_pretty(s)?;
-    fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
-}
-
-fn sim(a: SimArgs) -> anyhow::Result<Result<bool, ConfigError>> {
-    let sc = match load(&a.scenario, a.seed, a.duration) {
+fn sim(a: SimArgs) -> anyhow::Result<End> {
+    let sc = match load(&a.common) {
         Ok(s) => s,
-        Err(e) => return Ok(Err(e)),
+        Err(e) => return Ok(e),
     };
     let mut comps = match Components::new(&sc) {
         Ok(c) => c,
-        Err(e) => return Ok(Err(ConfigError(e.to_string()))),
+        Err(e) => return Ok(End::Config(e.to_string())),
     };
-    let n = sc.n_steps();
-    let mut acc = Accumulator::new(&sc.summary, n as usize + 1);
     let t0 = Instant::now();
-    if let Some(dir) = &a.out {
-        fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let path = dir.join("trajectory.csv");
-        let f = fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
-        let traj = Trajectory::new(BufWriter::with_capacity(1 << 20, f))?;
-        let mut obs = (acc, traj);
-        atitude_sim::run(&mut comps, n, &mut obs);
-        let (a2, traj) = obs;
-        acc = a2;
-        traj.finish()
-            .with_context(|| format!("writing {}", path.display()))?;
-    } else {
-        atitude_sim::run(&mut comps, n, &mut acc);
-    }
-    let summary = acc.summary();
+    let n = sc.n_steps();
+    let summary = runlog::outputs(&sc, a.out.as_deref(), |obs| {
+        atitude_sim::run(&mut comps, n, obs);
+        Ok(())
+    })?;
     let wall = t0.elapsed().as_secs_f64();
-    println!("{}", header(&sc));
+    println!("{}", runlog::header(&sc));
     println!("{summary}");
-    println!("  ({:.0} simulated s per wall s)", sc.duration_s / wall);
+    println!(
+        "  ({:.0} simulated s per wall s, in one process)",
+        sc.duration_s / wall
+    );
     if let Some(dir) = &a.out {
-        write_summary(dir, &sc, &summary)?;
         println!(
             "wrote {}/{{trajectory.csv,summary.txt,summary.json}}",
             dir.display()
         );
     }
-    if let Some(p) = &a.summary_json {
-        write_json(p, &summary)?;
+    finish(&a.common, &summary)
+}
+
+fn run(a: RunArgs) -> anyhow::Result<End> {
+    let sc = match load(&a.common) {
+        Ok(s) => s,
+        Err(e) => return Ok(e),
+    };
+    let dir = a
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs").join(&sc.name));
+    println!(
+        "{} — multi-process lockstep, run folder {}",
+        runlog::header(&sc),
+        dir.display()
+    );
+    let outcome = launch::run(&sc, &dir, |line| println!("  {line}"))?;
+    match outcome {
+        Outcome::Ok(summary) => {
+            println!("{summary}");
+            println!(
+                "wrote {}/{{record.log,logs/,trajectory.csv,summary.txt,summary.json}}",
+                dir.display()
+            );
+            finish(&a.common, &summary)
+        }
+        Outcome::Failed { role, message } => {
+            eprintln!("error: {message}");
+            eprintln!(
+                "  the recorder's log up to the failure: atitude export {}",
+                dir.join("record.log").display()
+            );
+            Ok(End::Code(launch::role_exit_code(&role)))
+        }
+        Outcome::Interrupted => {
+            eprintln!("interrupted: every process stopped, shared memory removed");
+            Ok(End::Code(130))
+        }
+        Outcome::TimedOut => {
+            eprintln!("error: the run exceeded runtime.run_timeout_s; every process stopped");
+            Ok(End::Code(1))
+        }
     }
-    Ok(Ok(!a.check || summary.requirements_met))
+}
+
+fn export(a: ExportArgs) -> anyhow::Result<End> {
+    let contents = match atitude_runtime::log::read(&a.log) {
+        Ok(c) => c,
+        Err(e) => return Ok(End::Config(e.to_string())),
+    };
+    let dir = a
+        .out
+        .unwrap_or_else(|| a.log.parent().unwrap_or(Path::new(".")).join("export"));
+    let files = atitude_runtime::log::export_csv(&contents.records, &dir)?;
+    for (p, rows) in &files {
+        println!("wrote {} ({rows} rows)", p.display());
+    }
+    if let Some((at, why)) = contents.tail {
+        println!(
+            "note: the log ends in a damaged record at byte {at} ({why}); everything before it was exported"
+        );
+    }
+    Ok(End::Ok)
+}
+
+fn clean(a: CleanArgs) -> anyhow::Result<End> {
+    let removed = atitude_runtime::domain::clean_stale(a.all);
+    if removed.is_empty() {
+        println!("nothing to clean");
+    }
+    for d in removed {
+        println!("removed iceoryx2 resources of domain {}", d.name());
+    }
+    Ok(End::Ok)
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let r = match cli.cmd {
         Cmd::Sim(a) => sim(a),
+        Cmd::Run(a) => run(a),
+        Cmd::Export(a) => export(a),
+        Cmd::Clean(a) => clean(a),
     };
     match r {
-        Ok(Ok(true)) => ExitCode::SUCCESS,
-        Ok(Ok(false)) => ExitCode::from(1),
-        Ok(Err(ConfigError(msg))) => {
+        Ok(End::Ok) => ExitCode::SUCCESS,
+        Ok(End::RequirementsNotMet) => ExitCode::from(1),
+        Ok(End::Config(msg)) => {
             eprintln!("error: {msg}");
             ExitCode::from(2)
         }
+        Ok(End::Code(c)) => ExitCode::from(c),
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::from(1)

@@ -501,7 +501,27 @@ impl Params {
         };
         multiple("horizon.rate_hz", p.horizon.rate_hz)?;
         multiple("sun.rate_hz", p.sun.rate_hz)?;
-        multiple("controller.period_s", 1.0 / p.controller.period_s)?;
+        check(
+            "controller.period_s",
+            p.controller.period_s,
+            (0.001..=100.0).contains(&p.controller.period_s),
+            "must be between 0.001 and 100 s",
+        )?;
+        let period = (p.controller.period_s * 1e9).round() as u64;
+        if !period.is_multiple_of(step) {
+            return Err(ParamError {
+                key: "controller.period_s".into(),
+                value: format!("{}", p.controller.period_s),
+                reason: "must be a whole number of base steps (1/plant.rate_hz)".into(),
+            });
+        }
+        if !step.is_multiple_of(p.plant.substeps as u64) {
+            return Err(ParamError {
+                key: "plant.substeps".into(),
+                value: format!("{}", p.plant.substeps),
+                reason: "must divide the base step into whole nanoseconds".into(),
+            });
+        }
         check(
             "horizon.noise_deg",
             p.horizon.noise_deg,

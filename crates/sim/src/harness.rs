@@ -115,7 +115,7 @@ impl Components {
 }
 
 /// Run `n_steps` base steps (the last truth sample is at `n_steps·δt`).
-pub fn run(c: &mut Components, n_steps: u64, obs: &mut impl Observer) {
+pub fn run(c: &mut Components, n_steps: u64, obs: &mut (impl Observer + ?Sized)) {
     let mut held = [0.0; 3];
     let mut k = 0;
     loop {

@@ -47,6 +47,36 @@ impl Default for SummaryCfg {
     }
 }
 
+/// Settings of the multi-process runtime.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RuntimeCfg {
+    /// A component that makes no progress for this long fails, naming the
+    /// topic and step it waited for, s.
+    pub timeout_s: f64,
+    /// Time allowed for every component to come up, s.
+    pub startup_timeout_s: f64,
+    /// After progress, poll this long before blocking, µs (0 = always block;
+    /// spinning needs free cores, see docs/runtime.md).
+    pub spin_us: u64,
+    /// The plant stays at most this many control periods ahead of the recorder.
+    pub recorder_lag_periods: u64,
+    /// Bound on the whole multi-process run, s (`None` = none).
+    pub run_timeout_s: Option<f64>,
+}
+
+impl Default for RuntimeCfg {
+    fn default() -> Self {
+        Self {
+            timeout_s: 10.0,
+            startup_timeout_s: 30.0,
+            spin_us: 0,
+            recorder_lag_periods: 2,
+            run_timeout_s: None,
+        }
+    }
+}
+
 /// Open-loop mode: a torque profile replaces the controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -93,6 +123,7 @@ pub struct Scenario {
     pub controller: params::Controller,
     pub summary: SummaryCfg,
     pub open_loop: Option<OpenLoop>,
+    pub runtime: RuntimeCfg,
     /// Executable per role, for `atitude run`.
     pub roles: BTreeMap<String, Role>,
     /// Directory of the scenario file (for relative paths); not a key.
@@ -121,6 +152,7 @@ impl Default for Scenario {
             controller: p.controller,
             summary: SummaryCfg::default(),
             open_loop: None,
+            runtime: RuntimeCfg::default(),
             roles: BTreeMap::new(),
             base_dir: PathBuf::from("."),
         }
@@ -210,6 +242,16 @@ impl Scenario {
         (self.duration_s * self.plant.rate_hz).round() as u64
     }
 
+    /// Base steps per control period (1 in open loop: the profile is
+    /// sampled at every step).
+    pub fn ctl_steps(&self) -> u64 {
+        if self.open_loop.is_some() {
+            1
+        } else {
+            ((self.controller.period_s * 1e9).round() as u64 / self.params().base_step_ns()).max(1)
+        }
+    }
+
     /// Check every value.
     pub fn validate(&self) -> Result<(), ParamError> {
         let bad = |key: &str, v: String, reason: &str| ParamError {
@@ -231,6 +273,29 @@ impl Scenario {
                 "summary.steady_state_start_s",
                 format!("{}", s.steady_state_start_s),
                 "must be >= 0 s",
+            ));
+        }
+        let rt = &self.runtime;
+        for (key, v) in [
+            ("runtime.timeout_s", rt.timeout_s),
+            ("runtime.startup_timeout_s", rt.startup_timeout_s),
+        ] {
+            if !(v.is_finite() && (0.01..=3600.0).contains(&v)) {
+                return Err(bad(key, format!("{v}"), "must be between 0.01 and 3600 s"));
+            }
+        }
+        if rt.spin_us > 100_000 {
+            return Err(bad(
+                "runtime.spin_us",
+                format!("{}", rt.spin_us),
+                "must be at most 100000 µs",
+            ));
+        }
+        if rt.recorder_lag_periods == 0 {
+            return Err(bad(
+                "runtime.recorder_lag_periods",
+                "0".into(),
+                "must be at least 1",
             ));
         }
         for r in self.roles.keys() {

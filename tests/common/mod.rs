@@ -1,4 +1,5 @@
 //! Helpers shared by the workspace-level tests.
+#![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
 
@@ -8,9 +9,9 @@ use atitude_sim::{Accumulator, Components, Scenario};
 /// The repository root.
 pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("tests/ has a parent")
-        .to_owned()
+        .join("../..")
+        .canonicalize()
+        .expect("repository root")
 }
 
 /// Load a shipped scenario by its path relative to the root.

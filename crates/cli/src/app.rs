@@ -1,0 +1,260 @@
+//! What the seven processes share: arguments, start-up, the readiness
+//! announcement, exit codes. Each `src/bin/*.rs` is one thin process that
+//! wires one model component to its ports and runs the common cycle.
+//!
+//! Lockstep protocol (docs/runtime.md): every stream topic carries one
+//! message per base step k, in order (a 1 Hz sensor sends empty step markers
+//! in between); the command topic carries one message per control instant.
+//! A component handles step k when it has step k from every input, and
+//! marks its outputs of the last step with FLAG_LAST, then exits.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use atitude_model::types::Truth as TruthV;
+use atitude_msgs::{FLAG_EMPTY, FLAG_LAST, Message, Ready, Truth};
+use atitude_runtime::convert::{Wire, header};
+use atitude_runtime::cycle::{CycleCfg, Flow, RunError, cycle};
+use atitude_runtime::domain::Domain;
+use atitude_runtime::port::{Check, Input, Output};
+use atitude_sim::Scenario;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::*;
+
+/// The service type of the processes.
+pub type Ipc = ipc::Service;
+
+/// Arguments every process takes.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CommonArgs {
+    /// Scenario file (the launcher passes the run's resolved copy).
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// iceoryx2 domain of the run [default: $ATITUDE_DOMAIN, else "default"].
+    #[arg(long)]
+    pub domain: Option<String>,
+    /// Override the scenario's seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override the scenario's duration, s.
+    #[arg(long)]
+    pub duration: Option<f64>,
+}
+
+/// Everything a role needs after start-up.
+pub struct Ctx {
+    pub role: &'static str,
+    pub sc: Scenario,
+    pub domain: Domain,
+    pub node: Node<Ipc>,
+    /// Base steps per control period.
+    pub ctl_steps: usize,
+    /// Index of the last base step.
+    pub n_steps: u64,
+    /// Loop settings while running.
+    pub cfg: CycleCfg,
+    /// Loop settings while waiting for the first input.
+    pub startup: CycleCfg,
+}
+
+/// A start-up failure: exit code 2 (configuration) or 1.
+pub enum Fail {
+    Config(String),
+    Run(RunError),
+    Other(String),
+}
+
+impl From<RunError> for Fail {
+    fn from(e: RunError) -> Self {
+        Fail::Run(e)
+    }
+}
+
+/// Load the scenario and create the node.
+pub fn setup(role: &'static str, a: &CommonArgs) -> Result<Ctx, Fail> {
+    atitude_runtime::init_tracing(role);
+    let sc = Scenario::load(&a.scenario).map_err(|e| Fail::Config(e.to_string()))?;
+    let sc = sc
+        .with_overrides(a.seed, a.duration)
+        .map_err(|e| Fail::Config(format!("{}: command line: {e}", a.scenario.display())))?;
+    let domain =
+        Domain::from_arg_or_env(a.domain.as_deref()).map_err(|e| Fail::Config(e.to_string()))?;
+    let node = domain
+        .node::<Ipc>(role)
+        .map_err(|e| Fail::Other(e.to_string()))?;
+    let rt = &sc.runtime;
+    let cfg = CycleCfg {
+        role: role.to_string(),
+        timeout: Duration::from_secs_f64(rt.timeout_s),
+        spin: Duration::from_micros(rt.spin_us),
+        tick: None,
+    };
+    let startup = CycleCfg {
+        timeout: Duration::from_secs_f64(rt.startup_timeout_s),
+        spin: Duration::ZERO,
+        tick: Some(Duration::from_millis(20)),
+        ..cfg.clone()
+    };
+    tracing::info!(role, domain = domain.name(), scenario = %a.scenario.display(), seed = sc.seed, "started");
+    Ok(Ctx {
+        role,
+        ctl_steps: sc.ctl_steps() as usize,
+        n_steps: sc.n_steps(),
+        sc,
+        domain,
+        node,
+        cfg,
+        startup,
+    })
+}
+
+impl Ctx {
+    /// Open an output of this role.
+    pub fn output<T: Message>(&self) -> Result<Output<Ipc, T>, Fail> {
+        Output::open(&self.node, self.ctl_steps).map_err(|e| RunError::port(self.role, e).into())
+    }
+
+    /// Open an input that checks messages as `check` says.
+    pub fn input<T: Message>(&self, check: Check) -> Result<Input<Ipc, T>, Fail> {
+        Input::open(&self.node, self.ctl_steps, check)
+            .map_err(|e| RunError::port(self.role, e).into())
+    }
+
+    /// Open a stream input (one message per step, checked in order).
+    pub fn stream<T: Message>(&self) -> Result<Input<Ipc, T>, Fail> {
+        self.input(Check::Stream)
+    }
+
+    /// Open a sparse input (one publisher, not every step).
+    pub fn sparse<T: Message>(&self) -> Result<Input<Ipc, T>, Fail> {
+        self.input(Check::Sparse)
+    }
+
+    /// A listener on `T`'s event.
+    pub fn listener<T: Message>(&self) -> Result<Listener<Ipc>, Fail> {
+        Input::<Ipc, T>::listener(&self.node).map_err(|e| RunError::port(self.role, e).into())
+    }
+
+    /// Wrap a port error.
+    pub fn port(&self, e: atitude_runtime::port::PortError) -> RunError {
+        RunError::port(self.role, e)
+    }
+
+    /// Announce readiness (all ports exist) until `first` reports that the
+    /// first input has arrived. The announcement is repeated on a short
+    /// tick, so a plant that starts later still sees it.
+    pub fn announce_until(
+        &self,
+        listeners: &[&Listener<Ipc>],
+        mut first: impl FnMut() -> Result<bool, RunError>,
+    ) -> Result<(), RunError> {
+        let mut ready: Output<Ipc, Ready> =
+            Output::open(&self.node, 1).map_err(|e| self.port(e))?;
+        let mut msg = Ready::zeroed();
+        for (i, b) in self.role.bytes().take(16).enumerate() {
+            msg.role[i] = b;
+        }
+        msg.pid = std::process::id();
+        let mut polls = 0u64;
+        cycle(&self.startup, listeners, || {
+            if first()? {
+                return Ok(Flow::Done);
+            }
+            // announce on the first poll and then on every tick
+            polls += 1;
+            ready.publish(msg).map_err(|e| self.port(e))?;
+            ready.flush().map_err(|e| self.port(e))?;
+            Ok(Flow::Wait {
+                topic: "atitude/truth",
+                step: 0,
+                progressed: polls == 1,
+            })
+        })
+    }
+}
+
+/// The loop of a sensor that samples the truth at its own instants: one
+/// message per truth step, the sample or an empty step marker.
+pub fn sensor_role<V: Wire>(
+    ctx: Ctx,
+    mut sample: impl FnMut(&TruthV) -> Option<V>,
+) -> Result<(), Fail> {
+    let mut truth_in = ctx.stream::<Truth>()?;
+    let mut out = ctx.output::<V::Msg>()?;
+    let l = ctx.listener::<Truth>()?;
+    ctx.announce_until(&[&l], || Ok(truth_in.drain().map_err(|e| ctx.port(e))? > 0))?;
+    cycle(&ctx.cfg, &[&l], || {
+        let mut progressed = truth_in.drain().map_err(|e| ctx.port(e))? > 0;
+        while let Some(m) = truth_in.pop() {
+            let h = m.header;
+            let last = h.flags & FLAG_LAST != 0;
+            let msg = match sample(&TruthV::from_msg(&m)) {
+                Some(s) => s.to_msg(header(
+                    h.step,
+                    h.t_sim_ns,
+                    h.t_origin_mono_ns,
+                    h.flags & FLAG_LAST,
+                )),
+                None => {
+                    let mut e = V::Msg::zeroed();
+                    *e.header_mut() =
+                        header(h.step, h.t_sim_ns, h.t_origin_mono_ns, empty_flags(last));
+                    e
+                }
+            };
+            out.publish(msg).map_err(|e| ctx.port(e))?;
+            progressed = true;
+            if last {
+                out.flush().map_err(|e| ctx.port(e))?;
+                return Ok(Flow::Done);
+            }
+        }
+        out.flush().map_err(|e| ctx.port(e))?;
+        Ok(Flow::Wait {
+            topic: Truth::TOPIC.name,
+            step: truth_in.next_step(),
+            progressed,
+        })
+    })?;
+    Ok(())
+}
+
+/// The role name carried by a Ready message.
+pub fn ready_role(r: &Ready) -> String {
+    let end = r.role.iter().position(|&b| b == 0).unwrap_or(r.role.len());
+    String::from_utf8_lossy(&r.role[..end]).into_owned()
+}
+
+/// A header for an empty step marker.
+pub fn empty_flags(last: bool) -> u32 {
+    FLAG_EMPTY | if last { atitude_msgs::FLAG_LAST } else { 0 }
+}
+
+/// Run a role's body and turn its outcome into an exit code: 0 done,
+/// 1 runtime failure, 2 configuration error, 130 terminated by a signal.
+pub fn main_with(role: &'static str, body: impl FnOnce() -> Result<(), Fail>) -> ExitCode {
+    match body() {
+        Ok(()) => {
+            tracing::info!(role, "finished");
+            ExitCode::SUCCESS
+        }
+        Err(Fail::Config(m)) => {
+            eprintln!("{role}: error: {m}");
+            ExitCode::from(2)
+        }
+        Err(Fail::Run(e @ RunError::Terminated { .. })) => {
+            eprintln!("{e}");
+            ExitCode::from(130)
+        }
+        Err(Fail::Run(e)) => {
+            tracing::error!("{e}");
+            eprintln!("error: {e}");
+            ExitCode::from(1)
+        }
+        Err(Fail::Other(m)) => {
+            eprintln!("{role}: error: {m}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,107 @@
+//! atitude-estimator: the 6-state kinematic Kalman filter. Handles step k
+//! when it has the gyro, horizon and Sun messages of step k; publishes the
+//! estimate of step k.
+
+use atitude::app::{CommonArgs, Ctx, Fail, main_with};
+use atitude_model::estimator::EstimatorModel;
+use atitude_model::types::{GyroSample, HorizonSample, SunSample};
+use atitude_msgs::{Estimate, FLAG_LAST, Gyro, Horizon, Sun};
+use atitude_runtime::convert::{Wire, header};
+use atitude_runtime::cycle::{Flow, RunError, cycle};
+use clap::Parser;
+
+/// The estimator: propagates on the gyro, updates on horizon and Sun
+/// observations (roll, pitch, yaw), estimates the gyro drifts. Runs in
+/// lockstep in the domain given by --domain or $ATITUDE_DOMAIN.
+#[derive(Parser)]
+#[command(version)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+fn main() -> std::process::ExitCode {
+    let args = Args::parse();
+    main_with("estimator", || {
+        run(atitude::app::setup("estimator", &args.common)?)
+    })
+}
+
+fn run(ctx: Ctx) -> Result<(), Fail> {
+    let mut est = EstimatorModel::new(&ctx.sc.params());
+    let mut gyro_in = ctx.stream::<Gyro>()?;
+    let mut hor_in = ctx.stream::<Horizon>()?;
+    let mut sun_in = ctx.stream::<Sun>()?;
+    let mut out = ctx.output::<Estimate>()?;
+    let (lg, lh, ls) = (
+        ctx.listener::<Gyro>()?,
+        ctx.listener::<Horizon>()?,
+        ctx.listener::<Sun>()?,
+    );
+    let ls_all = [&lg, &lh, &ls];
+    ctx.announce_until(&ls_all, || {
+        let n = gyro_in.drain().map_err(|e| ctx.port(e))?
+            + hor_in.drain().map_err(|e| ctx.port(e))?
+            + sun_in.drain().map_err(|e| ctx.port(e))?;
+        Ok(n > 0)
+    })?;
+    let mut k = 0u64;
+    cycle(&ctx.cfg, &ls_all, || {
+        let mut progressed = gyro_in.drain().map_err(|e| ctx.port(e))? > 0;
+        progressed |= hor_in.drain().map_err(|e| ctx.port(e))? > 0;
+        progressed |= sun_in.drain().map_err(|e| ctx.port(e))? > 0;
+        loop {
+            let (Some(g), Some(h), Some(s)) = (gyro_in.front(), hor_in.front(), sun_in.front())
+            else {
+                out.flush().map_err(|e| ctx.port(e))?;
+                let topic = if gyro_in.front().is_none() {
+                    "atitude/gyro"
+                } else if hor_in.front().is_none() {
+                    "atitude/horizon"
+                } else {
+                    "atitude/sun"
+                };
+                return Ok(Flow::Wait {
+                    topic,
+                    step: k,
+                    progressed,
+                });
+            };
+            for (topic, step) in [
+                ("atitude/gyro", g.header.step),
+                ("atitude/horizon", h.header.step),
+                ("atitude/sun", s.header.step),
+            ] {
+                if step != k {
+                    return Err(RunError::Component {
+                        role: "estimator".into(),
+                        reason: format!("topic `{topic}`: expected step {k}, got step {step}"),
+                    });
+                }
+            }
+            let g = gyro_in.pop().expect("front checked");
+            let h = hor_in.take_step(k).expect("front checked");
+            let s = sun_in.take_step(k).expect("front checked");
+            let e = est.step(
+                &GyroSample::from_msg(&g),
+                h.map(|m| HorizonSample::from_msg(&m)).as_ref(),
+                s.map(|m| SunSample::from_msg(&m)).as_ref(),
+            );
+            let last = g.header.flags & FLAG_LAST != 0;
+            out.publish(e.to_msg(header(
+                k,
+                g.header.t_sim_ns,
+                g.header.t_origin_mono_ns,
+                g.header.flags & FLAG_LAST,
+            )))
+            .map_err(|e| ctx.port(e))?;
+            progressed = true;
+            k += 1;
+            if last {
+                out.flush().map_err(|e| ctx.port(e))?;
+                return Ok(Flow::Done);
+            }
+        }
+    })?;
+    Ok(())
+}

@@ -1,0 +1,23 @@
+//! atitude-sun: the Sun sensor reduced to a yaw observation, invalid in eclipse, at its own rate (empty step markers in between).
+
+use atitude::app::{CommonArgs, Ctx, Fail, main_with};
+use clap::Parser;
+
+/// The sun sensor. Runs in lockstep in the domain given by --domain or
+/// $ATITUDE_DOMAIN.
+#[derive(Parser)]
+#[command(version)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+fn main() -> std::process::ExitCode {
+    let args = Args::parse();
+    main_with("sun", || run(atitude::app::setup("sun", &args.common)?))
+}
+
+fn run(ctx: Ctx) -> Result<(), Fail> {
+    let mut sensor = atitude_sim::harness::sun(&ctx.sc.params(), ctx.sc.seed);
+    atitude::app::sensor_role(ctx, |t| sensor.sample(t))
+}

@@ -1,0 +1,218 @@
+//! `atitude run`: the multi-process loop. Starts every role of the scenario
+//! in a fresh iceoryx2 domain, supervises them, stops them all on the first
+//! failure or on Ctrl-C, removes the domain's shared memory, and writes the
+//! run folder (the recorder's log, each process's log, the same summary and
+//! trajectory as `atitude sim`).
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use atitude_runtime::domain::{self, DOMAIN_ENV, Domain};
+use atitude_runtime::supervisor::{self, Exit, Spec};
+use atitude_sim::Scenario;
+use atitude_sim::scenario::ROLES;
+use atitude_sim::summary::Summary;
+
+/// Exit code when role `i` of [`ROLES`] failed: 3 + i.
+pub fn role_exit_code(role: &str) -> u8 {
+    3 + ROLES.iter().position(|r| *r == role).unwrap_or(0) as u8
+}
+
+/// How a run ended.
+pub enum Outcome {
+    /// Every process exited 0; the outputs are written.
+    Ok(Box<Summary>),
+    /// A role failed first.
+    Failed { role: String, message: String },
+    /// Ctrl-C or SIGTERM.
+    Interrupted,
+    /// The run deadline passed.
+    TimedOut,
+}
+
+/// The folder of a run and its files.
+pub struct RunDir {
+    pub dir: PathBuf,
+}
+
+impl RunDir {
+    pub fn log(&self) -> PathBuf {
+        self.dir.join("record.log")
+    }
+    pub fn scenario(&self) -> PathBuf {
+        self.dir.join("scenario.toml")
+    }
+    pub fn process_log(&self, role: &str) -> PathBuf {
+        self.dir.join("logs").join(format!("{role}.log"))
+    }
+}
+
+/// The scenario as the processes will read it: overrides applied, every
+/// path absolute.
+fn resolved(sc: &Scenario) -> anyhow::Result<String> {
+    let mut sc = sc.clone();
+    if let Some(ol) = &mut sc.open_loop {
+        ol.torque_profile = absolute(&sc.base_dir, &ol.torque_profile);
+    }
+    for role in sc.roles.values_mut() {
+        if let Some(exe) = &role.exec
+            && exe.components().count() > 1
+        {
+            role.exec = Some(absolute(&sc.base_dir, exe));
+        }
+    }
+    toml::to_string(&sc).context("serialising the resolved scenario")
+}
+
+fn absolute(base: &Path, p: &Path) -> PathBuf {
+    let joined = if p.is_absolute() {
+        p.to_owned()
+    } else {
+        base.join(p)
+    };
+    joined.canonicalize().unwrap_or(joined)
+}
+
+/// The executable that plays `role`: the scenario's, else `atitude-<role>`
+/// next to this program.
+fn executable(sc: &Scenario, role: &str) -> anyhow::Result<PathBuf> {
+    if let Some(exe) = sc.roles.get(role).and_then(|r| r.exec.clone()) {
+        return Ok(if exe.components().count() > 1 {
+            absolute(&sc.base_dir, &exe)
+        } else {
+            exe
+        });
+    }
+    let me = std::env::current_exe().context("locating the atitude executable")?;
+    let dir = me.parent().context("atitude has no parent directory")?;
+    // `cargo test` puts the test binary in deps/; the programs are one up
+    let candidates = [
+        dir.join(format!("atitude-{role}")),
+        dir.join("..").join(format!("atitude-{role}")),
+    ];
+    candidates
+        .iter()
+        .find(|p| p.exists())
+        .cloned()
+        .with_context(|| {
+            format!(
+                "role `{role}`: {} not found (build with `cargo build --release`)",
+                candidates[0].display()
+            )
+        })
+}
+
+/// The last error line of a process log.
+fn last_error(path: &Path) -> Option<String> {
+    let text = fs::read_to_string(path).ok()?;
+    text.lines()
+        .rev()
+        .find(|l| l.contains("error"))
+        .map(|l| l.trim().to_string())
+}
+
+/// Run the loop of `sc` into `dir`; `progress` receives one line per event.
+pub fn run(sc: &Scenario, dir: &Path, mut say: impl FnMut(&str)) -> anyhow::Result<Outcome> {
+    let rd = RunDir {
+        dir: dir.to_owned(),
+    };
+    fs::create_dir_all(rd.dir.join("logs"))
+        .with_context(|| format!("creating {}", rd.dir.display()))?;
+    fs::write(rd.scenario(), resolved(sc)?)
+        .with_context(|| format!("writing {}", rd.scenario().display()))?;
+    for d in domain::clean_stale(false) {
+        say(&format!(
+            "removed stale iceoryx2 resources of an earlier run (domain {})",
+            d.name()
+        ));
+    }
+    let dom = Domain::unique();
+    let scenario_arg = rd.scenario().to_string_lossy().into_owned();
+    let mut specs = Vec::new();
+    for role in ROLES {
+        let exe = executable(sc, role)?;
+        let mut args: Vec<String> = sc
+            .roles
+            .get(role)
+            .map(|r| r.args.clone())
+            .unwrap_or_default();
+        args.extend([
+            "--scenario".into(),
+            scenario_arg.clone(),
+            "--domain".into(),
+            dom.name().into(),
+        ]);
+        if role == "recorder" {
+            args.extend(["--log".into(), rd.log().to_string_lossy().into_owned()]);
+        }
+        specs.push(Spec {
+            role: role.to_string(),
+            exe,
+            args,
+            env: vec![(DOMAIN_ENV.into(), dom.name().into())],
+            log: rd.process_log(role),
+        });
+    }
+    // install the signal handler before anything starts
+    let _ = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+    let t0 = Instant::now();
+    let deadline = sc.runtime.run_timeout_s.map(Duration::from_secs_f64);
+    let report = supervisor::run(
+        &specs,
+        deadline,
+        Duration::from_secs(2),
+        iceoryx2_bb_posix::signal::SignalHandler::termination_requested,
+        |role, e| {
+            if !e.ok() {
+                say(&format!("{role}: {e}"));
+            }
+        },
+    );
+    let removed = dom.remove_all();
+    tracing::debug!(removed, "domain resources removed");
+    let report = report?;
+    let wall = t0.elapsed().as_secs_f64();
+    if report.interrupted {
+        return Ok(Outcome::Interrupted);
+    }
+    if let Some((role, e)) = &report.first_failure {
+        let detail = last_error(&rd.process_log(role)).unwrap_or_default();
+        let mut message = format!("role `{role}` failed: {e}");
+        if !detail.is_empty() {
+            message += &format!("\n  {detail}");
+        }
+        message += &format!("\n  process logs: {}", rd.dir.join("logs").display());
+        return Ok(Outcome::Failed {
+            role: role.clone(),
+            message,
+        });
+    }
+    if report.timed_out {
+        return Ok(Outcome::TimedOut);
+    }
+    let contents = atitude_runtime::log::read(&rd.log())?;
+    if let Some((at, why)) = &contents.tail {
+        say(&format!(
+            "warning: {}: {why} at byte {at}",
+            rd.log().display()
+        ));
+    }
+    let summary = crate::runlog::outputs(sc, Some(&rd.dir), |obs| {
+        crate::runlog::replay(&contents.records, sc.n_steps(), obs)
+    })?;
+    say(&format!(
+        "{} processes, {} messages logged, {:.2} s wall ({:.0} simulated s per wall s)",
+        specs.len(),
+        contents.records.len(),
+        wall,
+        sc.duration_s / wall
+    ));
+    Ok(Outcome::Ok(Box::new(summary)))
+}
+
+/// A failed role's exit as a string, for tests.
+pub fn describe(e: &Exit) -> String {
+    e.to_string()
+}

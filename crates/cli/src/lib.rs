@@ -1,0 +1,7 @@
+//! The `atitude` package: the command-line program (`atitude sim`, `run`,
+//! `export`, `clean`), the launcher behind `atitude run`, and what the seven
+//! thin processes of the loop share ([`app`]).
+
+pub mod app;
+pub mod launch;
+pub mod runlog;

@@ -1,0 +1,140 @@
+//! The outputs of a run, the same for `atitude sim` and `atitude run`: the
+//! summary (printed, `summary.txt`, `summary.json`) and `trajectory.csv`.
+//! A multi-process run produces them by replaying the recorder's log
+//! through the same observers the in-process loop feeds.
+
+use std::fs;
+use std::io::BufWriter;
+use std::path::Path;
+
+use anyhow::{Context, bail};
+use atitude_model::types as m;
+use atitude_msgs::FLAG_EMPTY;
+use atitude_runtime::convert::Wire;
+use atitude_runtime::log::Record;
+use atitude_sim::harness::{Observer, StepRecord};
+use atitude_sim::summary::Summary;
+use atitude_sim::trajectory::Trajectory;
+use atitude_sim::{Accumulator, Scenario};
+
+/// One line that says what ran.
+pub fn header(sc: &Scenario) -> String {
+    let mode = if sc.open_loop.is_some() {
+        "open loop (torque profile)".to_string()
+    } else {
+        format!(
+            "law {:?}, Δt {} s",
+            sc.controller.law, sc.controller.period_s
+        )
+    };
+    format!(
+        "{}: seed {}, {} s simulated, {mode}",
+        sc.name, sc.seed, sc.duration_s
+    )
+}
+
+/// Feed a run to the summary and, with `dir`, to `dir/trajectory.csv`;
+/// write `dir/summary.txt` and `dir/summary.json`.
+pub fn outputs(
+    sc: &Scenario,
+    dir: Option<&Path>,
+    drive: impl FnOnce(&mut dyn Observer) -> anyhow::Result<()>,
+) -> anyhow::Result<Summary> {
+    let mut acc = Accumulator::new(&sc.summary, sc.n_steps() as usize + 1);
+    match dir {
+        Some(dir) => {
+            fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            let path = dir.join("trajectory.csv");
+            let f =
+                fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+            let traj = Trajectory::new(BufWriter::with_capacity(1 << 20, f))?;
+            let mut obs = (acc, traj);
+            drive(&mut obs)?;
+            let (a, traj) = obs;
+            acc = a;
+            traj.finish()
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+        None => drive(&mut acc)?,
+    }
+    let summary = acc.summary();
+    if let Some(dir) = dir {
+        let txt = dir.join("summary.txt");
+        fs::write(&txt, format!("{}\n{summary}\n", header(sc)))
+            .with_context(|| format!("writing {}", txt.display()))?;
+        write_json(&dir.join("summary.json"), &summary)?;
+    }
+    Ok(summary)
+}
+
+/// Write a summary as JSON.
+pub fn write_json(path: &Path, s: &Summary) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(s)?;
+    fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
+}
+
+/// Replay a log's records through `obs`, step by step from 0 to `n_steps`,
+/// exactly as the in-process loop would have produced them.
+pub fn replay(records: &[Record], n_steps: u64, obs: &mut dyn Observer) -> anyhow::Result<()> {
+    let n = n_steps as usize + 1;
+    let mut truth = vec![None; n];
+    let mut gyro = vec![None; n];
+    let mut gyro_truth = vec![None; n];
+    let mut horizon = vec![None; n];
+    let mut sun = vec![None; n];
+    let mut est = vec![None; n];
+    let mut cmd: Vec<Option<m::TorqueCmd>> = vec![None; n];
+    fn put<T>(v: &mut [Option<T>], k: u64, x: T) -> anyhow::Result<()> {
+        match v.get_mut(k as usize) {
+            Some(slot) => {
+                *slot = Some(x);
+                Ok(())
+            }
+            None => bail!(
+                "log has step {k}, beyond the run's last step {}",
+                v.len() - 1
+            ),
+        }
+    }
+    for r in records {
+        let h = r.header();
+        let k = h.step;
+        let empty = h.flags & FLAG_EMPTY != 0;
+        match r {
+            Record::Truth(x) => put(&mut truth, k, m::Truth::from_msg(x))?,
+            Record::Gyro(x) => put(&mut gyro, k, m::GyroSample::from_msg(x))?,
+            Record::GyroTruth(x) => put(&mut gyro_truth, k, m::GyroTruth::from_msg(x))?,
+            Record::Horizon(x) => put(
+                &mut horizon,
+                k,
+                (!empty).then(|| m::HorizonSample::from_msg(x)),
+            )?,
+            Record::Sun(x) => put(&mut sun, k, (!empty).then(|| m::SunSample::from_msg(x)))?,
+            Record::Estimate(x) => put(&mut est, k, m::Estimate::from_msg(x))?,
+            Record::Command(x) if !empty => put(&mut cmd, k, m::TorqueCmd::from_msg(x))?,
+            Record::Command(_) => {}
+        }
+    }
+    for k in 0..n {
+        let missing =
+            |what: &str| anyhow::anyhow!("log incomplete: no `{what}` message for step {k}");
+        let t = truth[k].as_ref().ok_or_else(|| missing("truth"))?;
+        let g = gyro[k].as_ref().ok_or_else(|| missing("gyro"))?;
+        let gt = gyro_truth[k]
+            .as_ref()
+            .ok_or_else(|| missing("gyro_truth"))?;
+        let h = horizon[k].as_ref().ok_or_else(|| missing("horizon"))?;
+        let s = sun[k].as_ref().ok_or_else(|| missing("sun"))?;
+        let e = est[k].as_ref().ok_or_else(|| missing("estimate"))?;
+        obs.on_step(&StepRecord {
+            truth: t,
+            gyro: g,
+            gyro_truth: gt,
+            horizon: h.as_ref(),
+            sun: s.as_ref(),
+            estimate: e,
+            command: cmd[k].as_ref(),
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,333 @@
+//! Typed ports bound to the topic table. An [`Output`] stamps the header
+//! (sequence, publish time) and notifies its event once per batch; an
+//! [`Input`] queues what arrives and checks the sequence and the step order.
+
+use std::collections::VecDeque;
+
+use atitude_msgs::{FLAG_EMPTY, FLAG_LAST, Message};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+use crate::monotonic_ns;
+
+/// A port operation that failed, naming the topic.
+#[derive(Debug, thiserror::Error)]
+pub enum PortError {
+    #[error("topic `{topic}`: cannot open the service: {reason}")]
+    Open { topic: &'static str, reason: String },
+    #[error("topic `{topic}`: cannot create the {what}: {reason}")]
+    Create {
+        topic: &'static str,
+        what: &'static str,
+        reason: String,
+    },
+    #[error("topic `{topic}`: send failed at step {step}: {reason}")]
+    Send {
+        topic: &'static str,
+        step: u64,
+        reason: String,
+    },
+    #[error("topic `{topic}`: receive failed: {reason}")]
+    Receive { topic: &'static str, reason: String },
+    #[error(
+        "topic `{topic}`: message out of order: expected step {expected}, got step {got} (seq {seq})"
+    )]
+    Order {
+        topic: &'static str,
+        expected: u64,
+        got: u64,
+        seq: u64,
+    },
+    #[error("topic `{topic}`: sequence gap: expected seq {expected}, got {got} ({} message(s) lost)", got.saturating_sub(*expected))]
+    Gap {
+        topic: &'static str,
+        expected: u64,
+        got: u64,
+    },
+}
+
+fn service<S: Service, T: Message>(
+    node: &Node<S>,
+    ctl_steps: usize,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>, PortError> {
+    let t = T::TOPIC;
+    let name: ServiceName = t.name.try_into().map_err(|e| PortError::Open {
+        topic: t.name,
+        reason: format!("{e:?}"),
+    })?;
+    node.service_builder(&name)
+        .publish_subscribe::<T>()
+        .max_publishers(t.max_publishers)
+        .max_subscribers(t.max_subscribers)
+        .history_size(t.history)
+        .subscriber_max_buffer_size(t.depth(ctl_steps))
+        .subscriber_max_borrowed_samples(2)
+        .enable_safe_overflow(true)
+        .max_nodes(32)
+        .open_or_create()
+        .map_err(|e| PortError::Open {
+            topic: t.name,
+            reason: format!("{e:?}"),
+        })
+}
+
+fn event<S: Service, T: Message>(
+    node: &Node<S>,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>, PortError> {
+    let t = T::TOPIC;
+    let name: ServiceName = t
+        .event_name()
+        .as_str()
+        .try_into()
+        .map_err(|e| PortError::Open {
+            topic: t.name,
+            reason: format!("{e:?}"),
+        })?;
+    node.service_builder(&name)
+        .event()
+        .max_notifiers(t.max_publishers.max(4) + 2)
+        .max_listeners(t.max_subscribers + 2)
+        .max_nodes(32)
+        .open_or_create()
+        .map_err(|e| PortError::Open {
+            topic: t.name,
+            reason: format!("event service: {e:?}"),
+        })
+}
+
+/// A typed output.
+pub struct Output<S: Service, T: Message> {
+    publisher: Publisher<S, T, ()>,
+    notifier: Notifier<S>,
+    seq: u64,
+    dirty: bool,
+}
+
+impl<S: Service, T: Message> Output<S, T> {
+    /// Open the topic of `T` and create a publisher and its notifier.
+    pub fn open(node: &Node<S>, ctl_steps: usize) -> Result<Self, PortError> {
+        let topic = T::TOPIC.name;
+        let svc = service::<S, T>(node, ctl_steps)?;
+        let publisher = svc
+            .publisher_builder()
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| PortError::Create {
+                topic,
+                what: "publisher",
+                reason: format!("{e:?}"),
+            })?;
+        let notifier = event::<S, T>(node)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| PortError::Create {
+                topic,
+                what: "notifier",
+                reason: format!("{e:?}"),
+            })?;
+        Ok(Self {
+            publisher,
+            notifier,
+            seq: 0,
+            dirty: false,
+        })
+    }
+
+    /// Publish `msg`, stamping `seq` and the publish time; the caller has
+    /// set `step`, `t_sim_ns`, `t_origin_mono_ns` and the flags.
+    pub fn publish(&mut self, mut msg: T) -> Result<(), PortError> {
+        let h = msg.header_mut();
+        h.seq = self.seq;
+        h.t_pub_mono_ns = monotonic_ns();
+        let step = h.step;
+        let err = |reason: String| PortError::Send {
+            topic: T::TOPIC.name,
+            step,
+            reason,
+        };
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| err(format!("{e:?}")))?;
+        sample
+            .write_payload(msg)
+            .send()
+            .map_err(|e| err(format!("{e:?}")))?;
+        self.seq += 1;
+        self.dirty = true;
+        Ok(())
+    }
+
+    /// Wake the subscribers if anything was published since the last call.
+    pub fn flush(&mut self) -> Result<(), PortError> {
+        if self.dirty {
+            self.notifier.notify().map_err(|e| PortError::Send {
+                topic: T::TOPIC.name,
+                step: self.seq,
+                reason: format!("notify: {e:?}"),
+            })?;
+            self.dirty = false;
+        }
+        Ok(())
+    }
+
+    /// Messages published so far.
+    pub fn count(&self) -> u64 {
+        self.seq
+    }
+}
+
+/// What an input checks on every message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Check {
+    /// One publisher, one message per base step: sequence and step order.
+    Stream,
+    /// One publisher, not every step: sequence only.
+    Sparse,
+    /// Several publishers (announcements): nothing.
+    Any,
+}
+
+/// A typed input with its queue.
+pub struct Input<S: Service, T: Message> {
+    subscriber: Subscriber<S, T, ()>,
+    queue: VecDeque<T>,
+    next_seq: Option<u64>,
+    next_step: Option<u64>,
+    check: Check,
+    last_seen: bool,
+    received: u64,
+}
+
+impl<S: Service, T: Message> Input<S, T> {
+    /// Open the topic of `T` and subscribe, checking messages as `check` says.
+    pub fn open(node: &Node<S>, ctl_steps: usize, check: Check) -> Result<Self, PortError> {
+        let t = T::TOPIC;
+        let svc = service::<S, T>(node, ctl_steps)?;
+        let subscriber = svc
+            .subscriber_builder()
+            .buffer_size(t.depth(ctl_steps))
+            .create()
+            .map_err(|e| PortError::Create {
+                topic: t.name,
+                what: "subscriber",
+                reason: format!("{e:?}"),
+            })?;
+        Ok(Self {
+            subscriber,
+            queue: VecDeque::new(),
+            next_seq: None,
+            next_step: None,
+            check,
+            last_seen: false,
+            received: 0,
+        })
+    }
+
+    /// A listener on this topic's event, for the cycle's wait.
+    pub fn listener(node: &Node<S>) -> Result<Listener<S>, PortError> {
+        event::<S, T>(node)?
+            .listener_builder()
+            .create()
+            .map_err(|e| PortError::Create {
+                topic: T::TOPIC.name,
+                what: "listener",
+                reason: format!("{e:?}"),
+            })
+    }
+
+    /// Move everything that has arrived into the queue, checking the
+    /// sequence (no gap) and, for streams, the step order. Returns how many
+    /// messages arrived.
+    pub fn drain(&mut self) -> Result<usize, PortError> {
+        let topic = T::TOPIC.name;
+        let mut n = 0;
+        loop {
+            let s = self.subscriber.receive().map_err(|e| PortError::Receive {
+                topic,
+                reason: format!("{e:?}"),
+            })?;
+            let Some(s) = s else { break };
+            let msg: T = *s.payload();
+            drop(s);
+            let h = *msg.header();
+            if let Some(exp) = self.next_seq
+                && self.check != Check::Any
+                && h.seq != exp
+            {
+                return Err(PortError::Gap {
+                    topic,
+                    expected: exp,
+                    got: h.seq,
+                });
+            }
+            if self.check == Check::Stream {
+                if let Some(exp) = self.next_step
+                    && h.step != exp
+                {
+                    return Err(PortError::Order {
+                        topic,
+                        expected: exp,
+                        got: h.step,
+                        seq: h.seq,
+                    });
+                }
+                self.next_step = Some(h.step + 1);
+            }
+            self.next_seq = Some(h.seq + 1);
+            if h.flags & FLAG_LAST != 0 {
+                self.last_seen = true;
+            }
+            self.queue.push_back(msg);
+            self.received += 1;
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// The oldest queued message.
+    pub fn front(&self) -> Option<&T> {
+        self.queue.front()
+    }
+
+    /// Take the oldest queued message.
+    pub fn pop(&mut self) -> Option<T> {
+        self.queue.pop_front()
+    }
+
+    /// Take the oldest message if it is for `step`; `Some(None)` for an
+    /// empty step marker.
+    pub fn take_step(&mut self, step: u64) -> Option<Option<T>> {
+        match self.queue.front() {
+            Some(m) if m.header().step == step => {
+                let m = self.queue.pop_front()?;
+                Some(if m.header().flags & FLAG_EMPTY != 0 {
+                    None
+                } else {
+                    Some(m)
+                })
+            }
+            _ => None,
+        }
+    }
+
+    /// The step the next message must carry (streams).
+    pub fn next_step(&self) -> u64 {
+        self.queue
+            .front()
+            .map_or(self.next_step.unwrap_or(0), |m| m.header().step)
+    }
+
+    /// A message with the last-of-run flag has arrived.
+    pub fn last_seen(&self) -> bool {
+        self.last_seen
+    }
+
+    /// Messages received so far.
+    pub fn received(&self) -> u64 {
+        self.received
+    }
+}

@@ -1,0 +1,239 @@
+//! Starting, watching and stopping the processes of a run.
+//!
+//! Each child's stdout and stderr go to its log file. A thread per child
+//! waits for its exit and reports it; the supervisor acts on the first
+//! failure (or a Ctrl-C / SIGTERM of its own): SIGTERM to every child still
+//! running, then SIGKILL after a grace period, and every child is reaped.
+
+use std::fs::File;
+use std::path::PathBuf;
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+/// How to start one role.
+#[derive(Debug, Clone)]
+pub struct Spec {
+    pub role: String,
+    pub exe: PathBuf,
+    pub args: Vec<String>,
+    pub env: Vec<(String, String)>,
+    /// File that receives the child's stdout and stderr.
+    pub log: PathBuf,
+}
+
+/// How one child ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Exit {
+    /// Exit code.
+    Code(i32),
+    /// Killed by a signal.
+    Signal(i32),
+    /// Stopped by the supervisor (after another failure or an interrupt).
+    Stopped(Box<Exit>),
+}
+
+impl std::fmt::Display for Exit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Exit::Code(c) => write!(f, "exit code {c}"),
+            Exit::Signal(s) => write!(f, "killed by signal {s} ({})", signal_name(*s)),
+            Exit::Stopped(e) => write!(f, "stopped by the launcher ({e})"),
+        }
+    }
+}
+
+fn signal_name(s: i32) -> &'static str {
+    match s {
+        libc::SIGKILL => "SIGKILL",
+        libc::SIGTERM => "SIGTERM",
+        libc::SIGINT => "SIGINT",
+        libc::SIGSEGV => "SIGSEGV",
+        libc::SIGABRT => "SIGABRT",
+        libc::SIGBUS => "SIGBUS",
+        _ => "signal",
+    }
+}
+
+impl Exit {
+    fn of(s: ExitStatus) -> Self {
+        use std::os::unix::process::ExitStatusExt;
+        match (s.code(), s.signal()) {
+            (Some(c), _) => Exit::Code(c),
+            (None, Some(sig)) => Exit::Signal(sig),
+            _ => Exit::Code(-1),
+        }
+    }
+
+    /// Success.
+    pub fn ok(&self) -> bool {
+        *self == Exit::Code(0)
+    }
+}
+
+/// The result of a supervised run.
+#[derive(Debug)]
+pub struct Report {
+    /// Per role, in start order: how it ended.
+    pub exits: Vec<(String, Exit)>,
+    /// The first role that failed, and how.
+    pub first_failure: Option<(String, Exit)>,
+    /// The run was interrupted (Ctrl-C / SIGTERM to the launcher).
+    pub interrupted: bool,
+    /// The overall deadline passed.
+    pub timed_out: bool,
+}
+
+/// Why the processes could not be started.
+#[derive(Debug, thiserror::Error)]
+pub enum SuperviseError {
+    #[error("cannot create log file {path}: {source}")]
+    Log {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("cannot start role `{role}` ({exe}): {source}")]
+    Spawn {
+        role: String,
+        exe: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+fn kill(pid: u32, sig: i32) {
+    // SAFETY: plain kill(2) on a child we have not reaped yet.
+    unsafe {
+        libc::kill(pid as i32, sig);
+    }
+}
+
+/// Start every spec and supervise until all have exited. `deadline` bounds
+/// the whole run; `interrupted` is polled to honour Ctrl-C.
+pub fn run(
+    specs: &[Spec],
+    deadline: Option<Duration>,
+    grace: Duration,
+    mut interrupted: impl FnMut() -> bool,
+    mut on_exit: impl FnMut(&str, &Exit),
+) -> Result<Report, SuperviseError> {
+    let (tx, rx) = mpsc::channel::<(usize, ExitStatus)>();
+    let mut pids = Vec::new();
+    let mut threads = Vec::new();
+    let mut children: Vec<Option<Child>> = Vec::new();
+    for spec in specs {
+        let log = File::create(&spec.log).map_err(|source| SuperviseError::Log {
+            path: spec.log.clone(),
+            source,
+        })?;
+        let err = log.try_clone().map_err(|source| SuperviseError::Log {
+            path: spec.log.clone(),
+            source,
+        })?;
+        let mut cmd = Command::new(&spec.exe);
+        cmd.args(&spec.args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::from(log))
+            .stderr(Stdio::from(err));
+        for (k, v) in &spec.env {
+            cmd.env(k, v);
+        }
+        match cmd.spawn() {
+            Ok(c) => {
+                pids.push(c.id());
+                children.push(Some(c));
+            }
+            Err(source) => {
+                // stop what was started, then report
+                for (i, c) in children.iter_mut().enumerate() {
+                    if let Some(c) = c.as_mut() {
+                        kill(pids[i], libc::SIGKILL);
+                        let _ = c.wait();
+                    }
+                }
+                return Err(SuperviseError::Spawn {
+                    role: spec.role.clone(),
+                    exe: spec.exe.clone(),
+                    source,
+                });
+            }
+        }
+    }
+    for (i, c) in children.iter_mut().enumerate() {
+        let mut child = c.take().expect("just spawned");
+        let tx = tx.clone();
+        threads.push(std::thread::spawn(move || {
+            if let Ok(s) = child.wait() {
+                let _ = tx.send((i, s));
+            }
+        }));
+    }
+    drop(tx);
+    let n = specs.len();
+    let mut exits: Vec<Option<Exit>> = vec![None; n];
+    let mut first_failure = None;
+    let mut stopping: Option<Instant> = None;
+    let mut killed = false;
+    let mut was_interrupted = false;
+    let mut timed_out = false;
+    let t0 = Instant::now();
+    while exits.iter().any(Option::is_none) {
+        match rx.recv_timeout(Duration::from_millis(50)) {
+            Ok((i, status)) => {
+                let mut e = Exit::of(status);
+                if stopping.is_some()
+                    && !e.ok()
+                    && first_failure
+                        .as_ref()
+                        .is_none_or(|(r, _)| r != &specs[i].role)
+                {
+                    e = Exit::Stopped(Box::new(e));
+                }
+                on_exit(&specs[i].role, &e);
+                if !e.ok() && first_failure.is_none() && stopping.is_none() {
+                    first_failure = Some((specs[i].role.clone(), e.clone()));
+                }
+                exits[i] = Some(e);
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        }
+        if stopping.is_none() && interrupted() {
+            was_interrupted = true;
+        }
+        if stopping.is_none() && deadline.is_some_and(|d| t0.elapsed() > d) {
+            timed_out = true;
+        }
+        if stopping.is_none() && (first_failure.is_some() || was_interrupted || timed_out) {
+            stopping = Some(Instant::now());
+            for (i, e) in exits.iter().enumerate() {
+                if e.is_none() {
+                    kill(pids[i], libc::SIGTERM);
+                }
+            }
+        }
+        if let Some(s) = stopping
+            && !killed
+            && s.elapsed() > grace
+        {
+            killed = true;
+            for (i, e) in exits.iter().enumerate() {
+                if e.is_none() {
+                    kill(pids[i], libc::SIGKILL);
+                }
+            }
+        }
+    }
+    for t in threads {
+        let _ = t.join();
+    }
+    Ok(Report {
+        exits: specs
+            .iter()
+            .zip(exits)
+            .map(|(s, e)| (s.role.clone(), e.unwrap_or(Exit::Code(-1))))
+            .collect(),
+        first_failure,
+        interrupted: was_interrupted,
+        timed_out,
+    })
+}
