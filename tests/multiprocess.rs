@@ -1,1 +1,280 @@
-fn main() {}
+//! The loop as separate processes, through the launcher (`atitude run`):
+//! lockstep results equal the in-process run bit for bit, parallel runs do
+//! not cross-talk, a killed component stops the run with a clear error, and
+//! nothing (process or iceoryx2 file) is left behind.
+
+mod common;
+
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use atitude_sim::trajectory::Trajectory;
+use atitude_sim::{Accumulator, Components, Scenario};
+use common::root;
+
+fn atitude() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_atitude"))
+}
+
+/// A fresh folder for one test's runs.
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("atitude-mp-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("scratch dir");
+    d
+}
+
+fn start_run(scenario: &str, out: &Path, extra: &[&str]) -> Child {
+    atitude()
+        .arg("run")
+        .arg(root().join(scenario))
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("atitude run starts")
+}
+
+/// The in-process trajectory file of the same scenario, seed and duration.
+fn in_process_trajectory(scenario: &str, seed: u64, duration_s: f64) -> Vec<u8> {
+    let sc = Scenario::load(&root().join(scenario))
+        .expect("scenario")
+        .with_overrides(Some(seed), Some(duration_s))
+        .expect("valid");
+    let mut c = Components::new(&sc).expect("components");
+    let acc = Accumulator::new(&sc.summary, 16);
+    let traj = Trajectory::new(BufWriter::new(Vec::new())).expect("header");
+    let mut obs = (acc, traj);
+    atitude_sim::run(&mut c, sc.n_steps(), &mut obs);
+    obs.1
+        .finish()
+        .expect("in memory")
+        .into_inner()
+        .expect("flushed")
+}
+
+/// Processes still running whose command line mentions `needle`.
+fn processes_mentioning(needle: &str) -> Vec<(u32, String)> {
+    let mut v = Vec::new();
+    for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        if let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) {
+            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+            if cmd.contains(needle) && !cmd.contains("multiprocess-") {
+                v.push((pid, cmd));
+            }
+        }
+    }
+    v
+}
+
+/// iceoryx2 files of the domain a launcher with this pid created.
+fn leftovers(launcher_pid: u32) -> Vec<String> {
+    let prefix = format!("at{launcher_pid}x");
+    let mut v: Vec<String> = std::fs::read_dir("/dev/shm")
+        .map(|rd| {
+            rd.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    v.retain(|n| n.starts_with(&prefix));
+    if let Ok(rd) = std::fs::read_dir(atitude_runtime::domain::ROOT_BASE) {
+        v.extend(
+            rd.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(&prefix)),
+        );
+    }
+    v
+}
+
+fn finish(child: Child) -> (u32, Output) {
+    let pid = child.id();
+    (pid, child.wait_with_output().expect("atitude run ends"))
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");
+    serde_json::from_str(&text).expect("json")
+}
+
+fn assert_clean(pid: u32, out: &Path) {
+    assert!(
+        leftovers(pid).is_empty(),
+        "iceoryx2 files left: {:?}",
+        leftovers(pid)
+    );
+    let procs = processes_mentioning(&out.to_string_lossy());
+    assert!(procs.is_empty(), "processes left: {procs:?}");
+}
+
+/// 1000 s of the nominal scenario in lockstep, seven processes: the
+/// requirements hold, the trajectory equals the in-process run byte for
+/// byte, every process exited 0, nothing is left behind.
+#[test]
+fn lockstep_loop_equals_the_in_process_run_bit_for_bit() {
+    let dir = scratch("lockstep");
+    let out = dir.join("run");
+    let (pid, o) = finish(start_run(
+        "launch/nominal.toml",
+        &out,
+        &["--duration", "1000"],
+    ));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "atitude run failed: {stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let multi = std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv");
+    let single = in_process_trajectory("launch/nominal.toml", 101, 1000.0);
+    assert_eq!(multi.len(), single.len(), "trajectory sizes differ");
+    assert!(
+        multi == single,
+        "multi-process trajectory differs from the in-process one"
+    );
+    let s = summary(&out);
+    assert_eq!(s["requirements_met"], true, "{stdout}");
+    // every role wrote "finished" (exit 0 is checked by the launcher's status)
+    for role in atitude_sim::scenario::ROLES {
+        let log = std::fs::read_to_string(out.join("logs").join(format!("{role}.log")))
+            .expect("process log");
+        assert!(log.contains("finished"), "{role}: {log}");
+    }
+    assert_clean(pid, &out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Two runs launched at the same time, different seeds: each gets its own
+/// domain and its own correct result.
+#[test]
+fn two_parallel_runs_do_not_cross_talk() {
+    let dir = scratch("parallel");
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let ca = start_run(
+        "launch/nominal.toml",
+        &a,
+        &["--duration", "300", "--seed", "7"],
+    );
+    let cb = start_run(
+        "launch/nominal.toml",
+        &b,
+        &["--duration", "300", "--seed", "8"],
+    );
+    let (pa, oa) = finish(ca);
+    let (pb, ob) = finish(cb);
+    assert!(
+        oa.status.success(),
+        "{}",
+        String::from_utf8_lossy(&oa.stderr)
+    );
+    assert!(
+        ob.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ob.stderr)
+    );
+    let ta = std::fs::read(a.join("trajectory.csv")).expect("a");
+    let tb = std::fs::read(b.join("trajectory.csv")).expect("b");
+    assert!(
+        ta == in_process_trajectory("launch/nominal.toml", 7, 300.0),
+        "run a differs"
+    );
+    assert!(
+        tb == in_process_trajectory("launch/nominal.toml", 8, 300.0),
+        "run b differs"
+    );
+    assert!(ta != tb);
+    assert_clean(pa, &a);
+    assert_clean(pb, &b);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// SIGKILL of the estimator mid-run: `atitude run` stops within the
+/// timeout, exits with the estimator's code (8) and names it; the log up to
+/// that moment is readable by `atitude export`.
+#[test]
+fn killed_component_stops_the_run_and_the_log_stays_readable() {
+    let dir = scratch("kill");
+    let out = dir.join("run");
+    let child = start_run("launch/nominal.toml", &out, &["--duration", "200000"]);
+    // wait until the loop is well under way: the log holds > 2 MB
+    let log = out.join("record.log");
+    let t0 = Instant::now();
+    while std::fs::metadata(&log).map(|m| m.len()).unwrap_or(0) < 2_000_000 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the run did not get going"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let est = processes_mentioning(&out.to_string_lossy())
+        .into_iter()
+        .find(|(_, cmd)| cmd.contains("atitude-estimator"))
+        .expect("estimator process");
+    let killed_at = Instant::now();
+    // SAFETY: SIGKILL to the estimator process found above.
+    unsafe { libc::kill(est.0 as i32, libc::SIGKILL) };
+    let (pid, o) = finish(child);
+    let took = killed_at.elapsed();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(
+        o.status.code(),
+        Some(8),
+        "exit status {:?}: {stderr}",
+        o.status
+    );
+    assert!(
+        stderr.contains("estimator") && stderr.contains("SIGKILL"),
+        "{stderr}"
+    );
+    // within the component timeout (10 s) plus the launcher's grace (2 s)
+    assert!(took < Duration::from_secs(12), "took {took:?} to stop");
+    assert_clean(pid, &out);
+    let e = atitude()
+        .arg("export")
+        .arg(&log)
+        .output()
+        .expect("export runs");
+    let text = String::from_utf8_lossy(&e.stdout);
+    assert!(
+        e.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&e.stderr)
+    );
+    let rows = std::fs::read_to_string(out.join("export").join("truth.csv"))
+        .expect("truth.csv")
+        .lines()
+        .count();
+    assert!(rows > 1000, "only {rows} truth rows exported: {text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A bad scenario is refused before anything starts: exit code 2, with the
+/// file, key and line.
+#[test]
+fn bad_scenario_is_refused_with_file_key_and_line() {
+    let dir = scratch("bad");
+    let f = dir.join("bad.toml");
+    std::fs::write(&f, "seed = 1\n[controller]\nperiod_s = 0.35\n").expect("write");
+    let o = atitude()
+        .arg("run")
+        .arg(&f)
+        .arg("--out")
+        .arg(dir.join("run"))
+        .output()
+        .expect("runs");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("bad.toml:3") && err.contains("controller.period_s"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -222,6 +222,12 @@ fn clean(a: CleanArgs) -> anyhow::Result<End> {
 }
 
 fn main() -> ExitCode {
+    // a closed pipe (`atitude sim … | head`) ends the program quietly, as
+    // for any Unix tool, instead of a panic on the next print
+    // SAFETY: restoring the default disposition of SIGPIPE at start-up.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let r = match cli.cmd {
         Cmd::Sim(a) => sim(a),

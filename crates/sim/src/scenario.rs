@@ -56,8 +56,9 @@ pub struct RuntimeCfg {
     pub timeout_s: f64,
     /// Time allowed for every component to come up, s.
     pub startup_timeout_s: f64,
-    /// After progress, poll this long before blocking, µs (0 = always block;
-    /// spinning needs free cores, see docs/runtime.md).
+    /// After progress, keep polling (yielding the CPU between polls) this
+    /// long before blocking on the WaitSet, µs. A hop that arrives within it
+    /// costs a memory read instead of a ~40 µs wake-up; 0 = always block.
     pub spin_us: u64,
     /// The plant stays at most this many control periods ahead of the recorder.
     pub recorder_lag_periods: u64,
@@ -70,7 +71,7 @@ impl Default for RuntimeCfg {
         Self {
             timeout_s: 10.0,
             startup_timeout_s: 30.0,
-            spin_us: 0,
+            spin_us: 50,
             recorder_lag_periods: 2,
             run_timeout_s: None,
         }

@@ -74,6 +74,7 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
         e => Fail::Run(e),
     })?;
     tracing::info!("all roles ready, starting at step 0");
+    let t0 = std::time::Instant::now();
 
     let n = ctx.n_steps;
     let ctl = ctx.ctl_steps as u64;
@@ -147,5 +148,12 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
             have_cmd = false;
         }
     })?;
+    let wall = t0.elapsed().as_secs_f64();
+    tracing::info!(
+        steps = n + 1,
+        wall_s = wall,
+        sim_s_per_wall_s = atitude_model::ns_to_s(plant.t_ns()) / wall,
+        "loop finished"
+    );
     Ok(())
 }
