@@ -15,6 +15,7 @@ pub mod convert;
 pub mod cycle;
 pub mod domain;
 pub mod log;
+pub mod pingpong;
 pub mod port;
 pub mod supervisor;
 
