@@ -60,7 +60,12 @@ fn pingpong_row(spin: Duration) -> (f64, f64, f64) {
     let domain = Domain::unique();
     let pinger = pingpong::Pinger::new(&domain).expect("ping side");
     let mut child = Command::new(std::env::current_exe().expect("bench exe"))
-        .args(["--pong", domain.name(), &PINGS.to_string(), &(spin.as_micros().to_string())])
+        .args([
+            "--pong",
+            domain.name(),
+            &PINGS.to_string(),
+            &(spin.as_micros().to_string()),
+        ])
         .env("ATITUDE_DOMAIN", domain.name())
         .spawn()
         .expect("pong process");
@@ -68,7 +73,11 @@ fn pingpong_row(spin: Duration) -> (f64, f64, f64) {
     let _ = child.wait();
     drop(pinger);
     domain.remove_all();
-    (pct(&rtt, 0.5) / 2e3, pct(&rtt, 0.99) / 2e3, pct(&rtt, 0.5) / 1e3)
+    (
+        pct(&rtt, 0.5) / 2e3,
+        pct(&rtt, 0.99) / 2e3,
+        pct(&rtt, 0.5) / 1e3,
+    )
 }
 
 fn main() {
@@ -110,11 +119,21 @@ fn main() {
     let pp_block = pingpong_row(Duration::ZERO);
     let pp_spin = pingpong_row(Duration::from_micros(50));
 
-    println!("lockstep loop, nominal scenario, one orbit ({ORBIT_S} s simulated, 61 801 base steps, 6 181 control periods)");
-    println!("{:<58} {:>14} {:>16}", "variant", "sim s / wall s", "wall per Δt [µs]");
+    println!(
+        "lockstep loop, nominal scenario, one orbit ({ORBIT_S} s simulated, 61 801 base steps, 6 181 control periods)"
+    );
+    println!(
+        "{:<58} {:>14} {:>16}",
+        "variant", "sim s / wall s", "wall per Δt [µs]"
+    );
     let per = |r: f64| 1e6 / r;
     let inp = median(inproc);
-    println!("{:<58} {:>14.0} {:>16.1}", "in-process (atitude sim, summary, no file)", inp, per(inp));
+    println!(
+        "{:<58} {:>14.0} {:>16.1}",
+        "in-process (atitude sim, summary, no file)",
+        inp,
+        per(inp)
+    );
     for (spin, l, w) in &rows {
         let name = if *spin == 0 {
             "7 processes, blocking wake-ups (runtime.spin_us = 0)".to_string()
@@ -122,13 +141,28 @@ fn main() {
             format!("7 processes, spin {spin} µs before blocking (default)")
         };
         println!("{name:<58} {l:>14.0} {:>16.1}", per(*l));
-        println!("{:<58} {w:>14.0}", "  same, whole `atitude run` incl. start-up and outputs");
+        println!(
+            "{:<58} {w:>14.0}",
+            "  same, whole `atitude run` incl. start-up and outputs"
+        );
     }
     println!();
-    println!("raw iceoryx2 ping-pong between two processes, {} round trips, 256-byte payload", PINGS - 1000);
-    println!("{:<58} {:>10} {:>10} {:>10}", "", "one-way p50", "p99 [µs]", "RTT p50");
-    println!("{:<58} {:>10.1} {:>10.1} {:>10.1}", "WaitSet + event, blocking (the loop's wait)", pp_block.0, pp_block.1, pp_block.2);
-    println!("{:<58} {:>10.1} {:>10.1} {:>10.1}", "spin 50 µs with yield, then WaitSet", pp_spin.0, pp_spin.1, pp_spin.2);
+    println!(
+        "raw iceoryx2 ping-pong between two processes, {} round trips, 256-byte payload",
+        PINGS - 1000
+    );
+    println!(
+        "{:<58} {:>10} {:>10} {:>10}",
+        "", "one-way p50", "p99 [µs]", "RTT p50"
+    );
+    println!(
+        "{:<58} {:>10.1} {:>10.1} {:>10.1}",
+        "WaitSet + event, blocking (the loop's wait)", pp_block.0, pp_block.1, pp_block.2
+    );
+    println!(
+        "{:<58} {:>10.1} {:>10.1} {:>10.1}",
+        "spin 50 µs with yield, then WaitSet", pp_spin.0, pp_spin.1, pp_spin.2
+    );
     println!();
     println!(
         "critical path per control period: 4 hops (plant → sensors → estimator → controller → plant);\n\
@@ -136,5 +170,7 @@ fn main() {
         pp_block.0,
         1e6 / (4.0 * pp_block.0)
     );
-    println!("target: >= 10000 sim s / wall s (twice an independent single-process C++ simulator, ~5200)");
+    println!(
+        "target: >= 10000 sim s / wall s (twice an independent single-process C++ simulator, ~5200)"
+    );
 }

@@ -87,7 +87,7 @@ pub fn setup(role: &'static str, a: &CommonArgs) -> Result<Ctx, Fail> {
     let cfg = CycleCfg {
         role: role.to_string(),
         timeout: Duration::from_secs_f64(rt.timeout_s),
-        spin: Duration::from_micros(rt.spin_us),
+        spin: Duration::from_micros(sc.spin_us()),
         tick: None,
     };
     let startup = CycleCfg {
@@ -146,6 +146,7 @@ impl Ctx {
     /// tick, so a plant that starts later still sees it.
     pub fn announce_until(
         &self,
+        input_topic: &'static str,
         listeners: &[&Listener<Ipc>],
         mut first: impl FnMut() -> Result<bool, RunError>,
     ) -> Result<(), RunError> {
@@ -166,7 +167,7 @@ impl Ctx {
             ready.publish(msg).map_err(|e| self.port(e))?;
             ready.flush().map_err(|e| self.port(e))?;
             Ok(Flow::Wait {
-                topic: "atitude/truth",
+                topic: input_topic,
                 step: 0,
                 progressed: polls == 1,
             })
@@ -183,7 +184,9 @@ pub fn sensor_role<V: Wire>(
     let mut truth_in = ctx.stream::<Truth>()?;
     let mut out = ctx.output::<V::Msg>()?;
     let l = ctx.listener::<Truth>()?;
-    ctx.announce_until(&[&l], || Ok(truth_in.drain().map_err(|e| ctx.port(e))? > 0))?;
+    ctx.announce_until(Truth::TOPIC.name, &[&l], || {
+        Ok(truth_in.drain().map_err(|e| ctx.port(e))? > 0)
+    })?;
     cycle(&ctx.cfg, &[&l], || {
         let mut progressed = truth_in.drain().map_err(|e| ctx.port(e))? > 0;
         while let Some(m) = truth_in.pop() {

@@ -15,6 +15,8 @@ use atitude_sim::Scenario;
 use atitude_sim::scenario::ROLES;
 use atitude_sim::summary::Summary;
 
+use crate::latency::LatencyReport;
+
 /// Exit code when role `i` of [`ROLES`] failed: 3 + i.
 pub fn role_exit_code(role: &str) -> u8 {
     3 + ROLES.iter().position(|r| *r == role).unwrap_or(0) as u8
@@ -23,7 +25,7 @@ pub fn role_exit_code(role: &str) -> u8 {
 /// How a run ended.
 pub enum Outcome {
     /// Every process exited 0; the outputs are written.
-    Ok(Box<Summary>),
+    Ok(Box<(Summary, LatencyReport)>),
     /// A role failed first.
     Failed { role: String, message: String },
     /// Ctrl-C or SIGTERM.
@@ -202,6 +204,8 @@ pub fn run(sc: &Scenario, dir: &Path, mut say: impl FnMut(&str)) -> anyhow::Resu
     let summary = crate::runlog::outputs(sc, Some(&rd.dir), |obs| {
         crate::runlog::replay(&contents.records, sc.n_steps(), obs)
     })?;
+    let latency = latency_of(sc, &contents.records);
+    crate::runlog::write_summary(&rd.dir, sc, &summary, Some(&latency))?;
     say(&format!(
         "{} processes, {} messages logged, {:.2} s wall ({:.0} simulated s per wall s)",
         specs.len(),
@@ -209,7 +213,18 @@ pub fn run(sc: &Scenario, dir: &Path, mut say: impl FnMut(&str)) -> anyhow::Resu
         wall,
         sc.duration_s / wall
     ));
-    Ok(Outcome::Ok(Box::new(summary)))
+    Ok(Outcome::Ok(Box::new((summary, latency))))
+}
+
+/// The latency report of a run's records.
+pub fn latency_of(sc: &Scenario, records: &[atitude_runtime::log::Record]) -> LatencyReport {
+    let realtime = sc.clock == atitude_sim::scenario::Clock::Realtime;
+    let period = if realtime {
+        (sc.params().base_step_ns() as f64 / sc.runtime.pace).round() as u64
+    } else {
+        0
+    };
+    crate::latency::analyse(records, realtime, period)
 }
 
 /// A failed role's exit as a string, for tests.

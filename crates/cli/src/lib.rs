@@ -3,5 +3,6 @@
 //! thin processes of the loop share ([`app`]).
 
 pub mod app;
+pub mod latency;
 pub mod launch;
 pub mod runlog;

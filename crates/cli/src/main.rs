@@ -37,6 +37,8 @@ enum Cmd {
     Export(ExportArgs),
     /// Remove iceoryx2 resources left by runs that were killed.
     Clean(CleanArgs),
+    /// Per-hop and end-to-end latency, period jitter and deadline misses of a run.
+    Latency(LatencyArgs),
 }
 
 #[derive(clap::Args)]
@@ -82,6 +84,15 @@ struct ExportArgs {
     /// Folder for the CSV files [default: <log folder>/export].
     #[arg(long)]
     out: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct LatencyArgs {
+    /// A run folder written by `atitude run`.
+    run_dir: PathBuf,
+    /// Print JSON instead of tables.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -163,8 +174,10 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
     );
     let outcome = launch::run(&sc, &dir, |line| println!("  {line}"))?;
     match outcome {
-        Outcome::Ok(summary) => {
+        Outcome::Ok(out) => {
+            let (summary, latency) = *out;
             println!("{summary}");
+            print!("{latency}");
             println!(
                 "wrote {}/{{record.log,logs/,trajectory.csv,summary.txt,summary.json}}",
                 dir.display()
@@ -210,6 +223,29 @@ fn export(a: ExportArgs) -> anyhow::Result<End> {
     Ok(End::Ok)
 }
 
+fn latency(a: LatencyArgs) -> anyhow::Result<End> {
+    let sc = match Scenario::load(&a.run_dir.join("scenario.toml")) {
+        Ok(s) => s,
+        Err(e) => {
+            return Ok(End::Config(format!(
+                "{} is not a run folder: {e}",
+                a.run_dir.display()
+            )));
+        }
+    };
+    let contents = match atitude_runtime::log::read(&a.run_dir.join("record.log")) {
+        Ok(c) => c,
+        Err(e) => return Ok(End::Config(e.to_string())),
+    };
+    let report = launch::latency_of(&sc, &contents.records);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{report}");
+    }
+    Ok(End::Ok)
+}
+
 fn clean(a: CleanArgs) -> anyhow::Result<End> {
     let removed = atitude_runtime::domain::clean_stale(a.all);
     if removed.is_empty() {
@@ -234,6 +270,7 @@ fn main() -> ExitCode {
         Cmd::Run(a) => run(a),
         Cmd::Export(a) => export(a),
         Cmd::Clean(a) => clean(a),
+        Cmd::Latency(a) => latency(a),
     };
     match r {
         Ok(End::Ok) => ExitCode::SUCCESS,

@@ -17,6 +17,8 @@ use atitude_sim::summary::Summary;
 use atitude_sim::trajectory::Trajectory;
 use atitude_sim::{Accumulator, Scenario};
 
+use crate::latency::LatencyReport;
+
 /// One line that says what ran.
 pub fn header(sc: &Scenario) -> String {
     let mode = if sc.open_loop.is_some() {
@@ -59,12 +61,32 @@ pub fn outputs(
     }
     let summary = acc.summary();
     if let Some(dir) = dir {
-        let txt = dir.join("summary.txt");
-        fs::write(&txt, format!("{}\n{summary}\n", header(sc)))
-            .with_context(|| format!("writing {}", txt.display()))?;
-        write_json(&dir.join("summary.json"), &summary)?;
+        write_summary(dir, sc, &summary, None)?;
     }
     Ok(summary)
+}
+
+/// Write `summary.txt` and `summary.json` (with the latency report, when
+/// there is one, under `latency`).
+pub fn write_summary(
+    dir: &Path,
+    sc: &Scenario,
+    s: &Summary,
+    latency: Option<&LatencyReport>,
+) -> anyhow::Result<()> {
+    let txt = dir.join("summary.txt");
+    let mut text = format!("{}\n{s}\n", header(sc));
+    if let Some(l) = latency {
+        text += &format!("{l}");
+    }
+    fs::write(&txt, text).with_context(|| format!("writing {}", txt.display()))?;
+    let mut v = serde_json::to_value(s)?;
+    if let (Some(l), Some(obj)) = (latency, v.as_object_mut()) {
+        obj.insert("latency".into(), serde_json::to_value(l)?);
+    }
+    let path = dir.join("summary.json");
+    fs::write(&path, serde_json::to_string_pretty(&v)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 /// Write a summary as JSON.

@@ -92,7 +92,7 @@ macro_rules! messages {
 
 messages! {
     /// Truth state from the plant, every base step (topic `truth`).
-    Truth = "atitude::Truth.v1" {
+    Truth = "atitude::Truth.v2" {
         /// Attitude quaternion, Hamilton, scalar first, v_B = R(q_bi) v_I.
         q_bi: [f64; 4] => "1",
         /// Body rate relative to I, in B.
@@ -109,6 +109,16 @@ messages! {
         torque_dist_b_nm: [f64; 3] => "N m",
         /// Control torque applied over the step that ended here, in B.
         torque_applied_b_nm: [f64; 3] => "N m",
+        /// Realtime: CLOCK_MONOTONIC when the plant's tick for this step woke
+        /// (0 in lockstep).
+        tick_mono_ns: u64 => "ns",
+        /// Step of the command applied over the step that ended here
+        /// (u64::MAX before the first command).
+        cmd_step: u64 => "1",
+        /// CLOCK_MONOTONIC when the plant received that command.
+        cmd_recv_mono_ns: u64 => "ns",
+        /// Chain origin of that command (its truth sample's publish time).
+        cmd_origin_mono_ns: u64 => "ns",
         /// 1 in the Earth's shadow (when eclipses are modelled), else 0.
         in_eclipse: u32 => "bool",
         /// Explicit padding, 0.
@@ -398,7 +408,7 @@ mod tests {
         assert_eq!(
             sizes,
             [
-                ("Truth", 48 + 8 * 25 + 8),
+                ("Truth", 48 + 8 * 25 + 32 + 8),
                 ("Gyro", 48 + 24),
                 ("GyroTruth", 48 + 24),
                 ("Horizon", 48 + 24),

@@ -31,6 +31,10 @@ impl Wire for m::Truth {
             sun_b: self.sun_b,
             torque_dist_b_nm: self.torque_dist_b_nm,
             torque_applied_b_nm: self.torque_applied_b_nm,
+            tick_mono_ns: 0,
+            cmd_step: u64::MAX,
+            cmd_recv_mono_ns: 0,
+            cmd_origin_mono_ns: 0,
             in_eclipse: b(self.in_eclipse),
             _pad: 0,
         }

@@ -34,6 +34,26 @@ pub fn monotonic_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// Sleep until CLOCK_MONOTONIC reaches `t_ns` (absolute, so periodic
+/// wake-ups do not drift). Returns early only if a signal interrupts it.
+pub fn sleep_until(t_ns: u64) -> bool {
+    let ts = libc::timespec {
+        tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: clock_nanosleep reads the timespec we own; no remainder is needed
+    // with TIMER_ABSTIME.
+    let r = unsafe {
+        libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            std::ptr::null_mut(),
+        )
+    };
+    r == 0
+}
+
 /// Install the tracing subscriber of a process (binaries only): to stderr,
 /// filtered by `ATITUDE_LOG` (default `info`).
 pub fn init_tracing(role: &str) {

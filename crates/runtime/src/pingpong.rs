@@ -38,16 +38,34 @@ fn end(domain: &Domain, me: &str, other: &str) -> Result<End, String> {
             .map_err(|x| e(&x))
     };
     let ev = |name: &str| -> Result<_, String> {
-        let n: ServiceName = format!("{name}.ev").as_str().try_into().map_err(|x| e(&x))?;
-        node.service_builder(&n).event().open_or_create().map_err(|x| e(&x))
+        let n: ServiceName = format!("{name}.ev")
+            .as_str()
+            .try_into()
+            .map_err(|x| e(&x))?;
+        node.service_builder(&n)
+            .event()
+            .open_or_create()
+            .map_err(|x| e(&x))
     };
     let out_name = format!("bench/{me}");
     let in_name = format!("bench/{other}");
     Ok(End {
-        publisher: svc(&out_name)?.publisher_builder().create().map_err(|x| e(&x))?,
-        subscriber: svc(&in_name)?.subscriber_builder().create().map_err(|x| e(&x))?,
-        notifier: ev(&out_name)?.notifier_builder().create().map_err(|x| e(&x))?,
-        listener: ev(&in_name)?.listener_builder().create().map_err(|x| e(&x))?,
+        publisher: svc(&out_name)?
+            .publisher_builder()
+            .create()
+            .map_err(|x| e(&x))?,
+        subscriber: svc(&in_name)?
+            .subscriber_builder()
+            .create()
+            .map_err(|x| e(&x))?,
+        notifier: ev(&out_name)?
+            .notifier_builder()
+            .create()
+            .map_err(|x| e(&x))?,
+        listener: ev(&in_name)?
+            .listener_builder()
+            .create()
+            .map_err(|x| e(&x))?,
         _node: node,
     })
 }
@@ -65,7 +83,10 @@ fn recv(end: &End, ws: &WaitSet<ipc::Service>, spin: Duration) -> Result<Option<
             continue;
         }
         match ws
-            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::from_secs(10))
+            .wait_and_process_once_with_timeout(
+                |_| CallbackProgression::Continue,
+                Duration::from_secs(10),
+            )
             .map_err(|e| format!("{e:?}"))?
         {
             WaitSetRunResult::TerminationRequest => return Ok(None),
@@ -80,14 +101,23 @@ fn recv(end: &End, ws: &WaitSet<ipc::Service>, spin: Duration) -> Result<Option<
 /// pings. Start it after [`Pinger::new`].
 pub fn pong(domain: &Domain, n: usize, spin: Duration) -> Result<(), String> {
     let end = end(domain, "pong", "ping")?;
-    let ws = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| format!("{e:?}"))?;
-    let _g = ws.attach_notification(&end.listener).map_err(|e| format!("{e:?}"))?;
+    let ws = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| format!("{e:?}"))?;
+    let _g = ws
+        .attach_notification(&end.listener)
+        .map_err(|e| format!("{e:?}"))?;
     end.publisher
-        .send_copy(Ping { seq: u64::MAX, body: [0; 31] })
+        .send_copy(Ping {
+            seq: u64::MAX,
+            body: [0; 31],
+        })
         .map_err(|e| format!("{e:?}"))?;
     end.notifier.notify().map_err(|e| format!("{e:?}"))?;
     for _ in 0..n {
-        let Some(p) = recv(&end, &ws, spin)? else { return Ok(()) };
+        let Some(p) = recv(&end, &ws, spin)? else {
+            return Ok(());
+        };
         end.publisher.send_copy(p).map_err(|e| format!("{e:?}"))?;
         end.notifier.notify().map_err(|e| format!("{e:?}"))?;
     }
@@ -103,15 +133,21 @@ pub struct Pinger {
 impl Pinger {
     /// Create the measuring side's ports.
     pub fn new(domain: &Domain) -> Result<Self, String> {
-        Ok(Self { end: end(domain, "ping", "pong")? })
+        Ok(Self {
+            end: end(domain, "ping", "pong")?,
+        })
     }
 
     /// Wait for the pong side's hello, then time `n` round trips after
     /// `warmup`; returns the round-trip times, ns.
     pub fn run(&self, n: usize, warmup: usize, spin: Duration) -> Result<Vec<u64>, String> {
         let end = &self.end;
-        let ws = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| format!("{e:?}"))?;
-        let _g = ws.attach_notification(&end.listener).map_err(|e| format!("{e:?}"))?;
+        let ws = WaitSetBuilder::new()
+            .create::<ipc::Service>()
+            .map_err(|e| format!("{e:?}"))?;
+        let _g = ws
+            .attach_notification(&end.listener)
+            .map_err(|e| format!("{e:?}"))?;
         match recv(end, &ws, Duration::ZERO)? {
             Some(p) if p.seq == u64::MAX => {}
             other => return Err(format!("expected the pong side's hello, got {other:?}")),
@@ -120,7 +156,10 @@ impl Pinger {
         for i in 0..(n + warmup) {
             let t = Instant::now();
             end.publisher
-                .send_copy(Ping { seq: i as u64, body: [0; 31] })
+                .send_copy(Ping {
+                    seq: i as u64,
+                    body: [0; 31],
+                })
                 .map_err(|e| format!("{e:?}"))?;
             end.notifier.notify().map_err(|e| format!("{e:?}"))?;
             if recv(end, &ws, spin)?.is_none() {

@@ -198,6 +198,8 @@ pub struct Input<S: Service, T: Message> {
     next_seq: Option<u64>,
     next_step: Option<u64>,
     check: Check,
+    tolerate_gaps: bool,
+    lost: u64,
     last_seen: bool,
     received: u64,
 }
@@ -222,6 +224,8 @@ impl<S: Service, T: Message> Input<S, T> {
             next_seq: None,
             next_step: None,
             check,
+            tolerate_gaps: false,
+            lost: 0,
             last_seen: false,
             received: 0,
         })
@@ -256,6 +260,12 @@ impl<S: Service, T: Message> Input<S, T> {
             let h = *msg.header();
             if let Some(exp) = self.next_seq
                 && self.check != Check::Any
+                && self.tolerate_gaps
+                && h.seq > exp
+            {
+                self.lost += h.seq - exp;
+            } else if let Some(exp) = self.next_seq
+                && self.check != Check::Any
                 && h.seq != exp
             {
                 return Err(PortError::Gap {
@@ -267,6 +277,7 @@ impl<S: Service, T: Message> Input<S, T> {
             if self.check == Check::Stream {
                 if let Some(exp) = self.next_step
                     && h.step != exp
+                    && !(self.tolerate_gaps && h.step > exp)
                 {
                     return Err(PortError::Order {
                         topic,
@@ -329,5 +340,16 @@ impl<S: Service, T: Message> Input<S, T> {
     /// Messages received so far.
     pub fn received(&self) -> u64 {
         self.received
+    }
+
+    /// Count sequence gaps (messages overwritten in a full queue, which only
+    /// a slow consumer in realtime can see) instead of failing on them.
+    pub fn tolerate_gaps(&mut self) {
+        self.tolerate_gaps = true;
+    }
+
+    /// Messages lost to gaps so far (with [`Input::tolerate_gaps`]).
+    pub fn lost(&self) -> u64 {
+        self.lost
     }
 }

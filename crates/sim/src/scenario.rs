@@ -59,7 +59,10 @@ pub struct RuntimeCfg {
     /// After progress, keep polling (yielding the CPU between polls) this
     /// long before blocking on the WaitSet, µs. A hop that arrives within it
     /// costs a memory read instead of a ~40 µs wake-up; 0 = always block.
-    pub spin_us: u64,
+    /// Default: 50 in lockstep, 0 in realtime.
+    pub spin_us: Option<u64>,
+    /// Realtime: simulated seconds per wall second (1 = real time).
+    pub pace: f64,
     /// The plant stays at most this many control periods ahead of the recorder.
     pub recorder_lag_periods: u64,
     /// Bound on the whole multi-process run, s (`None` = none).
@@ -71,7 +74,8 @@ impl Default for RuntimeCfg {
         Self {
             timeout_s: 10.0,
             startup_timeout_s: 30.0,
-            spin_us: 50,
+            spin_us: None,
+            pace: 1.0,
             recorder_lag_periods: 2,
             run_timeout_s: None,
         }
@@ -243,6 +247,15 @@ impl Scenario {
         (self.duration_s * self.plant.rate_hz).round() as u64
     }
 
+    /// The spin before blocking, µs: the scenario's, else 50 in lockstep
+    /// and 0 in realtime.
+    pub fn spin_us(&self) -> u64 {
+        self.runtime.spin_us.unwrap_or(match self.clock {
+            Clock::Lockstep => 50,
+            Clock::Realtime => 0,
+        })
+    }
+
     /// Base steps per control period (1 in open loop: the profile is
     /// sampled at every step).
     pub fn ctl_steps(&self) -> u64 {
@@ -285,11 +298,25 @@ impl Scenario {
                 return Err(bad(key, format!("{v}"), "must be between 0.01 and 3600 s"));
             }
         }
-        if rt.spin_us > 100_000 {
+        if let Some(s) = rt.spin_us.filter(|&s| s > 100_000) {
             return Err(bad(
                 "runtime.spin_us",
-                format!("{}", rt.spin_us),
+                format!("{s}"),
                 "must be at most 100000 µs",
+            ));
+        }
+        if !(rt.pace.is_finite() && (0.01..=10_000.0).contains(&rt.pace)) {
+            return Err(bad(
+                "runtime.pace",
+                format!("{}", rt.pace),
+                "must be between 0.01 and 10000 simulated s per wall s",
+            ));
+        }
+        if let Some(t) = rt.run_timeout_s.filter(|t| !(t.is_finite() && *t > 0.0)) {
+            return Err(bad(
+                "runtime.run_timeout_s",
+                format!("{t}"),
+                "must be a positive number of seconds",
             ));
         }
         if rt.recorder_lag_periods == 0 {

@@ -415,6 +415,12 @@ impl std::fmt::Display for Summary {
                 String::new()
             }
         )?;
+        if self.steady_state_samples == 0 {
+            writeln!(
+                f,
+                "  no truth sample in the steady-state window: the run is shorter than summary.steady_state_start_s"
+            )?;
+        }
         writeln!(f, "  {:<26}{:>12}{:>12}{:>12}", "", "roll", "pitch", "yaw")?;
         writeln!(f, "{}", row3("|angle| rms [deg]", self.pointing_rms_deg, d))?;
         writeln!(

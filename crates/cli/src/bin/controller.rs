@@ -35,7 +35,9 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
     let mut est_in = ctx.stream::<Estimate>()?;
     let mut out = ctx.output::<Command>()?;
     let l = ctx.listener::<Estimate>()?;
-    ctx.announce_until(&[&l], || Ok(est_in.drain().map_err(|e| ctx.port(e))? > 0))?;
+    ctx.announce_until("atitude/estimate", &[&l], || {
+        Ok(est_in.drain().map_err(|e| ctx.port(e))? > 0)
+    })?;
     cycle(&ctx.cfg, &[&l], || {
         let mut progressed = est_in.drain().map_err(|e| ctx.port(e))? > 0;
         while let Some(m) = est_in.pop() {

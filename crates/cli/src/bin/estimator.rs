@@ -39,7 +39,7 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
         ctx.listener::<Sun>()?,
     );
     let ls_all = [&lg, &lh, &ls];
-    ctx.announce_until(&ls_all, || {
+    ctx.announce_until("atitude/gyro", &ls_all, || {
         let n = gyro_in.drain().map_err(|e| ctx.port(e))?
             + hor_in.drain().map_err(|e| ctx.port(e))?
             + sun_in.drain().map_err(|e| ctx.port(e))?;

@@ -30,7 +30,9 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
     let mut out = ctx.output::<Gyro>()?;
     let mut out_truth = ctx.output::<GyroTruth>()?;
     let l = ctx.listener::<Truth>()?;
-    ctx.announce_until(&[&l], || Ok(truth_in.drain().map_err(|e| ctx.port(e))? > 0))?;
+    ctx.announce_until("atitude/truth", &[&l], || {
+        Ok(truth_in.drain().map_err(|e| ctx.port(e))? > 0)
+    })?;
     cycle(&ctx.cfg, &[&l], || {
         let mut progressed = truth_in.drain().map_err(|e| ctx.port(e))? > 0;
         while let Some(m) = truth_in.pop() {

@@ -1,17 +1,26 @@
-//! atitude-plant: the truth dynamics. Owns simulated time: publishes the
-//! truth of step k, and at control instants waits for the command of step k
-//! (and for the recorder to be within its lag) before integrating to k+1.
+//! atitude-plant: the truth dynamics. Owns simulated time. In lockstep it
+//! publishes the truth of step k and, at control instants, waits for the
+//! command of step k (and for the recorder to be within its lag) before
+//! integrating to k+1. In realtime it ticks on CLOCK_MONOTONIC and applies
+//! the latest command it has (zero-order hold).
 
 use std::collections::BTreeSet;
 
-use atitude::app::{CommonArgs, Ctx, Fail, main_with, ready_role};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use atitude::app::{CommonArgs, Ctx, Fail, Ipc, main_with, ready_role};
+use atitude_model::plant::PlantModel;
 use atitude_msgs::{Command, FLAG_EMPTY, FLAG_LAST, Progress, Ready, Truth};
 use atitude_runtime::convert::{Wire, header};
 use atitude_runtime::cycle::{Flow, RunError, cycle};
 use atitude_runtime::monotonic_ns;
-use atitude_runtime::port::Check;
-use atitude_sim::scenario::ROLES;
+use atitude_runtime::port::{Check, Input, Output};
+use atitude_sim::scenario::{Clock, ROLES};
 use clap::Parser;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::*;
 
 /// The truth plant: rigid body, reaction wheels, gravity gradient,
 /// disturbances, orbit, Sun. Runs in lockstep with the other roles of the
@@ -30,24 +39,37 @@ fn main() -> std::process::ExitCode {
 
 fn run(ctx: Ctx) -> Result<(), Fail> {
     let p = ctx.sc.params();
-    let mut plant = atitude_sim::harness::plant(&p, ctx.sc.seed);
-    let mut truth_out = ctx.output::<Truth>()?;
-    let mut cmd_in = ctx.sparse::<Command>()?;
-    let mut progress_in = ctx.input::<Progress>(Check::Any)?;
+    let plant = atitude_sim::harness::plant(&p, ctx.sc.seed);
+    let truth_out = ctx.output::<Truth>()?;
     let mut ready_in = ctx.input::<Ready>(Check::Any)?;
-    let (l_cmd, l_prog, l_ready) = (
-        ctx.listener::<Command>()?,
-        ctx.listener::<Progress>()?,
-        ctx.listener::<Ready>()?,
-    );
+    let l_ready = ctx.listener::<Ready>()?;
+    let realtime = ctx.sc.clock == Clock::Realtime;
+    // the command ports of lockstep; in realtime a thread of its own owns them
+    let lockstep_ports = if realtime {
+        None
+    } else {
+        Some((
+            ctx.sparse::<Command>()?,
+            ctx.input::<Progress>(Check::Any)?,
+            ctx.listener::<Command>()?,
+            ctx.listener::<Progress>()?,
+        ))
+    };
+    let rt_cmds = if realtime {
+        Some(CommandThread::start(&ctx)?)
+    } else {
+        None
+    };
 
     // barrier: every other role has its ports
     let expected: BTreeSet<&str> = ROLES.iter().copied().filter(|r| *r != "plant").collect();
     let mut seen = BTreeSet::new();
     cycle(&ctx.startup, &[&l_ready], || {
-        let n = ready_in.drain().map_err(|e| ctx.port(e))?;
+        ready_in.drain().map_err(|e| ctx.port(e))?;
+        let mut n = 0;
         while let Some(r) = ready_in.pop() {
-            seen.insert(ready_role(&r));
+            // progress = a role not seen before (they repeat their announcement)
+            n += seen.insert(ready_role(&r)) as usize;
         }
         if expected.iter().all(|r| seen.contains(*r)) {
             return Ok(Flow::Done);
@@ -75,11 +97,42 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
     })?;
     tracing::info!("all roles ready, starting at step 0");
     let t0 = std::time::Instant::now();
+    let plant = match (lockstep_ports, rt_cmds) {
+        (Some(ports), _) => lockstep(&ctx, plant, truth_out, ports)?,
+        (None, Some(cmds)) => realtime_loop(&ctx, plant, truth_out, cmds)?,
+        (None, None) => unreachable!("one of the two is set above"),
+    };
+    let wall = t0.elapsed().as_secs_f64();
+    tracing::info!(
+        steps = ctx.n_steps + 1,
+        wall_s = wall,
+        sim_s_per_wall_s = atitude_model::ns_to_s(plant.t_ns()) / wall,
+        "loop finished"
+    );
+    Ok(())
+}
 
+type LockstepPorts = (
+    Input<Ipc, Command>,
+    Input<Ipc, Progress>,
+    Listener<Ipc>,
+    Listener<Ipc>,
+);
+
+/// Lockstep: publish truth k; at control instants wait for the command of
+/// step k and for the recorder; integrate to k+1.
+fn lockstep(
+    ctx: &Ctx,
+    mut plant: PlantModel,
+    mut truth_out: Output<Ipc, Truth>,
+    ports: LockstepPorts,
+) -> Result<PlantModel, Fail> {
+    let (mut cmd_in, mut progress_in, l_cmd, l_prog) = ports;
     let n = ctx.n_steps;
     let ctl = ctx.ctl_steps as u64;
     let lag = ctx.sc.runtime.recorder_lag_periods * ctl;
     let mut held = [0.0; 3];
+    let mut applied = Applied::default();
     let mut published = false;
     let mut have_cmd = false;
     let mut recorded: Option<u64> = None;
@@ -93,10 +146,9 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
         loop {
             let k = plant.k();
             if !published {
-                let t = plant.truth();
                 let flags = if k == n { FLAG_LAST } else { 0 };
                 truth_out
-                    .publish(t.to_msg(header(k, t.t_ns, monotonic_ns(), flags)))
+                    .publish(applied.stamp(&plant, k, flags, 0))
                     .map_err(|e| ctx.port(e))?;
                 published = true;
                 progressed = true;
@@ -112,6 +164,7 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
                             if c.header.flags & FLAG_EMPTY == 0 {
                                 held = c.torque_b_nm;
                             }
+                            applied = Applied::of(c, monotonic_ns());
                             cmd_in.pop();
                             have_cmd = true;
                         }
@@ -148,12 +201,172 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
             have_cmd = false;
         }
     })?;
-    let wall = t0.elapsed().as_secs_f64();
+    Ok(plant)
+}
+
+/// The command in force and where it came from.
+#[derive(Debug, Clone, Copy)]
+struct Applied {
+    step: u64,
+    recv_ns: u64,
+    origin_ns: u64,
+}
+
+impl Default for Applied {
+    fn default() -> Self {
+        Self {
+            step: u64::MAX,
+            recv_ns: 0,
+            origin_ns: 0,
+        }
+    }
+}
+
+impl Applied {
+    fn of(c: &Command, recv_ns: u64) -> Self {
+        Self {
+            step: c.header.step,
+            recv_ns,
+            origin_ns: c.header.t_origin_mono_ns,
+        }
+    }
+
+    /// The truth message of the plant's current step.
+    fn stamp(&self, plant: &PlantModel, k: u64, flags: u32, tick_ns: u64) -> Truth {
+        let t = plant.truth();
+        let mut m = t.to_msg(header(k, t.t_ns, monotonic_ns(), flags));
+        m.tick_mono_ns = tick_ns;
+        m.cmd_step = self.step;
+        m.cmd_recv_mono_ns = self.recv_ns;
+        m.cmd_origin_mono_ns = self.origin_ns;
+        m
+    }
+}
+
+/// Realtime: the command subscriber lives in a thread of its own that wakes
+/// on every command and stamps its arrival; the tick loop takes the latest.
+struct CommandThread {
+    latest: Arc<Mutex<Option<(Command, u64)>>>,
+    stop: Arc<AtomicBool>,
+    handle: Option<std::thread::JoinHandle<Result<(), String>>>,
+}
+
+impl CommandThread {
+    fn start(ctx: &Ctx) -> Result<Self, Fail> {
+        let latest = Arc::new(Mutex::new(None));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (l2, s2) = (latest.clone(), stop.clone());
+        let (dom, ctl) = (ctx.domain.clone(), ctx.ctl_steps);
+        let (tx, rx) = std::sync::mpsc::channel();
+        let handle = std::thread::spawn(move || -> Result<(), String> {
+            let node = dom
+                .node::<Ipc>("plant-commands")
+                .map_err(|e| e.to_string())?;
+            let mut input = Input::<Ipc, Command>::open(&node, ctl, Check::Sparse)
+                .map_err(|e| e.to_string())?;
+            let listener = Input::<Ipc, Command>::listener(&node).map_err(|e| e.to_string())?;
+            let ws = WaitSetBuilder::new()
+                .signal_handling_mode(SignalHandlingMode::Disabled)
+                .create::<Ipc>()
+                .map_err(|e| format!("{e:?}"))?;
+            let _g = ws
+                .attach_notification(&listener)
+                .map_err(|e| format!("{e:?}"))?;
+            let _ = tx.send(());
+            while !s2.load(Ordering::Relaxed) {
+                ws.wait_and_process_once_with_timeout(
+                    |_| CallbackProgression::Continue,
+                    Duration::from_millis(100),
+                )
+                .map_err(|e| format!("{e:?}"))?;
+                let _ = listener.try_wait(|_| {});
+                input.drain().map_err(|e| e.to_string())?;
+                let now = monotonic_ns();
+                while let Some(c) = input.pop() {
+                    *l2.lock().expect("not poisoned") = Some((c, now));
+                }
+            }
+            Ok(())
+        });
+        rx.recv_timeout(Duration::from_secs(10))
+            .map_err(|_| Fail::Other("plant: the command thread did not start".into()))?;
+        Ok(Self {
+            latest,
+            stop,
+            handle: Some(handle),
+        })
+    }
+
+    fn take(&self) -> Option<(Command, u64)> {
+        self.latest.lock().expect("not poisoned").take()
+    }
+
+    fn finish(mut self) -> Result<(), Fail> {
+        self.stop.store(true, Ordering::Relaxed);
+        match self.handle.take().map(|h| h.join()) {
+            Some(Ok(Ok(()))) | None => Ok(()),
+            Some(Ok(Err(e))) => Err(Fail::Other(format!("plant: command thread: {e}"))),
+            Some(Err(_)) => Err(Fail::Other("plant: command thread panicked".into())),
+        }
+    }
+}
+
+/// Realtime: tick k at `t0 + k·δt/pace` on CLOCK_MONOTONIC: publish truth
+/// k, take the latest command (zero-order hold), integrate to k+1. Never
+/// waits for anyone; ticks more than a period late are counted.
+fn realtime_loop(
+    ctx: &Ctx,
+    mut plant: PlantModel,
+    mut truth_out: Output<Ipc, Truth>,
+    cmds: CommandThread,
+) -> Result<PlantModel, Fail> {
+    let n = ctx.n_steps;
+    let period = (ctx.sc.params().base_step_ns() as f64 / ctx.sc.runtime.pace).round() as u64;
+    let mut held = [0.0; 3];
+    let mut applied = Applied::default();
+    let (mut late, mut max_late) = (0u64, 0u64);
+    let t0 = monotonic_ns() + 2 * period.max(1_000_000);
+    for k in 0..=n {
+        let target = t0 + k * period;
+        while monotonic_ns() < target {
+            atitude_runtime::sleep_until(target);
+        }
+        let woke = monotonic_ns();
+        if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+            let _ = cmds.finish();
+            return Err(RunError::Terminated {
+                role: "plant".into(),
+            }
+            .into());
+        }
+        let lateness = woke - target;
+        max_late = max_late.max(lateness);
+        if lateness > period {
+            late += 1;
+        }
+        let flags = if k == n { FLAG_LAST } else { 0 };
+        truth_out
+            .publish(applied.stamp(&plant, k, flags, woke))
+            .map_err(|e| ctx.port(e))?;
+        truth_out.flush().map_err(|e| ctx.port(e))?;
+        if k == n {
+            break;
+        }
+        if let Some((c, recv)) = cmds.take() {
+            if c.header.flags & FLAG_EMPTY == 0 {
+                held = c.torque_b_nm;
+            }
+            applied = Applied::of(&c, recv);
+        }
+        plant.step(&held);
+    }
+    cmds.finish()?;
     tracing::info!(
-        steps = n + 1,
-        wall_s = wall,
-        sim_s_per_wall_s = atitude_model::ns_to_s(plant.t_ns()) / wall,
-        "loop finished"
+        ticks = n + 1,
+        period_us = period as f64 / 1e3,
+        late_ticks = late,
+        max_lateness_us = max_late as f64 / 1e3,
+        "realtime ticks"
     );
-    Ok(())
+    Ok(plant)
 }

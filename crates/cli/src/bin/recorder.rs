@@ -122,6 +122,16 @@ fn run(ctx: Ctx, path: &Path) -> Result<(), Fail> {
         estimate: ctx.stream()?,
         command: ctx.sparse()?,
     };
+    if ctx.sc.clock == atitude_sim::scenario::Clock::Realtime {
+        // nobody waits for the recorder in realtime: count what it missed
+        st.truth.tolerate_gaps();
+        st.gyro.tolerate_gaps();
+        st.gyro_truth.tolerate_gaps();
+        st.horizon.tolerate_gaps();
+        st.sun.tolerate_gaps();
+        st.estimate.tolerate_gaps();
+        st.command.tolerate_gaps();
+    }
     let mut progress = ctx.output::<Progress>()?;
     let ls = [
         ctx.listener::<Truth>()?,
@@ -133,7 +143,9 @@ fn run(ctx: Ctx, path: &Path) -> Result<(), Fail> {
         ctx.listener::<Command>()?,
     ];
     let lr: Vec<_> = ls.iter().collect();
-    ctx.announce_until(&lr, || Ok(st.batch(&ctx, &mut log)?.arrived > 0))?;
+    ctx.announce_until("atitude/truth", &lr, || {
+        Ok(st.batch(&ctx, &mut log)?.arrived > 0)
+    })?;
     let mut reported = 0u64;
     cycle(&ctx.cfg, &lr, || {
         let s = st.batch(&ctx, &mut log)?;
@@ -156,6 +168,16 @@ fn run(ctx: Ctx, path: &Path) -> Result<(), Fail> {
         })
     })?;
     log.sync().map_err(|e| Fail::Run(io_err(&log, e)))?;
-    tracing::info!(records = log.records(), path = %path.display(), "log complete");
+    let lost = st.truth.lost()
+        + st.gyro.lost()
+        + st.gyro_truth.lost()
+        + st.horizon.lost()
+        + st.sun.lost()
+        + st.estimate.lost()
+        + st.command.lost();
+    if lost > 0 {
+        tracing::warn!(lost, "messages overwritten before the recorder read them");
+    }
+    tracing::info!(records = log.records(), lost, path = %path.display(), "log complete");
     Ok(())
 }

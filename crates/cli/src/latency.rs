@@ -1,0 +1,322 @@
+//! Latency and jitter of a run, read off the message headers in the
+//! recorder's log (nothing is measured on the loop's hot path: every process
+//! only stamps CLOCK_MONOTONIC into the headers it publishes).
+//!
+//! - hop A→B: publish time of B's message of step k − publish time of A's
+//!   message of step k (transport + B's processing); command→plant: the
+//!   plant's receive time of a command − its publish time;
+//! - end to end: the plant's receive time of a command − the publish time of
+//!   the truth sample that started its chain (`t_origin_mono_ns`); in
+//!   realtime also until the plant applies it (its next tick);
+//! - plant period jitter (realtime): |tick_k − tick_{k−1} − nominal period|;
+//! - deadline misses (realtime): an output published more than one base
+//!   period (wall) after its chain's origin; plant ticks more than one period
+//!   behind the schedule.
+//!
+//! Statistics are HDR histograms (3 significant digits), in µs.
+
+use std::collections::HashMap;
+
+use atitude_msgs::FLAG_EMPTY;
+use atitude_runtime::log::Record;
+use hdrhistogram::Histogram;
+use serde::Serialize;
+
+/// Percentiles of one quantity, µs.
+#[derive(Debug, Clone, Serialize)]
+pub struct Stats {
+    pub name: String,
+    pub count: u64,
+    pub min_us: f64,
+    pub p50_us: f64,
+    pub p90_us: f64,
+    pub p99_us: f64,
+    pub p999_us: f64,
+    pub max_us: f64,
+}
+
+/// Deadline misses of one component.
+#[derive(Debug, Clone, Serialize)]
+pub struct Misses {
+    pub component: String,
+    pub misses: u64,
+    pub of: u64,
+}
+
+/// Everything `atitude latency` reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct LatencyReport {
+    pub clock: String,
+    /// Wall-clock base period, µs (realtime), or 0 (lockstep).
+    pub base_period_us: f64,
+    pub hops: Vec<Stats>,
+    pub end_to_end: Vec<Stats>,
+    pub jitter: Vec<Stats>,
+    pub deadline_misses: Vec<Misses>,
+    /// Raw samples per hop and end-to-end chain, µs (for plots; not serialised).
+    #[serde(skip)]
+    pub samples: Vec<(String, Vec<f64>)>,
+}
+
+struct Acc {
+    name: String,
+    h: Histogram<u64>,
+    raw: Vec<f64>,
+}
+
+impl Acc {
+    fn new(name: &str) -> Self {
+        Self {
+            name: name.to_string(),
+            h: Histogram::new(3).expect("3 significant digits is valid"),
+            raw: Vec::new(),
+        }
+    }
+    fn add(&mut self, later: u64, earlier: u64) {
+        if later >= earlier && earlier > 0 {
+            let d = later - earlier;
+            let _ = self.h.record(d.max(1));
+            self.raw.push(d as f64 / 1e3);
+        }
+    }
+    fn stats(&self) -> Stats {
+        let q = |p: f64| self.h.value_at_quantile(p) as f64 / 1e3;
+        Stats {
+            name: self.name.clone(),
+            count: self.h.len(),
+            min_us: if self.h.is_empty() {
+                0.0
+            } else {
+                self.h.min() as f64 / 1e3
+            },
+            p50_us: q(0.5),
+            p90_us: q(0.9),
+            p99_us: q(0.99),
+            p999_us: q(0.999),
+            max_us: self.h.max() as f64 / 1e3,
+        }
+    }
+}
+
+/// Compute the report from a log. `base_period_wall_ns` is the realtime
+/// tick period (0 in lockstep).
+pub fn analyse(records: &[Record], realtime: bool, base_period_wall_ns: u64) -> LatencyReport {
+    // publish times by (topic, step)
+    let mut truth: HashMap<u64, &atitude_msgs::Truth> = HashMap::new();
+    let mut pubs: HashMap<(&str, u64), (u64, u64)> = HashMap::new(); // (t_pub, t_origin)
+    let mut cmds: HashMap<u64, (u64, u64)> = HashMap::new();
+    for r in records {
+        let h = r.header();
+        match r {
+            Record::Truth(t) => {
+                truth.insert(h.step, t);
+            }
+            Record::Command(_) if h.flags & FLAG_EMPTY == 0 => {
+                cmds.insert(h.step, (h.t_pub_mono_ns, h.t_origin_mono_ns));
+            }
+            Record::Command(_) => {}
+            _ => {
+                let (topic, _, _) = r.parts();
+                pubs.insert((topic, h.step), (h.t_pub_mono_ns, h.t_origin_mono_ns));
+            }
+        }
+    }
+    let mut steps: Vec<u64> = truth.keys().copied().collect();
+    steps.sort_unstable();
+    let hop_names = [
+        ("truth", "gyro"),
+        ("truth", "horizon"),
+        ("truth", "sun"),
+        ("gyro", "estimate"),
+        ("horizon", "estimate"),
+        ("sun", "estimate"),
+    ];
+    let mut hops: Vec<Acc> = hop_names
+        .iter()
+        .map(|(a, b)| {
+            Acc::new(&format!(
+                "{a} → {}",
+                if *b == "estimate" { "estimator" } else { b }
+            ))
+        })
+        .collect();
+    let mut est_ctl = Acc::new("estimate → controller");
+    let mut cmd_plant = Acc::new("command → plant");
+    let mut e2e = Acc::new("truth → command received by the plant");
+    let mut e2e_applied = Acc::new("truth → command applied (next plant tick)");
+    let mut jitter = Acc::new("plant tick period |actual − nominal|");
+    let mut miss: Vec<(String, u64, u64)> = ["gyro", "horizon", "sun", "estimate", "command"]
+        .iter()
+        .map(|c| (c.to_string(), 0, 0))
+        .collect();
+    let (mut plant_late, mut plant_ticks) = (0u64, 0u64);
+    let period = base_period_wall_ns;
+    // the earliest schedule consistent with the ticks: tick_k ≥ s0 + k·P
+    let s0 = steps
+        .iter()
+        .filter_map(|k| {
+            truth
+                .get(k)
+                .map(|t| t.tick_mono_ns as i128 - (*k as i128) * period as i128)
+        })
+        .filter(|_| realtime)
+        .min()
+        .unwrap_or(0);
+    let mut seen_cmd = None;
+    let mut prev_tick = None;
+    for &k in &steps {
+        let t = truth[&k];
+        let tp = t.header.t_pub_mono_ns;
+        for (i, (a, b)) in hop_names.iter().enumerate() {
+            let from = if *a == "truth" {
+                Some((tp, 0))
+            } else {
+                pubs.get(&(*a, k)).copied()
+            };
+            if let (Some((fa, _)), Some((fb, _))) = (from, pubs.get(&(*b, k))) {
+                hops[i].add(*fb, fa);
+            }
+        }
+        if let (Some((pe, _)), Some((pc, _))) = (pubs.get(&("estimate", k)), cmds.get(&k)) {
+            est_ctl.add(*pc, *pe);
+        }
+        if t.cmd_step != u64::MAX && seen_cmd != Some(t.cmd_step) {
+            seen_cmd = Some(t.cmd_step);
+            if let Some((pc, _)) = cmds.get(&t.cmd_step) {
+                cmd_plant.add(t.cmd_recv_mono_ns, *pc);
+                e2e.add(t.cmd_recv_mono_ns, t.cmd_origin_mono_ns);
+                if realtime {
+                    // truth k carries the command applied over [k−1, k): applied at tick k−1
+                    if let Some(prev) = truth.get(&(k - 1)) {
+                        e2e_applied.add(prev.tick_mono_ns, t.cmd_origin_mono_ns);
+                    }
+                }
+            }
+        }
+        if realtime {
+            plant_ticks += 1;
+            let lateness = t.tick_mono_ns as i128 - (k as i128) * period as i128 - s0;
+            if lateness > period as i128 {
+                plant_late += 1;
+            }
+            if let Some(p) = prev_tick {
+                let d = t.tick_mono_ns as i128 - p as i128 - period as i128;
+                let _ = jitter.h.record(d.unsigned_abs() as u64);
+                jitter.raw.push(d as f64 / 1e3);
+            }
+            prev_tick = Some(t.tick_mono_ns);
+            for (c, m, of) in miss.iter_mut() {
+                let p = if c == "command" {
+                    cmds.get(&k).copied()
+                } else {
+                    pubs.get(&(c.as_str(), k)).copied()
+                };
+                if let Some((tpub, origin)) = p {
+                    *of += 1;
+                    if tpub > origin + period {
+                        *m += 1;
+                    }
+                }
+            }
+        }
+    }
+    let mut all_hops: Vec<&Acc> = hops.iter().collect();
+    all_hops.push(&est_ctl);
+    all_hops.push(&cmd_plant);
+    let mut samples: Vec<(String, Vec<f64>)> = all_hops
+        .iter()
+        .map(|a| (a.name.clone(), a.raw.clone()))
+        .collect();
+    samples.push((e2e.name.clone(), e2e.raw.clone()));
+    let mut deadline_misses = Vec::new();
+    let mut end_to_end = vec![e2e.stats()];
+    let mut jit = Vec::new();
+    if realtime {
+        end_to_end.push(e2e_applied.stats());
+        samples.push((e2e_applied.name.clone(), e2e_applied.raw.clone()));
+        jit.push(jitter.stats());
+        deadline_misses.push(Misses {
+            component: "plant (ticks > 1 period behind schedule)".into(),
+            misses: plant_late,
+            of: plant_ticks,
+        });
+        for (c, m, of) in miss {
+            let name = match c.as_str() {
+                "estimate" => "estimator".to_string(),
+                "command" => "controller".to_string(),
+                _ => c,
+            };
+            deadline_misses.push(Misses {
+                component: name,
+                misses: m,
+                of,
+            });
+        }
+    }
+    LatencyReport {
+        clock: if realtime {
+            "realtime".into()
+        } else {
+            "lockstep".into()
+        },
+        base_period_us: period as f64 / 1e3,
+        hops: all_hops.iter().map(|a| a.stats()).collect(),
+        end_to_end,
+        jitter: jit,
+        deadline_misses,
+        samples,
+    }
+}
+
+impl std::fmt::Display for LatencyReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let head = |f: &mut std::fmt::Formatter<'_>, title: &str| {
+            writeln!(
+                f,
+                "  {title:<44}{:>8}{:>10}{:>10}{:>10}{:>10}{:>10}{:>10}",
+                "count", "min", "p50", "p90", "p99", "p99.9", "max"
+            )
+        };
+        let row = |f: &mut std::fmt::Formatter<'_>, s: &Stats| {
+            writeln!(
+                f,
+                "  {:<44}{:>8}{:>10.1}{:>10.1}{:>10.1}{:>10.1}{:>10.1}{:>10.1}",
+                s.name, s.count, s.min_us, s.p50_us, s.p90_us, s.p99_us, s.p999_us, s.max_us
+            )
+        };
+        if self.clock == "realtime" {
+            writeln!(
+                f,
+                "latency and jitter [µs], realtime, base period {:.1} µs (wall)",
+                self.base_period_us
+            )?;
+        } else {
+            writeln!(
+                f,
+                "latency [µs], lockstep (hops include waiting for the slowest input)"
+            )?;
+        }
+        head(f, "hop")?;
+        for s in &self.hops {
+            row(f, s)?;
+        }
+        head(f, "end to end")?;
+        for s in &self.end_to_end {
+            row(f, s)?;
+        }
+        if !self.jitter.is_empty() {
+            head(f, "period jitter")?;
+            for s in &self.jitter {
+                row(f, s)?;
+            }
+        }
+        if !self.deadline_misses.is_empty() {
+            write!(f, "  deadline misses:")?;
+            for m in &self.deadline_misses {
+                write!(f, " {} {}/{};", m.component, m.misses, m.of)?;
+            }
+            writeln!(f)?;
+        }
+        Ok(())
+    }
+}
