@@ -278,3 +278,99 @@ fn bad_scenario_is_refused_with_file_key_and_line() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Realtime: the nominal scenario paced at 50 simulated s per wall s for
+/// 24 s of wall time (1200 s simulated, 500 ticks per wall second): the
+/// pointing and rate requirements hold after settling, every hop has latency
+/// statistics, end-to-end p99 is below the control period, deadline-miss
+/// counts are present; `atitude report` draws every plot.
+#[test]
+fn realtime_loop_meets_requirements_with_latency_statistics_and_report() {
+    let dir = scratch("realtime");
+    let sc = dir.join("rt.toml");
+    std::fs::write(
+        &sc,
+        "name = \"rt\"\nseed = 101\nduration_s = 1200.0\nclock = \"realtime\"\n[runtime]\npace = 50.0\n",
+    )
+    .expect("scenario");
+    let out = dir.join("run");
+    let o = atitude()
+        .arg("run")
+        .arg(&sc)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("runs");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let s = summary(&out);
+    assert_eq!(s["requirements_met"], true, "{stdout}");
+    let lat = &s["latency"];
+    assert_eq!(lat["clock"], "realtime");
+    let hops = lat["hops"].as_array().expect("hops");
+    assert_eq!(hops.len(), 8, "{lat}");
+    for h in hops {
+        assert!(
+            h["count"].as_u64().expect("count") > 0,
+            "hop without samples: {h}"
+        );
+    }
+    // the control period on the wall clock: 1 s simulated / pace 50 = 20 ms
+    let e2e = &lat["end_to_end"][0];
+    assert!(e2e["count"].as_u64().expect("count") >= 1000, "{e2e}");
+    assert!(
+        e2e["p99_us"].as_f64().expect("p99") < 20_000.0,
+        "end-to-end p99 {e2e}"
+    );
+    let misses = lat["deadline_misses"].as_array().expect("deadline misses");
+    assert_eq!(misses.len(), 6, "{misses:?}");
+    for m in misses {
+        assert!(
+            m["of"].as_u64().expect("of") > 0 && m["misses"].as_u64().is_some(),
+            "{m}"
+        );
+    }
+    // the report: every plot exists, is a real image, and is not blank
+    for f in [
+        "fig2_angles.png",
+        "fig3_rates.png",
+        "fig4_roll_error.png",
+        "fig4_pitch_error.png",
+        "fig4_yaw_error.png",
+        "drifts.png",
+        "wheels.png",
+        "requirements.png",
+        "latency.png",
+    ] {
+        let img = image::open(out.join(f))
+            .unwrap_or_else(|e| panic!("{f}: {e}"))
+            .to_rgb8();
+        assert!(
+            img.width() >= 800 && img.height() >= 400,
+            "{f}: {}×{}",
+            img.width(),
+            img.height()
+        );
+        let distinct: std::collections::HashSet<[u8; 3]> = img.pixels().map(|p| p.0).collect();
+        assert!(
+            distinct.len() > 20,
+            "{f} looks blank ({} colours)",
+            distinct.len()
+        );
+        let non_white = img.pixels().filter(|p| p.0 != [255, 255, 255]).count();
+        assert!(
+            non_white * 50 > (img.width() * img.height()) as usize,
+            "{f} is nearly empty"
+        );
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).expect("report.md");
+    assert!(
+        md.contains("fig4_yaw_error.png") && md.contains("Latency"),
+        "{md}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

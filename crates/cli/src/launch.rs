@@ -53,7 +53,7 @@ impl RunDir {
 
 /// The scenario as the processes will read it: overrides applied, every
 /// path absolute.
-fn resolved(sc: &Scenario) -> anyhow::Result<String> {
+pub fn resolved(sc: &Scenario) -> anyhow::Result<String> {
     let mut sc = sc.clone();
     if let Some(ol) = &mut sc.open_loop {
         ol.torque_profile = absolute(&sc.base_dir, &ol.torque_profile);

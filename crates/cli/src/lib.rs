@@ -5,4 +5,5 @@
 pub mod app;
 pub mod latency;
 pub mod launch;
+pub mod report;
 pub mod runlog;

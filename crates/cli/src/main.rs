@@ -39,6 +39,8 @@ enum Cmd {
     Clean(CleanArgs),
     /// Per-hop and end-to-end latency, period jitter and deadline misses of a run.
     Latency(LatencyArgs),
+    /// Write report.md and PNG plots into a run folder (also done by `sim --out` and `run`).
+    Report(ReportArgs),
 }
 
 #[derive(clap::Args)]
@@ -96,6 +98,12 @@ struct LatencyArgs {
 }
 
 #[derive(clap::Args)]
+struct ReportArgs {
+    /// A run folder written by `atitude run` or `atitude sim --out`.
+    run_dir: PathBuf,
+}
+
+#[derive(clap::Args)]
 struct CleanArgs {
     /// Remove the resources of every atitude domain, not only those of dead launchers.
     #[arg(long)]
@@ -150,10 +158,12 @@ fn sim(a: SimArgs) -> anyhow::Result<End> {
         sc.duration_s / wall
     );
     if let Some(dir) = &a.out {
+        std::fs::write(dir.join("scenario.toml"), launch::resolved(&sc)?)?;
         println!(
-            "wrote {}/{{trajectory.csv,summary.txt,summary.json}}",
+            "wrote {}/{{scenario.toml,trajectory.csv,summary.txt,summary.json}}",
             dir.display()
         );
+        auto_report(dir);
     }
     finish(&a.common, &summary)
 }
@@ -168,8 +178,9 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(&sc.name));
     println!(
-        "{} — multi-process lockstep, run folder {}",
+        "{} — seven processes, {:?} clock, run folder {}",
         runlog::header(&sc),
+        sc.clock,
         dir.display()
     );
     let outcome = launch::run(&sc, &dir, |line| println!("  {line}"))?;
@@ -182,6 +193,7 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
                 "wrote {}/{{record.log,logs/,trajectory.csv,summary.txt,summary.json}}",
                 dir.display()
             );
+            auto_report(&dir);
             finish(&a.common, &summary)
         }
         Outcome::Failed { role, message } => {
@@ -246,6 +258,28 @@ fn latency(a: LatencyArgs) -> anyhow::Result<End> {
     Ok(End::Ok)
 }
 
+fn report(a: ReportArgs) -> anyhow::Result<End> {
+    let files = atitude::report::report(&a.run_dir)?;
+    println!(
+        "wrote {} ({} plots)",
+        a.run_dir.join("report.md").display(),
+        files.len() - 1
+    );
+    Ok(End::Ok)
+}
+
+/// The report at the end of a run; a failure to plot is reported, not fatal.
+fn auto_report(dir: &Path) {
+    match atitude::report::report(dir) {
+        Ok(files) => println!(
+            "wrote {} and {} plots",
+            dir.join("report.md").display(),
+            files.len() - 1
+        ),
+        Err(e) => eprintln!("warning: no report: {e:#}"),
+    }
+}
+
 fn clean(a: CleanArgs) -> anyhow::Result<End> {
     let removed = atitude_runtime::domain::clean_stale(a.all);
     if removed.is_empty() {
@@ -271,6 +305,7 @@ fn main() -> ExitCode {
         Cmd::Export(a) => export(a),
         Cmd::Clean(a) => clean(a),
         Cmd::Latency(a) => latency(a),
+        Cmd::Report(a) => report(a),
     };
     match r {
         Ok(End::Ok) => ExitCode::SUCCESS,
