@@ -48,7 +48,7 @@ pub struct Ctx {
     pub sc: Scenario,
     pub domain: Domain,
     pub node: Node<Ipc>,
-    /// Base steps per control period.
+    /// Base steps the queues are sized for (see [`queue_steps`]).
     pub ctl_steps: usize,
     /// Index of the last base step.
     pub n_steps: u64,
@@ -68,6 +68,21 @@ pub enum Fail {
 impl From<RunError> for Fail {
     fn from(e: RunError) -> Self {
         Fail::Run(e)
+    }
+}
+
+/// The unit of queue depth, in base steps: a control period in lockstep
+/// (no producer runs further ahead than that); in realtime, where nobody
+/// waits, at least a quarter of a wall second of messages, so that a
+/// consumer descheduled that long loses nothing.
+pub fn queue_steps(sc: &Scenario) -> usize {
+    let ctl = sc.ctl_steps() as usize;
+    match sc.clock {
+        atitude_sim::scenario::Clock::Lockstep => ctl,
+        atitude_sim::scenario::Clock::Realtime => {
+            let ticks_per_wall_s = sc.plant.rate_hz * sc.runtime.pace;
+            ctl.max((0.25 * ticks_per_wall_s).ceil() as usize)
+        }
     }
 }
 
@@ -99,7 +114,7 @@ pub fn setup(role: &'static str, a: &CommonArgs) -> Result<Ctx, Fail> {
     tracing::info!(role, domain = domain.name(), scenario = %a.scenario.display(), seed = sc.seed, "started");
     Ok(Ctx {
         role,
-        ctl_steps: sc.ctl_steps() as usize,
+        ctl_steps: queue_steps(&sc),
         n_steps: sc.n_steps(),
         sc,
         domain,

@@ -172,3 +172,166 @@ impl Pinger {
         Ok(rtt)
     }
 }
+
+/// A ring of `n` processes, member i forwarding `bench/ring{i-1}` to
+/// `bench/ring{i}` with blocking WaitSet wake-ups: the raw cost of a chain of
+/// `n` hops, for comparison with the loop's end-to-end latency.
+pub struct RingMember {
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, Ping, ()>,
+    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, Ping, ()>,
+    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    listener: iceoryx2::port::listener::Listener<ipc::Service>,
+    _node: Node<ipc::Service>,
+}
+
+impl RingMember {
+    /// Member `i` of a ring of `n`.
+    pub fn new(domain: &Domain, i: usize, n: usize) -> Result<Self, String> {
+        let node = domain
+            .node::<ipc::Service>(&format!("ring{i}"))
+            .map_err(|e| e.to_string())?;
+        let e = |x: &dyn std::fmt::Debug| format!("{x:?}");
+        let svc = |k: usize| -> Result<_, String> {
+            let name: ServiceName = format!("bench/ring{k}")
+                .as_str()
+                .try_into()
+                .map_err(|x| e(&x))?;
+            node.service_builder(&name)
+                .publish_subscribe::<Ping>()
+                .subscriber_max_buffer_size(4)
+                .open_or_create()
+                .map_err(|x| e(&x))
+        };
+        let ev = |k: usize| -> Result<_, String> {
+            let name: ServiceName = format!("bench/ring{k}.ev")
+                .as_str()
+                .try_into()
+                .map_err(|x| e(&x))?;
+            node.service_builder(&name)
+                .event()
+                .open_or_create()
+                .map_err(|x| e(&x))
+        };
+        let prev = (i + n - 1) % n;
+        Ok(Self {
+            publisher: svc(i)?.publisher_builder().create().map_err(|x| e(&x))?,
+            subscriber: svc(prev)?
+                .subscriber_builder()
+                .create()
+                .map_err(|x| e(&x))?,
+            notifier: ev(i)?.notifier_builder().create().map_err(|x| e(&x))?,
+            listener: ev(prev)?.listener_builder().create().map_err(|x| e(&x))?,
+            _node: node,
+        })
+    }
+
+    fn send(&self, p: Ping) -> Result<(), String> {
+        self.publisher.send_copy(p).map_err(|e| format!("{e:?}"))?;
+        self.notifier.notify().map_err(|e| format!("{e:?}"))?;
+        Ok(())
+    }
+
+    /// Block (WaitSet) for the next message, at most `timeout`.
+    fn recv(&self, ws: &WaitSet<ipc::Service>, timeout: Duration) -> Result<Option<Ping>, String> {
+        let until = Instant::now() + timeout;
+        loop {
+            if let Some(s) = self.subscriber.receive().map_err(|e| format!("{e:?}"))? {
+                return Ok(Some(*s.payload()));
+            }
+            let left = until.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            if let WaitSetRunResult::TerminationRequest = ws
+                .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, left)
+                .map_err(|e| format!("{e:?}"))?
+            {
+                return Ok(None);
+            }
+            let _ = self.listener.try_wait(|_| {});
+        }
+    }
+
+    /// A forwarding member: pass messages on until one with `seq == u64::MAX − 1`
+    /// (the end marker) went through, or nothing arrives for 10 s.
+    pub fn forward(&self) -> Result<(), String> {
+        let ws = WaitSetBuilder::new()
+            .create::<ipc::Service>()
+            .map_err(|e| format!("{e:?}"))?;
+        let _g = ws
+            .attach_notification(&self.listener)
+            .map_err(|e| format!("{e:?}"))?;
+        while let Some(p) = self.recv(&ws, Duration::from_secs(10))? {
+            self.send(p)?;
+            if p.seq == u64::MAX - 1 {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// The driving member (0): once the ring is closed (a warm-up message
+    /// came back), send one message every `period` on CLOCK_MONOTONIC and
+    /// time its way round, `n` times. Returns the latencies, ns.
+    pub fn drive(&self, n: usize, period: Duration) -> Result<Vec<u64>, String> {
+        let ws = WaitSetBuilder::new()
+            .create::<ipc::Service>()
+            .map_err(|e| format!("{e:?}"))?;
+        let _g = ws
+            .attach_notification(&self.listener)
+            .map_err(|e| format!("{e:?}"))?;
+        let t0 = Instant::now();
+        loop {
+            self.send(Ping {
+                seq: u64::MAX - 2,
+                body: [0; 31],
+            })?;
+            if self.recv(&ws, Duration::from_millis(200))?.is_some() {
+                break;
+            }
+            if t0.elapsed() > Duration::from_secs(20) {
+                return Err("the ring did not close".into());
+            }
+        }
+        // drain stragglers of the warm-up
+        while self.recv(&ws, Duration::from_millis(20))?.is_some() {}
+        let p = period.as_nanos() as u64;
+        let start = crate::monotonic_ns() + p;
+        let mut lat = Vec::with_capacity(n);
+        for i in 0..n {
+            crate::sleep_until(start + i as u64 * p);
+            let sent = crate::monotonic_ns();
+            self.send(Ping {
+                seq: i as u64,
+                body: [0; 31],
+            })?;
+            match self.recv(&ws, Duration::from_secs(2))? {
+                Some(_) => lat.push(crate::monotonic_ns() - sent),
+                None => return Err(format!("message {i} did not come round")),
+            }
+        }
+        self.send(Ping {
+            seq: u64::MAX - 1,
+            body: [0; 31],
+        })?;
+        Ok(lat)
+    }
+}
+
+/// Wake-ups of a plain CLOCK_MONOTONIC absolute sleep at `period`, `n`
+/// times, doing nothing: |actual − nominal period| per tick, ns.
+pub fn timer_jitter(period: Duration, n: usize) -> Vec<u64> {
+    let p = period.as_nanos() as u64;
+    let start = crate::monotonic_ns() + p;
+    let mut out = Vec::with_capacity(n);
+    let mut prev = None;
+    for i in 0..=n {
+        crate::sleep_until(start + i as u64 * p);
+        let now = crate::monotonic_ns();
+        if let Some(pr) = prev {
+            out.push((now as i64 - pr as i64 - p as i64).unsigned_abs());
+        }
+        prev = Some(now);
+    }
+    out
+}

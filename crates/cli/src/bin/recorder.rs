@@ -147,7 +147,19 @@ fn run(ctx: Ctx, path: &Path) -> Result<(), Fail> {
         Ok(st.batch(&ctx, &mut log)?.arrived > 0)
     })?;
     let mut reported = 0u64;
-    cycle(&ctx.cfg, &lr, || {
+    // in realtime the recorder is off the hot path: it drains on a 10 ms
+    // tick instead of waking on every message
+    let realtime = ctx.sc.clock == atitude_sim::scenario::Clock::Realtime;
+    let cfg = if realtime {
+        atitude_runtime::CycleCfg {
+            tick: Some(std::time::Duration::from_millis(10)),
+            ..ctx.cfg.clone()
+        }
+    } else {
+        ctx.cfg.clone()
+    };
+    let wake: Vec<_> = if realtime { Vec::new() } else { lr.clone() };
+    cycle(&cfg, &wake, || {
         let s = st.batch(&ctx, &mut log)?;
         if s.done {
             return Ok(Flow::Done);
