@@ -159,19 +159,45 @@ pub fn run(sc: &Scenario, dir: &Path, mut say: impl FnMut(&str)) -> anyhow::Resu
     }
     // install the signal handler before anything starts
     let _ = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+    // follow the recorder's progress for the progress bar
+    let node = dom.node::<iceoryx2::prelude::ipc::Service>("launcher").ok();
+    let mut progress_in = node.as_ref().and_then(|n| {
+        atitude_runtime::port::Input::<_, atitude_msgs::Progress>::open(
+            n,
+            1,
+            atitude_runtime::port::Check::Any,
+        )
+        .ok()
+    });
+    let bar = crate::progress::Bar::new(sc.n_steps(), sc.duration_s);
     let t0 = Instant::now();
     let deadline = sc.runtime.run_timeout_s.map(Duration::from_secs_f64);
     let report = supervisor::run(
         &specs,
         deadline,
         Duration::from_secs(2),
-        iceoryx2_bb_posix::signal::SignalHandler::termination_requested,
+        || {
+            if let Some(p) = progress_in.as_mut() {
+                let _ = p.drain();
+                let mut last = None;
+                while let Some(m) = p.pop() {
+                    last = Some(m.header.step);
+                }
+                if let Some(k) = last {
+                    bar.set(k);
+                }
+            }
+            iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
+        },
         |role, e| {
             if !e.ok() {
                 say(&format!("{role}: {e}"));
             }
         },
     );
+    bar.finish();
+    drop(progress_in);
+    drop(node);
     let removed = dom.remove_all();
     tracing::debug!(removed, "domain resources removed");
     let report = report?;

@@ -5,5 +5,6 @@
 pub mod app;
 pub mod latency;
 pub mod launch;
+pub mod progress;
 pub mod report;
 pub mod runlog;

@@ -146,10 +146,13 @@ fn sim(a: SimArgs) -> anyhow::Result<End> {
     };
     let t0 = Instant::now();
     let n = sc.n_steps();
+    let bar = atitude::progress::Bar::new(n, sc.duration_s);
     let summary = runlog::outputs(&sc, a.out.as_deref(), |obs| {
-        atitude_sim::run(&mut comps, n, obs);
+        let mut both = Both(obs, atitude::progress::Follow(&bar));
+        atitude_sim::run(&mut comps, n, &mut both);
         Ok(())
     })?;
+    bar.finish();
     let wall = t0.elapsed().as_secs_f64();
     println!("{}", runlog::header(&sc));
     println!("{summary}");
@@ -166,6 +169,16 @@ fn sim(a: SimArgs) -> anyhow::Result<End> {
         auto_report(dir);
     }
     finish(&a.common, &summary)
+}
+
+/// Two observers, one of them borrowed.
+struct Both<'a, B>(&'a mut dyn atitude_sim::harness::Observer, B);
+
+impl<B: atitude_sim::harness::Observer> atitude_sim::harness::Observer for Both<'_, B> {
+    fn on_step(&mut self, rec: &atitude_sim::StepRecord<'_>) {
+        self.0.on_step(rec);
+        self.1.on_step(rec);
+    }
 }
 
 fn run(a: RunArgs) -> anyhow::Result<End> {

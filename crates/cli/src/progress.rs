@@ -1,0 +1,67 @@
+//! A progress bar for long runs: simulated time and the rate against the
+//! wall clock. It appears only on a terminal and only once a run has taken
+//! more than two seconds.
+
+use std::io::IsTerminal;
+use std::time::{Duration, Instant};
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+/// The bar of one run.
+pub struct Bar {
+    bar: ProgressBar,
+    start: Instant,
+    shown: std::cell::Cell<bool>,
+    tty: bool,
+    step_s: f64,
+}
+
+impl Bar {
+    /// A bar over `n_steps` base steps of a `duration_s` run.
+    pub fn new(n_steps: u64, duration_s: f64) -> Self {
+        let bar = ProgressBar::with_draw_target(Some(n_steps.max(1)), ProgressDrawTarget::hidden());
+        bar.set_style(
+            ProgressStyle::with_template(
+                "  {bar:40.cyan/blue} {percent:>3}% {msg} [{elapsed_precise}, {eta} left]",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        Self {
+            bar,
+            start: Instant::now(),
+            shown: std::cell::Cell::new(false),
+            tty: std::io::stdout().is_terminal(),
+            step_s: duration_s / n_steps.max(1) as f64,
+        }
+    }
+
+    /// The run has reached base step `k`.
+    pub fn set(&self, k: u64) {
+        if self.tty && !self.shown.get() && self.start.elapsed() > Duration::from_secs(2) {
+            self.bar
+                .set_draw_target(ProgressDrawTarget::stdout_with_hz(10));
+            self.shown.set(true);
+        }
+        let sim = k as f64 * self.step_s;
+        let rate = sim / self.start.elapsed().as_secs_f64().max(1e-9);
+        self.bar
+            .set_message(format!("t = {sim:.0} s simulated, {rate:.0}× real time"));
+        self.bar.set_position(k);
+    }
+
+    /// Remove the bar.
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+/// An observer that moves a bar, for the in-process loop.
+pub struct Follow<'a>(pub &'a Bar);
+
+impl atitude_sim::harness::Observer for Follow<'_> {
+    fn on_step(&mut self, rec: &atitude_sim::StepRecord<'_>) {
+        if rec.truth.k.is_multiple_of(4096) {
+            self.0.set(rec.truth.k);
+        }
+    }
+}
