@@ -65,7 +65,7 @@ struct Common {
 struct SimArgs {
     #[command(flatten)]
     common: Common,
-    /// Write trajectory.csv, summary.txt and summary.json to this folder.
+    /// Write scenario.toml, trajectory.csv, summary.txt, summary.json, report.md and the plots to this folder.
     #[arg(long)]
     out: Option<PathBuf>,
 }

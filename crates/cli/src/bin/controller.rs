@@ -12,7 +12,7 @@ use atitude_sim::harness::{Actuation, Components};
 use clap::Parser;
 
 /// The controller: reaction-wheel torques from the small-angle kinematics
-/// and the estimate, never the dynamics. Runs in lockstep in the domain
+/// and the estimate, never the dynamics. Runs in lockstep or realtime (the scenario's clock) in the domain
 /// given by --domain or $ATITUDE_DOMAIN.
 #[derive(Parser)]
 #[command(version)]

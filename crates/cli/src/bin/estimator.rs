@@ -12,7 +12,8 @@ use clap::Parser;
 
 /// The estimator: propagates on the gyro, updates on horizon and Sun
 /// observations (roll, pitch, yaw), estimates the gyro drifts. Runs in
-/// lockstep in the domain given by --domain or $ATITUDE_DOMAIN.
+/// lockstep or realtime (the scenario's clock) in the domain given by
+/// --domain or $ATITUDE_DOMAIN.
 #[derive(Parser)]
 #[command(version)]
 struct Args {

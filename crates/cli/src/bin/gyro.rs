@@ -9,7 +9,7 @@ use atitude_runtime::convert::{Wire, header};
 use atitude_runtime::cycle::{Flow, cycle};
 use clap::Parser;
 
-/// The gyro block: w̄ = ω + b + n, drift random walk. Runs in lockstep in the
+/// The gyro block: w̄ = ω + b + n, drift random walk. Runs in lockstep or realtime in the
 /// domain given by --domain or $ATITUDE_DOMAIN.
 #[derive(Parser)]
 #[command(version)]

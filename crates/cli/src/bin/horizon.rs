@@ -3,7 +3,7 @@
 use atitude::app::{CommonArgs, Ctx, Fail, main_with};
 use clap::Parser;
 
-/// The horizon sensor. Runs in lockstep in the domain given by --domain or
+/// The horizon sensor. Runs in lockstep or realtime (the scenario's clock) in the domain given by --domain or
 /// $ATITUDE_DOMAIN.
 #[derive(Parser)]
 #[command(version)]

@@ -23,7 +23,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 
 /// The truth plant: rigid body, reaction wheels, gravity gradient,
-/// disturbances, orbit, Sun. Runs in lockstep with the other roles of the
+/// disturbances, orbit, Sun. Runs in lockstep or realtime with the other roles of the
 /// scenario, in the domain given by --domain or $ATITUDE_DOMAIN.
 #[derive(Parser)]
 #[command(version)]
