@@ -124,9 +124,15 @@ fn load(c: &Common) -> Result<Scenario, End> {
         .map_err(|e| End::Config(format!("{}: command line: {e}", c.scenario.display())))
 }
 
-fn finish(c: &Common, s: &atitude_sim::Summary) -> anyhow::Result<End> {
+fn finish(c: &Common, s: &atitude_sim::Summary, run_dir: Option<&Path>) -> anyhow::Result<End> {
     if let Some(p) = &c.summary_json {
-        runlog::write_json(p, s)?;
+        match run_dir {
+            // the run folder's summary.json, latency included
+            Some(d) => {
+                std::fs::copy(d.join("summary.json"), p)?;
+            }
+            None => runlog::write_json(p, s)?,
+        }
     }
     Ok(if c.check && !s.requirements_met {
         End::RequirementsNotMet
@@ -168,7 +174,7 @@ fn sim(a: SimArgs) -> anyhow::Result<End> {
         );
         auto_report(dir);
     }
-    finish(&a.common, &summary)
+    finish(&a.common, &summary, None)
 }
 
 /// Two observers, one of them borrowed.
@@ -207,7 +213,7 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
                 dir.display()
             );
             auto_report(&dir);
-            finish(&a.common, &summary)
+            finish(&a.common, &summary, Some(&dir))
         }
         Outcome::Failed { role, message } => {
             eprintln!("error: {message}");
