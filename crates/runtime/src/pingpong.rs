@@ -26,11 +26,16 @@ struct End {
     _node: Node<ipc::Service>,
 }
 
-fn end(domain: &Domain, me: &str, other: &str) -> Result<End, String> {
+/// A node `me` with a publisher (and notifier) on `bench/{out}` and a
+/// subscriber (and listener) on `bench/{input}`.
+fn end(domain: &Domain, me: &str, out: &str, input: &str) -> Result<End, String> {
     let node = domain.node::<ipc::Service>(me).map_err(|e| e.to_string())?;
     let e = |x: &dyn std::fmt::Debug| format!("{x:?}");
     let svc = |name: &str| -> Result<_, String> {
-        let n: ServiceName = name.try_into().map_err(|x| e(&x))?;
+        let n: ServiceName = format!("bench/{name}")
+            .as_str()
+            .try_into()
+            .map_err(|x| e(&x))?;
         node.service_builder(&n)
             .publish_subscribe::<Ping>()
             .subscriber_max_buffer_size(4)
@@ -38,7 +43,7 @@ fn end(domain: &Domain, me: &str, other: &str) -> Result<End, String> {
             .map_err(|x| e(&x))
     };
     let ev = |name: &str| -> Result<_, String> {
-        let n: ServiceName = format!("{name}.ev")
+        let n: ServiceName = format!("bench/{name}.ev")
             .as_str()
             .try_into()
             .map_err(|x| e(&x))?;
@@ -47,25 +52,14 @@ fn end(domain: &Domain, me: &str, other: &str) -> Result<End, String> {
             .open_or_create()
             .map_err(|x| e(&x))
     };
-    let out_name = format!("bench/{me}");
-    let in_name = format!("bench/{other}");
     Ok(End {
-        publisher: svc(&out_name)?
-            .publisher_builder()
-            .create()
-            .map_err(|x| e(&x))?,
-        subscriber: svc(&in_name)?
+        publisher: svc(out)?.publisher_builder().create().map_err(|x| e(&x))?,
+        subscriber: svc(input)?
             .subscriber_builder()
             .create()
             .map_err(|x| e(&x))?,
-        notifier: ev(&out_name)?
-            .notifier_builder()
-            .create()
-            .map_err(|x| e(&x))?,
-        listener: ev(&in_name)?
-            .listener_builder()
-            .create()
-            .map_err(|x| e(&x))?,
+        notifier: ev(out)?.notifier_builder().create().map_err(|x| e(&x))?,
+        listener: ev(input)?.listener_builder().create().map_err(|x| e(&x))?,
         _node: node,
     })
 }
@@ -100,7 +94,7 @@ fn recv(end: &End, ws: &WaitSet<ipc::Service>, spin: Duration) -> Result<Option<
 /// The answering side: announces itself with a hello, then echoes `n`
 /// pings. Start it after [`Pinger::new`].
 pub fn pong(domain: &Domain, n: usize, spin: Duration) -> Result<(), String> {
-    let end = end(domain, "pong", "ping")?;
+    let end = end(domain, "pong", "pong", "ping")?;
     let ws = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .map_err(|e| format!("{e:?}"))?;
@@ -134,7 +128,7 @@ impl Pinger {
     /// Create the measuring side's ports.
     pub fn new(domain: &Domain) -> Result<Self, String> {
         Ok(Self {
-            end: end(domain, "ping", "pong")?,
+            end: end(domain, "ping", "ping", "pong")?,
         })
     }
 
@@ -177,57 +171,29 @@ impl Pinger {
 /// `bench/ring{i}` with blocking WaitSet wake-ups: the raw cost of a chain of
 /// `n` hops, for comparison with the loop's end-to-end latency.
 pub struct RingMember {
-    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, Ping, ()>,
-    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, Ping, ()>,
-    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
-    listener: iceoryx2::port::listener::Listener<ipc::Service>,
-    _node: Node<ipc::Service>,
+    end: End,
 }
 
 impl RingMember {
     /// Member `i` of a ring of `n`.
     pub fn new(domain: &Domain, i: usize, n: usize) -> Result<Self, String> {
-        let node = domain
-            .node::<ipc::Service>(&format!("ring{i}"))
-            .map_err(|e| e.to_string())?;
-        let e = |x: &dyn std::fmt::Debug| format!("{x:?}");
-        let svc = |k: usize| -> Result<_, String> {
-            let name: ServiceName = format!("bench/ring{k}")
-                .as_str()
-                .try_into()
-                .map_err(|x| e(&x))?;
-            node.service_builder(&name)
-                .publish_subscribe::<Ping>()
-                .subscriber_max_buffer_size(4)
-                .open_or_create()
-                .map_err(|x| e(&x))
-        };
-        let ev = |k: usize| -> Result<_, String> {
-            let name: ServiceName = format!("bench/ring{k}.ev")
-                .as_str()
-                .try_into()
-                .map_err(|x| e(&x))?;
-            node.service_builder(&name)
-                .event()
-                .open_or_create()
-                .map_err(|x| e(&x))
-        };
         let prev = (i + n - 1) % n;
         Ok(Self {
-            publisher: svc(i)?.publisher_builder().create().map_err(|x| e(&x))?,
-            subscriber: svc(prev)?
-                .subscriber_builder()
-                .create()
-                .map_err(|x| e(&x))?,
-            notifier: ev(i)?.notifier_builder().create().map_err(|x| e(&x))?,
-            listener: ev(prev)?.listener_builder().create().map_err(|x| e(&x))?,
-            _node: node,
+            end: end(
+                domain,
+                &format!("ring{i}"),
+                &format!("ring{i}"),
+                &format!("ring{prev}"),
+            )?,
         })
     }
 
     fn send(&self, p: Ping) -> Result<(), String> {
-        self.publisher.send_copy(p).map_err(|e| format!("{e:?}"))?;
-        self.notifier.notify().map_err(|e| format!("{e:?}"))?;
+        self.end
+            .publisher
+            .send_copy(p)
+            .map_err(|e| format!("{e:?}"))?;
+        self.end.notifier.notify().map_err(|e| format!("{e:?}"))?;
         Ok(())
     }
 
@@ -235,7 +201,12 @@ impl RingMember {
     fn recv(&self, ws: &WaitSet<ipc::Service>, timeout: Duration) -> Result<Option<Ping>, String> {
         let until = Instant::now() + timeout;
         loop {
-            if let Some(s) = self.subscriber.receive().map_err(|e| format!("{e:?}"))? {
+            if let Some(s) = self
+                .end
+                .subscriber
+                .receive()
+                .map_err(|e| format!("{e:?}"))?
+            {
                 return Ok(Some(*s.payload()));
             }
             let left = until.saturating_duration_since(Instant::now());
@@ -248,7 +219,7 @@ impl RingMember {
             {
                 return Ok(None);
             }
-            let _ = self.listener.try_wait(|_| {});
+            let _ = self.end.listener.try_wait(|_| {});
         }
     }
 
@@ -259,7 +230,7 @@ impl RingMember {
             .create::<ipc::Service>()
             .map_err(|e| format!("{e:?}"))?;
         let _g = ws
-            .attach_notification(&self.listener)
+            .attach_notification(&self.end.listener)
             .map_err(|e| format!("{e:?}"))?;
         while let Some(p) = self.recv(&ws, Duration::from_secs(10))? {
             self.send(p)?;
@@ -278,7 +249,7 @@ impl RingMember {
             .create::<ipc::Service>()
             .map_err(|e| format!("{e:?}"))?;
         let _g = ws
-            .attach_notification(&self.listener)
+            .attach_notification(&self.end.listener)
             .map_err(|e| format!("{e:?}"))?;
         let t0 = Instant::now();
         loop {
