@@ -246,6 +246,43 @@ fn log_panel(
     Ok(())
 }
 
+/// One line per axis: legend `legend(name)`, column `column(name)` mapped by `f`.
+fn axis_lines(
+    tj: &Traj,
+    t: &[f64],
+    names: [&str; 3],
+    legend: impl Fn(&str) -> String,
+    column: impl Fn(&str) -> String,
+    f: impl Fn(f64) -> f64 + Copy,
+) -> anyhow::Result<Vec<Line>> {
+    names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| {
+            Ok((
+                legend(n),
+                series(t, tj.col(&column(n))?, f),
+                COLORS[i],
+                false,
+            ))
+        })
+        .collect()
+}
+
+/// The same for a log panel.
+fn log_lines(
+    tj: &Traj,
+    t: &[f64],
+    names: [&str; 3],
+    legend: impl Fn(&str) -> String,
+    column: impl Fn(&str) -> String,
+) -> anyhow::Result<Vec<LogLine>> {
+    Ok(axis_lines(tj, t, names, legend, column, f64::abs)?
+        .into_iter()
+        .map(|(l, p, c, _)| (l, p, c))
+        .collect())
+}
+
 /// Write the plots and `report.md`; returns the files written.
 pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     font()?;
@@ -280,18 +317,14 @@ pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let deg = |v: f64| v;
     // Fig. 2: true angles
     png("fig2_angles.png", 1, &|a| {
-        let lines: Vec<_> = AXES
-            .iter()
-            .enumerate()
-            .map(|(i, ax)| {
-                Ok((
-                    ax.to_string(),
-                    series(t, tj.col(&format!("{ax}_deg"))?, deg),
-                    COLORS[i],
-                    false,
-                ))
-            })
-            .collect::<anyhow::Result<_>>()?;
+        let lines = axis_lines(
+            &tj,
+            t,
+            AXES,
+            |ax| ax.to_string(),
+            |ax| format!("{ax}_deg"),
+            deg,
+        )?;
         panel(
             &a[0],
             "Fig. 2 — true attitude of B relative to the orbit frame",
@@ -303,18 +336,14 @@ pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     })?;
     // Fig. 3: true body rates relative to I
     png("fig3_rates.png", 1, &|a| {
-        let lines: Vec<_> = ["wx", "wy", "wz"]
-            .iter()
-            .enumerate()
-            .map(|(i, w)| {
-                Ok((
-                    format!("{w} (B rel. I)"),
-                    series(t, tj.col(&format!("{w}_bi_rps"))?, |r| r.to_degrees()),
-                    COLORS[i],
-                    false,
-                ))
-            })
-            .collect::<anyhow::Result<_>>()?;
+        let lines = axis_lines(
+            &tj,
+            t,
+            ["wx", "wy", "wz"],
+            |w| format!("{w} (B rel. I)"),
+            |w| format!("{w}_bi_rps"),
+            |r| r.to_degrees(),
+        )?;
         let w0 = sc.params().orbit.w0_rps().to_degrees();
         panel(
             &a[0],
@@ -397,18 +426,14 @@ pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     })?;
     // wheels
     png("wheels.png", 2, &|a| {
-        let u: Vec<_> = ["ux", "uy", "uz"]
-            .iter()
-            .enumerate()
-            .map(|(i, c)| {
-                Ok((
-                    format!("{c} (body)"),
-                    series(t, tj.col(&format!("{c}_nm"))?, deg),
-                    COLORS[i],
-                    false,
-                ))
-            })
-            .collect::<anyhow::Result<_>>()?;
+        let u = axis_lines(
+            &tj,
+            t,
+            ["ux", "uy", "uz"],
+            |c| format!("{c} (body)"),
+            |c| format!("{c}_nm"),
+            deg,
+        )?;
         let tau = sc.spacecraft.max_torque_nm;
         panel(
             &a[0],
@@ -421,35 +446,27 @@ pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
                 (-tau, RGBColor(150, 150, 150)),
             ],
         )?;
-        let h: Vec<_> = ["hx", "hy", "hz"]
-            .iter()
-            .enumerate()
-            .map(|(i, c)| {
-                Ok((
-                    c.to_string(),
-                    series(t, tj.col(&format!("{c}_nms"))?, deg),
-                    COLORS[i],
-                    false,
-                ))
-            })
-            .collect::<anyhow::Result<_>>()?;
+        let h = axis_lines(
+            &tj,
+            t,
+            ["hx", "hy", "hz"],
+            |c| c.to_string(),
+            |c| format!("{c}_nms"),
+            deg,
+        )?;
         panel(&a[1], "wheel momenta", "momentum [N m s]", t_end, &h, &[])
     })?;
     // requirements
     let lim_p = sc.summary.pointing_limit_deg;
     let lim_r = sc.summary.rate_limit_deg_s;
     png("requirements.png", 2, &|a| {
-        let p: Vec<_> = AXES
-            .iter()
-            .enumerate()
-            .map(|(i, ax)| {
-                Ok((
-                    format!("|{ax}|"),
-                    series(t, tj.col(&format!("{ax}_deg"))?, f64::abs),
-                    COLORS[i],
-                ))
-            })
-            .collect::<anyhow::Result<_>>()?;
+        let p = log_lines(
+            &tj,
+            t,
+            AXES,
+            |ax| format!("|{ax}|"),
+            |ax| format!("{ax}_deg"),
+        )?;
         log_panel(
             &a[0],
             "pointing error against the requirement (3σ per axis)",
@@ -458,17 +475,13 @@ pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
             &p,
             &[(format!("limit {} deg", lim_p[0]), lim_p[0], BLACK)],
         )?;
-        let r: Vec<_> = ["wx", "wy", "wz"]
-            .iter()
-            .enumerate()
-            .map(|(i, w)| {
-                Ok((
-                    format!("|{w}| rel. O"),
-                    series(t, tj.col(&format!("{w}_bo_deg_s"))?, f64::abs),
-                    COLORS[i],
-                ))
-            })
-            .collect::<anyhow::Result<_>>()?;
+        let r = log_lines(
+            &tj,
+            t,
+            ["wx", "wy", "wz"],
+            |w| format!("|{w}| rel. O"),
+            |w| format!("{w}_bo_deg_s"),
+        )?;
         let limits = vec![
             (
                 format!("limit roll/pitch {:.0e} deg/s", lim_r[0]),
