@@ -3,6 +3,7 @@
 //! file. `atitude sim` is this crate; the multi-process runtime drives the
 //! same components and feeds the same [`Observer`]s from its log.
 
+pub mod campaign;
 pub mod harness;
 pub mod profile;
 pub mod scenario;

@@ -53,7 +53,7 @@ pub struct Accumulator {
 
 /// `xᵀ P⁻¹ x` for a symmetric positive-definite 6×6 `P` (row-major), by an
 /// in-place Cholesky factorisation; `None` if `P` is not positive definite.
-fn quad_form_inv(p: &[f64; 36], x: &[f64; 6]) -> Option<f64> {
+pub(crate) fn quad_form_inv(p: &[f64; 36], x: &[f64; 6]) -> Option<f64> {
     let mut l = [0.0f64; 36];
     for i in 0..6 {
         for j in 0..=i {
@@ -140,6 +140,15 @@ impl Accumulator {
                 std::array::from_fn(|i| var[i].sqrt() / if i < 3 { DEG } else { DEG_PER_H }),
             ),
         }
+    }
+
+    /// Move out the pooled steady-state samples: |angle| in deg and |rate
+    /// relative to O| in deg/s, per axis (for histograms).
+    pub fn take_window_samples(&mut self) -> ([Vec<f64>; 3], [Vec<f64>; 3]) {
+        (
+            std::mem::take(&mut self.angle_deg),
+            std::mem::take(&mut self.rate_deg_s),
+        )
     }
 
     /// Pool another run into this one.
