@@ -192,6 +192,9 @@ fn t5_t8_every_shipped_scenario_behaves_as_method_md_section_9_says() {
     files.sort();
     let mut table = String::new();
     for f in &files {
+        if f.ends_with("/matrix.toml") {
+            continue; // the robustness matrix (tests/campaign.rs), not a scenario
+        }
         let sc = scenario(f);
         if sc.open_loop.is_some()
             || f.contains("/faults/")

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use atitude_sim::trajectory::Trajectory;
 use atitude_sim::{Accumulator, Components, Scenario};
-use common::root;
+use common::{leftovers, processes_mentioning, root};
 
 fn atitude() -> Command {
     Command::new(env!("CARGO_BIN_EXE_atitude"))
@@ -55,44 +55,6 @@ fn in_process_trajectory(scenario: &str, seed: u64, duration_s: f64) -> Vec<u8> 
         .expect("in memory")
         .into_inner()
         .expect("flushed")
-}
-
-/// Processes still running whose command line mentions `needle`.
-fn processes_mentioning(needle: &str) -> Vec<(u32, String)> {
-    let mut v = Vec::new();
-    for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        if let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) {
-            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
-            if cmd.contains(needle) && !cmd.contains("multiprocess-") {
-                v.push((pid, cmd));
-            }
-        }
-    }
-    v
-}
-
-/// iceoryx2 files of the domain a launcher with this pid created.
-fn leftovers(launcher_pid: u32) -> Vec<String> {
-    let prefix = format!("at{launcher_pid}x");
-    let mut v: Vec<String> = std::fs::read_dir("/dev/shm")
-        .map(|rd| {
-            rd.flatten()
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .collect()
-        })
-        .unwrap_or_default();
-    v.retain(|n| n.starts_with(&prefix));
-    if let Ok(rd) = std::fs::read_dir(atitude_runtime::domain::ROOT_BASE) {
-        v.extend(
-            rd.flatten()
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with(&prefix)),
-        );
-    }
-    v
 }
 
 fn finish(child: Child) -> (u32, Output) {

@@ -37,3 +37,41 @@ pub fn pooled(sc: &Scenario, seeds: impl IntoIterator<Item = u64>) -> (Summary, 
     }
     (pool.expect("at least one seed").summary(), each)
 }
+
+/// Processes still running whose command line mentions `needle`.
+pub fn processes_mentioning(needle: &str) -> Vec<(u32, String)> {
+    let mut v = Vec::new();
+    for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        if let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) {
+            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+            if cmd.contains(needle) && pid != std::process::id() && !cmd.contains("multiprocess-") {
+                v.push((pid, cmd));
+            }
+        }
+    }
+    v
+}
+
+/// iceoryx2 files of the domain a launcher with this pid created.
+pub fn leftovers(launcher_pid: u32) -> Vec<String> {
+    let prefix = format!("at{launcher_pid}x");
+    let mut v: Vec<String> = std::fs::read_dir("/dev/shm")
+        .map(|rd| {
+            rd.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    v.retain(|n| n.starts_with(&prefix));
+    if let Ok(rd) = std::fs::read_dir(atitude_runtime::domain::ROOT_BASE) {
+        v.extend(
+            rd.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(&prefix)),
+        );
+    }
+    v
+}

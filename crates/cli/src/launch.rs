@@ -12,6 +12,7 @@ use anyhow::Context;
 use atitude_runtime::domain::{self, DOMAIN_ENV, Domain};
 use atitude_runtime::supervisor::{self, Exit, Spec};
 use atitude_sim::Scenario;
+use atitude_sim::harness::Observer;
 use atitude_sim::scenario::ROLES;
 use atitude_sim::summary::Summary;
 
@@ -115,8 +116,20 @@ fn last_error(path: &Path) -> Option<String> {
         .map(|l| l.trim().to_string())
 }
 
-/// Run the loop of `sc` into `dir`; `progress` receives one line per event.
-pub fn run(sc: &Scenario, dir: &Path, mut say: impl FnMut(&str)) -> anyhow::Result<Outcome> {
+/// Run the loop of `sc` into `dir`; `say` receives one line per event.
+pub fn run(sc: &Scenario, dir: &Path, say: impl FnMut(&str)) -> anyhow::Result<Outcome> {
+    run_observed(sc, dir, true, &mut (), say)
+}
+
+/// [`run`], with or without the progress bar, and with one more observer
+/// fed from the log (a campaign's statistics).
+pub fn run_observed(
+    sc: &Scenario,
+    dir: &Path,
+    progress: bool,
+    extra: &mut dyn Observer,
+    mut say: impl FnMut(&str),
+) -> anyhow::Result<Outcome> {
     let rd = RunDir {
         dir: dir.to_owned(),
     };
@@ -170,6 +183,9 @@ pub fn run(sc: &Scenario, dir: &Path, mut say: impl FnMut(&str)) -> anyhow::Resu
         .ok()
     });
     let bar = crate::progress::Bar::new(sc.n_steps(), sc.duration_s);
+    if !progress {
+        bar.hide();
+    }
     let t0 = Instant::now();
     let deadline = sc.runtime.run_timeout_s.map(Duration::from_secs_f64);
     let report = supervisor::run(
@@ -228,7 +244,11 @@ pub fn run(sc: &Scenario, dir: &Path, mut say: impl FnMut(&str)) -> anyhow::Resu
         ));
     }
     let summary = crate::runlog::outputs(sc, Some(&rd.dir), |obs| {
-        crate::runlog::replay(&contents.records, sc.n_steps(), obs)
+        crate::runlog::replay(
+            &contents.records,
+            sc.n_steps(),
+            &mut crate::runlog::Tee(obs, extra),
+        )
     })?;
     let latency = latency_of(sc, &contents.records);
     crate::runlog::write_summary(&rd.dir, sc, &summary, Some(&latency))?;

@@ -5,6 +5,7 @@
 pub mod app;
 pub mod latency;
 pub mod launch;
+pub mod mc;
 pub mod progress;
 pub mod report;
 pub mod runlog;

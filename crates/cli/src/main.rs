@@ -41,6 +41,20 @@ enum Cmd {
     Latency(LatencyArgs),
     /// Write report.md and PNG plots into a run folder (also done by `sim --out` and `run`).
     Report(ReportArgs),
+    /// Monte Carlo campaign of a scenario (T4 filter consistency, T5 requirements), or the robustness matrix.
+    #[command(
+        long_about = "Monte Carlo campaign: N runs of a scenario, run i with seed S+i (its own initial attitude, \
+rates, truth gyro drift and noise, drawn as in method.md §8), pooled into the T4 filter-consistency and T5 \
+requirement statistics of method.md §10.2. Runs go in parallel over --jobs threads (in one process each), or \
+with --multiprocess each run is the full seven-process loop in its own iceoryx2 domain. A failed run is \
+reported and left out of the statistics; the campaign goes on.\n\nWith --matrix FILE (launch/matrix.toml), \
+every case of the robustness matrix is a campaign, and one table compares each with method.md §9's verdict.\n\n\
+Writes to --out [default runs/mc-<scenario> or runs/matrix]: campaign.json, runs.csv, epochs.csv, report.md, \
+nees.png, envelopes.png, histograms.png (matrix: matrix.md, matrix.json and one folder per case).\n\n\
+Exit codes: 0 done, 1 with --check when T4/T5 fail (or a matrix verdict is not as expected) or a run failed, \
+2 bad arguments or files, 130 interrupted."
+    )]
+    Mc(McArgs),
 }
 
 #[derive(clap::Args)]
@@ -101,6 +115,40 @@ struct LatencyArgs {
 struct ReportArgs {
     /// A run folder written by `atitude run` or `atitude sim --out`.
     run_dir: PathBuf,
+}
+
+#[derive(clap::Args)]
+struct McArgs {
+    /// Scenario file (TOML), e.g. launch/nominal.toml; not with --matrix.
+    #[arg(required_unless_present = "matrix", conflicts_with = "matrix")]
+    scenario: Option<PathBuf>,
+    /// A robustness matrix (e.g. launch/matrix.toml) instead of one scenario.
+    #[arg(long)]
+    matrix: Option<PathBuf>,
+    /// Number of runs [default: 20, or the matrix file's `runs`].
+    #[arg(long)]
+    runs: Option<usize>,
+    /// Parallel jobs [default: the number of CPUs].
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// First seed (run i uses seed + i) [default: the scenario's seed].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Override the simulated duration of every run, s.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Campaign folder.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Run each member as the seven-process loop, in its own iceoryx2 domain.
+    #[arg(long)]
+    multiprocess: bool,
+    /// Print one line per run.
+    #[arg(long, short)]
+    verbose: bool,
+    /// Exit with status 1 when a T4/T5 criterion fails, a run fails, or a matrix verdict is not as expected.
+    #[arg(long)]
+    check: bool,
 }
 
 #[derive(clap::Args)]
@@ -299,6 +347,136 @@ fn auto_report(dir: &Path) {
     }
 }
 
+fn mc(a: McArgs) -> anyhow::Result<End> {
+    use atitude::mc;
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if jobs == 0 || a.runs == Some(0) {
+        return Ok(End::Config("--jobs and --runs need at least 1".into()));
+    }
+    let prepare = |sc: Scenario, label: &Path| -> Result<Scenario, End> {
+        let mut sc = sc
+            .with_overrides(a.seed, a.duration)
+            .map_err(|e| End::Config(format!("{}: command line: {e}", label.display())))?;
+        if a.seed.is_some() {
+            sc.seed = a.seed.unwrap_or(sc.seed);
+        }
+        Ok(sc)
+    };
+    let plan = |runs: usize, dir: &Path| mc::Plan {
+        runs,
+        jobs,
+        multiprocess: a.multiprocess.then(|| dir.join("runs")),
+        verbose: a.verbose,
+    };
+    if let Some(path) = &a.matrix {
+        let (file, scs) = match mc::load_matrix(path) {
+            Ok(x) => x,
+            Err(e) => return Ok(End::Config(e.to_string())),
+        };
+        let runs = a.runs.unwrap_or(file.runs);
+        let dir = a
+            .out
+            .clone()
+            .unwrap_or_else(|| Path::new("runs").join("matrix"));
+        let mut rows = Vec::new();
+        let t0 = Instant::now();
+        for (i, (case, sc)) in file.cases.iter().zip(scs).enumerate() {
+            let mut sc = match prepare(sc, &case.scenario) {
+                Ok(s) => s,
+                Err(e) => return Ok(e),
+            };
+            if a.seed.is_none()
+                && let Some(s) = file.seed
+            {
+                sc.seed = s;
+            }
+            let case_dir = dir.join(format!("{i:02}-{}", sc.name));
+            println!(
+                "[{}/{}] {} ({}, {runs} runs)",
+                i + 1,
+                file.cases.len(),
+                case.name,
+                case.scenario.display()
+            );
+            let ran = mc::run_campaign(&sc, &plan(runs, &case_dir));
+            if ran.interrupted {
+                eprintln!("interrupted: every process stopped, shared memory removed");
+                return Ok(End::Code(130));
+            }
+            mc::write_outputs(&case_dir, &sc, &ran.campaign)?;
+            rows.push(mc::matrix_row(case, &sc, &ran.campaign));
+        }
+        let table = mc::matrix_table(&rows, runs);
+        println!("\n{table}");
+        std::fs::write(dir.join("matrix.md"), &table)?;
+        std::fs::write(
+            dir.join("matrix.json"),
+            serde_json::to_string_pretty(&rows)? + "\n",
+        )?;
+        let bad = rows.iter().filter(|r| !r.as_expected).count();
+        println!(
+            "{} cases in {:.1} s; {bad} not as expected; wrote {}/{{matrix.md,matrix.json}} and one folder per case",
+            rows.len(),
+            t0.elapsed().as_secs_f64(),
+            dir.display()
+        );
+        return Ok(if a.check && bad > 0 {
+            End::RequirementsNotMet
+        } else {
+            End::Ok
+        });
+    }
+    let path = a
+        .scenario
+        .clone()
+        .expect("clap requires SCENARIO without --matrix");
+    let sc = match Scenario::load(&path) {
+        Ok(s) => s,
+        Err(e) => return Ok(End::Config(e.to_string())),
+    };
+    let sc = match prepare(sc, &path) {
+        Ok(s) => s,
+        Err(e) => return Ok(e),
+    };
+    let runs = a.runs.unwrap_or(20);
+    let dir = a
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs").join(format!("mc-{}", sc.name)));
+    println!(
+        "{} — campaign of {runs} runs on {jobs} jobs{}, folder {}",
+        runlog::header(&sc),
+        if a.multiprocess {
+            ", each run seven processes"
+        } else {
+            ", in process"
+        },
+        dir.display()
+    );
+    let ran = mc::run_campaign(&sc, &plan(runs, &dir));
+    let c = &ran.campaign;
+    print!("{c}");
+    println!(
+        "  ({runs} runs of {} s in {:.1} s wall: {:.0} runs per minute)",
+        sc.duration_s,
+        ran.wall_s,
+        runs as f64 / ran.wall_s * 60.0
+    );
+    let files = mc::write_outputs(&dir, &sc, c)?;
+    println!("wrote {} files to {}", files.len(), dir.display());
+    if ran.interrupted {
+        eprintln!("interrupted: every process stopped, shared memory removed");
+        return Ok(End::Code(130));
+    }
+    Ok(if a.check && !c.passed() {
+        End::RequirementsNotMet
+    } else {
+        End::Ok
+    })
+}
+
 fn clean(a: CleanArgs) -> anyhow::Result<End> {
     let removed = atitude_runtime::domain::clean_stale(a.all);
     if removed.is_empty() {
@@ -325,6 +503,7 @@ fn main() -> ExitCode {
         Cmd::Clean(a) => clean(a),
         Cmd::Latency(a) => latency(a),
         Cmd::Report(a) => report(a),
+        Cmd::Mc(a) => mc(a),
     };
     match r {
         Ok(End::Ok) => ExitCode::SUCCESS,

@@ -35,6 +35,11 @@ impl Bar {
         }
     }
 
+    /// Never show this bar (a run inside a campaign).
+    pub fn hide(&self) {
+        self.shown.set(true);
+    }
+
     /// The run has reached base step `k`.
     pub fn set(&self, k: u64) {
         if self.tty && !self.shown.get() && self.start.elapsed() > Duration::from_secs(2) {
@@ -63,5 +68,51 @@ impl atitude_sim::harness::Observer for Follow<'_> {
         if rec.truth.k.is_multiple_of(4096) {
             self.0.set(rec.truth.k);
         }
+    }
+}
+
+/// The bar of a campaign: runs done, failures so far.
+pub struct RunsBar {
+    bar: ProgressBar,
+}
+
+impl RunsBar {
+    /// A bar over `runs` runs, drawn on a terminal only.
+    pub fn new(runs: usize) -> Self {
+        let target = if std::io::stdout().is_terminal() {
+            ProgressDrawTarget::stdout_with_hz(10)
+        } else {
+            ProgressDrawTarget::hidden()
+        };
+        let bar = ProgressBar::with_draw_target(Some(runs as u64), target);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "  {bar:40.cyan/blue} {pos}/{len} runs {msg} [{elapsed_precise}, {eta} left]",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        Self { bar }
+    }
+
+    /// One more run finished; `failed` so far.
+    pub fn done(&self, failed: usize) {
+        if failed > 0 {
+            self.bar.set_message(format!("({failed} failed)"));
+        }
+        self.bar.inc(1);
+    }
+
+    /// Print a line above the bar.
+    pub fn println(&self, line: &str) {
+        if self.bar.is_hidden() {
+            println!("{line}");
+        } else {
+            self.bar.println(line);
+        }
+    }
+
+    /// Remove the bar.
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
     }
 }

@@ -13,8 +13,8 @@ use atitude_sim::Scenario;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-const W: u32 = 1100;
-const H: u32 = 520;
+pub(crate) const W: u32 = 1100;
+pub(crate) const H: u32 = 520;
 /// Points per series at most (the CSV has one row per 0.1 s).
 const MAX_POINTS: usize = 5000;
 
@@ -25,7 +25,7 @@ const FONT_PATHS: [&str; 3] = [
 ];
 
 /// Register a font for the plots: `$ATITUDE_FONT`, else DejaVu Sans.
-fn font() -> anyhow::Result<()> {
+pub(crate) fn font() -> anyhow::Result<()> {
     static DONE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     DONE.get_or_init(|| {
         let path = std::env::var("ATITUDE_FONT")
@@ -92,7 +92,7 @@ fn series(t: &[f64], y: &[f64], f: impl Fn(f64) -> f64) -> Vec<(f64, f64)> {
         .collect()
 }
 
-fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
+pub(crate) fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in vals.filter(|v| v.is_finite()) {
         lo = lo.min(v);
@@ -105,20 +105,20 @@ fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-const COLORS: [RGBColor; 3] = [
+pub(crate) const COLORS: [RGBColor; 3] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
 ];
-const AXES: [&str; 3] = ["roll", "pitch", "yaw"];
+pub(crate) const AXES: [&str; 3] = ["roll", "pitch", "yaw"];
 
-type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+pub(crate) type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 /// A line: legend (empty = none), points, colour, thin.
 type Line = (String, Vec<(f64, f64)>, RGBColor, bool);
 /// A line of a log panel: legend, points, colour.
 type LogLine = (String, Vec<(f64, f64)>, RGBColor);
 
-fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+pub(crate) fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow::anyhow!("drawing: {e:?}")
 }
 

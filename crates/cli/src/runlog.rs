@@ -95,6 +95,16 @@ pub fn write_json(path: &Path, s: &Summary) -> anyhow::Result<()> {
     fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
 }
 
+/// Two borrowed observers fed the same steps.
+pub struct Tee<'a, 'b>(pub &'a mut dyn Observer, pub &'b mut dyn Observer);
+
+impl Observer for Tee<'_, '_> {
+    fn on_step(&mut self, rec: &StepRecord<'_>) {
+        self.0.on_step(rec);
+        self.1.on_step(rec);
+    }
+}
+
 /// Replay a log's records through `obs`, step by step from 0 to `n_steps`,
 /// exactly as the in-process loop would have produced them.
 pub fn replay(records: &[Record], n_steps: u64, obs: &mut dyn Observer) -> anyhow::Result<()> {

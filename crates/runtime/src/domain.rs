@@ -51,12 +51,16 @@ impl Domain {
 
     /// A fresh, unique domain for a run started by this process.
     pub fn unique() -> Self {
+        // a campaign starts several runs from one process: the counter
+        // keeps their names apart even within one clock tick
+        static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let nanos = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map(|d| d.subsec_nanos())
             .unwrap_or(0);
         Self {
-            name: format!("at{}x{:x}", std::process::id(), nanos),
+            name: format!("at{}x{:x}n{n}", std::process::id(), nanos),
         }
     }
 

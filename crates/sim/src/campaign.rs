@@ -53,6 +53,9 @@ pub fn mean_band_95(dof: f64, n: f64) -> (f64, f64) {
     (lo / n, hi / n)
 }
 
+/// Pooled steady-state samples per axis: |angle| in deg, |rate| in deg/s.
+pub type WindowSamples = ([Vec<f64>; 3], [Vec<f64>; 3]);
+
 /// One filter-update epoch of one run.
 #[derive(Debug, Clone, Copy)]
 struct Epoch {
@@ -265,7 +268,7 @@ pub struct Campaign {
     /// Pooled steady-state |angle| (deg) and |rate| (deg/s) samples per axis,
     /// for the histograms.
     #[serde(skip)]
-    pub window_samples: Option<([Vec<f64>; 3], [Vec<f64>; 3])>,
+    pub window_samples: Option<WindowSamples>,
 }
 
 /// Runs one member of a campaign: drive the loop of `sc` (whose seed is the

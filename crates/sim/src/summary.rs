@@ -144,7 +144,7 @@ impl Accumulator {
 
     /// Move out the pooled steady-state samples: |angle| in deg and |rate
     /// relative to O| in deg/s, per axis (for histograms).
-    pub fn take_window_samples(&mut self) -> ([Vec<f64>; 3], [Vec<f64>; 3]) {
+    pub fn take_window_samples(&mut self) -> crate::campaign::WindowSamples {
         (
             std::mem::take(&mut self.angle_deg),
             std::mem::take(&mut self.rate_deg_s),
