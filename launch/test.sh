@@ -4,4 +4,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash launch/setup.sh
+# the example components (examples/) are programs the tests start
+cargo build --release --workspace --bins
 cargo test --release --workspace "$@"

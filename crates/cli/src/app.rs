@@ -12,8 +12,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use atitude_model::types::Truth as TruthV;
-use atitude_msgs::{FLAG_EMPTY, FLAG_LAST, Message, Ready, Truth};
+use atitude_model::types::{Estimate as EstimateV, TorqueCmd, Truth as TruthV};
+use atitude_msgs::{Command, Estimate, FLAG_EMPTY, FLAG_LAST, Message, Ready, Truth};
 use atitude_runtime::convert::{Wire, header};
 use atitude_runtime::cycle::{CycleCfg, Flow, RunError, cycle};
 use atitude_runtime::domain::Domain;
@@ -190,38 +190,27 @@ impl Ctx {
     }
 }
 
-/// The loop of a sensor that samples the truth at its own instants: one
-/// message per truth step, the sample or an empty step marker.
-pub fn sensor_role<V: Wire>(
+/// The loop of a role with one stream input: reads every message of `I`
+/// in order and publishes what `map` makes of it (`None`: nothing at this
+/// step); announces itself first, flushes once per batch, and ends after
+/// the message flagged last (whose answer `map` must flag last too).
+pub fn relay_role<I: Message, O: Message>(
     ctx: Ctx,
-    mut sample: impl FnMut(&TruthV) -> Option<V>,
+    mut map: impl FnMut(&I, bool) -> Option<O>,
 ) -> Result<(), Fail> {
-    let mut truth_in = ctx.stream::<Truth>()?;
-    let mut out = ctx.output::<V::Msg>()?;
-    let l = ctx.listener::<Truth>()?;
-    ctx.announce_until(Truth::TOPIC.name, &[&l], || {
-        Ok(truth_in.drain().map_err(|e| ctx.port(e))? > 0)
+    let mut inp = ctx.stream::<I>()?;
+    let mut out = ctx.output::<O>()?;
+    let l = ctx.listener::<I>()?;
+    ctx.announce_until(I::TOPIC.name, &[&l], || {
+        Ok(inp.drain().map_err(|e| ctx.port(e))? > 0)
     })?;
     cycle(&ctx.cfg, &[&l], || {
-        let mut progressed = truth_in.drain().map_err(|e| ctx.port(e))? > 0;
-        while let Some(m) = truth_in.pop() {
-            let h = m.header;
-            let last = h.flags & FLAG_LAST != 0;
-            let msg = match sample(&TruthV::from_msg(&m)) {
-                Some(s) => s.to_msg(header(
-                    h.step,
-                    h.t_sim_ns,
-                    h.t_origin_mono_ns,
-                    h.flags & FLAG_LAST,
-                )),
-                None => {
-                    let mut e = V::Msg::zeroed();
-                    *e.header_mut() =
-                        header(h.step, h.t_sim_ns, h.t_origin_mono_ns, empty_flags(last));
-                    e
-                }
-            };
-            out.publish(msg).map_err(|e| ctx.port(e))?;
+        let mut progressed = inp.drain().map_err(|e| ctx.port(e))? > 0;
+        while let Some(m) = inp.pop() {
+            let last = m.header().flags & FLAG_LAST != 0;
+            if let Some(o) = map(&m, last) {
+                out.publish(o).map_err(|e| ctx.port(e))?;
+            }
             progressed = true;
             if last {
                 out.flush().map_err(|e| ctx.port(e))?;
@@ -230,12 +219,63 @@ pub fn sensor_role<V: Wire>(
         }
         out.flush().map_err(|e| ctx.port(e))?;
         Ok(Flow::Wait {
-            topic: Truth::TOPIC.name,
-            step: truth_in.next_step(),
+            topic: I::TOPIC.name,
+            step: inp.next_step(),
             progressed,
         })
     })?;
     Ok(())
+}
+
+/// An empty step marker of `O` answering header `h`.
+fn marker<O: Message>(h: &atitude_msgs::Header, last: bool) -> O {
+    let mut e = O::zeroed();
+    *e.header_mut() = header(h.step, h.t_sim_ns, h.t_origin_mono_ns, empty_flags(last));
+    e
+}
+
+/// The loop of a sensor that samples the truth at its own instants: one
+/// message per truth step, the sample or an empty step marker.
+pub fn sensor_role<V: Wire>(
+    ctx: Ctx,
+    mut sample: impl FnMut(&TruthV) -> Option<V>,
+) -> Result<(), Fail> {
+    relay_role::<Truth, V::Msg>(ctx, |m, last| {
+        let h = m.header;
+        Some(match sample(&TruthV::from_msg(m)) {
+            Some(s) => s.to_msg(header(
+                h.step,
+                h.t_sim_ns,
+                h.t_origin_mono_ns,
+                h.flags & FLAG_LAST,
+            )),
+            None => marker(&h, last),
+        })
+    })
+}
+
+/// The loop of a controller: reads every estimate in order, publishes what
+/// `law` returns (a command at control instants, `None` between them), a
+/// `FLAG_EMPTY | FLAG_LAST` marker at the last step if that is not a
+/// control instant, and ends after the last estimate. The shipped
+/// controller and the PD example (`examples/rust-pd-controller`) both run it.
+pub fn controller_role(
+    ctx: Ctx,
+    mut law: impl FnMut(&EstimateV) -> Option<TorqueCmd>,
+) -> Result<(), Fail> {
+    relay_role::<Estimate, Command>(ctx, |m, last| {
+        let h = m.header;
+        match law(&EstimateV::from_msg(m)) {
+            Some(c) => Some(c.to_msg(header(
+                h.step,
+                h.t_sim_ns,
+                h.t_origin_mono_ns,
+                h.flags & FLAG_LAST,
+            ))),
+            None if last => Some(marker(&h, true)),
+            None => None,
+        }
+    })
 }
 
 /// The role name carried by a Ready message.

@@ -7,5 +7,6 @@ pub mod latency;
 pub mod launch;
 pub mod mc;
 pub mod progress;
+pub mod replay;
 pub mod report;
 pub mod runlog;

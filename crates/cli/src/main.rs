@@ -55,6 +55,16 @@ Exit codes: 0 done, 1 with --check when T4/T5 fail (or a matrix verdict is not a
 2 bad arguments or files, 130 interrupted."
     )]
     Mc(McArgs),
+    /// Feed one role the recorded inputs of a run, in lockstep, and compare its outputs with the recorded ones.
+    #[command(
+        long_about = "Feed one role (estimator or controller) the inputs recorded in a run's log, in order and in \
+lockstep, and compare what it publishes with what the run recorded, field by field, bit for bit (all fields but \
+header.seq and the CLOCK_MONOTONIC stamps). Without --with the shipped program plays the role: the outputs must \
+be identical. With --with EXE, your program plays it, and the command prints a table of the fields that differ.\n\n\
+Exit codes: 0 identical (or, with --with and without --check, any difference), 1 different with --check or an \
+error, 2 bad arguments or log."
+    )]
+    Replay(ReplayArgs),
 }
 
 #[derive(clap::Args)]
@@ -147,6 +157,27 @@ struct McArgs {
     #[arg(long, short)]
     verbose: bool,
     /// Exit with status 1 when a T4/T5 criterion fails, a run fails, or a matrix verdict is not as expected.
+    #[arg(long)]
+    check: bool,
+}
+
+#[derive(clap::Args)]
+struct ReplayArgs {
+    /// A recorder log (record.log in a run folder; its scenario.toml is read too).
+    log: PathBuf,
+    /// The role to replay: estimator or controller.
+    #[arg(long)]
+    role: String,
+    /// Play the role with this program instead of the shipped one.
+    #[arg(long)]
+    with: Option<PathBuf>,
+    /// An argument for that program (repeat for several), placed before --scenario and --domain.
+    #[arg(long = "arg", allow_hyphen_values = true)]
+    args: Vec<String>,
+    /// Write the comparison as JSON to this file too.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Exit with status 1 when the outputs differ.
     #[arg(long)]
     check: bool,
 }
@@ -477,6 +508,34 @@ fn mc(a: McArgs) -> anyhow::Result<End> {
     })
 }
 
+fn replay(a: ReplayArgs) -> anyhow::Result<End> {
+    use atitude::replay;
+    if !replay::ROLES.iter().any(|r| r.0 == a.role) {
+        return Ok(End::Config(format!(
+            "--role {}: replay supports {}",
+            a.role,
+            replay::ROLES
+                .map(|r| format!("{} ({} → {})", r.0, r.1, r.2))
+                .join(", ")
+        )));
+    }
+    if !a.log.exists() {
+        return Ok(End::Config(format!("{}: no such log", a.log.display())));
+    }
+    let _ = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+    let r = replay::replay(&a.log, &a.role, a.with.as_deref(), &a.args)?;
+    print!("{r}");
+    if let Some(p) = &a.json {
+        std::fs::write(p, serde_json::to_string_pretty(&r)? + "\n")?;
+    }
+    let must_match = a.with.is_none() || a.check;
+    Ok(if must_match && !r.identical {
+        End::RequirementsNotMet
+    } else {
+        End::Ok
+    })
+}
+
 fn clean(a: CleanArgs) -> anyhow::Result<End> {
     let removed = atitude_runtime::domain::clean_stale(a.all);
     if removed.is_empty() {
@@ -504,6 +563,7 @@ fn main() -> ExitCode {
         Cmd::Latency(a) => latency(a),
         Cmd::Report(a) => report(a),
         Cmd::Mc(a) => mc(a),
+        Cmd::Replay(a) => replay(a),
     };
     match r {
         Ok(End::Ok) => ExitCode::SUCCESS,

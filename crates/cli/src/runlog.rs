@@ -21,7 +21,14 @@ use crate::latency::LatencyReport;
 
 /// One line that says what ran.
 pub fn header(sc: &Scenario) -> String {
-    let mode = if sc.open_loop.is_some() {
+    let swapped = sc
+        .roles
+        .get("controller")
+        .and_then(|r| r.exec.as_ref())
+        .map(|e| e.display().to_string());
+    let mode = if let Some(exe) = swapped {
+        format!("controller `{exe}`")
+    } else if sc.open_loop.is_some() {
         "open loop (torque profile)".to_string()
     } else {
         format!(

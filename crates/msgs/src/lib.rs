@@ -13,6 +13,7 @@
 use iceoryx2::prelude::*;
 
 pub mod layout;
+pub mod python;
 pub mod topics;
 
 pub use layout::{Field, Layout, Scalar};

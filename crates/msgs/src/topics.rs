@@ -63,6 +63,17 @@ impl Topic {
         }
     }
 
+    /// `max_notifiers` of the paired event service (publishers, plus the
+    /// launcher's and a spare).
+    pub fn event_max_notifiers(&self) -> usize {
+        self.max_publishers.max(4) + 2
+    }
+
+    /// `max_listeners` of the paired event service.
+    pub fn event_max_listeners(&self) -> usize {
+        self.max_subscribers + 2
+    }
+
     /// Name of the event service paired with this topic.
     pub fn event_name(&self) -> String {
         format!("{}.ev", self.name)

@@ -10,6 +10,10 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
+use iceoryx2::service::messaging_pattern::MessagingPattern;
 
 use crate::monotonic_ns;
 
@@ -29,6 +33,16 @@ pub enum PortError {
         topic: &'static str,
         step: u64,
         reason: String,
+    },
+    #[error(
+        "topic `{topic}`: layout version mismatch: this component is built for `{expected}` ({expected_size} bytes), the running loop carries `{found}` ({found_size} bytes); rebuild it against the same atitude-msgs (docs/icd.md)"
+    )]
+    Version {
+        topic: &'static str,
+        expected: &'static str,
+        expected_size: usize,
+        found: String,
+        found_size: usize,
     },
     #[error("topic `{topic}`: receive failed: {reason}")]
     Receive { topic: &'static str, reason: String },
@@ -68,10 +82,39 @@ fn service<S: Service, T: Message>(
         .enable_safe_overflow(true)
         .max_nodes(32)
         .open_or_create()
-        .map_err(|e| PortError::Open {
-            topic: t.name,
-            reason: format!("{e:?}"),
+        .map_err(|e| match e {
+            PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                PublishSubscribeOpenError::IncompatibleTypes,
+            ) => match found_type(node, &name) {
+                Some((found, size)) => PortError::Version {
+                    topic: t.name,
+                    expected: T::TYPE_NAME,
+                    expected_size: T::size(),
+                    found,
+                    found_size: size,
+                },
+                None => PortError::Open {
+                    topic: t.name,
+                    reason: format!("{e:?}"),
+                },
+            },
+            e => PortError::Open {
+                topic: t.name,
+                reason: format!("{e:?}"),
+            },
         })
+}
+
+/// The payload type name and size of the running publish-subscribe
+/// service `name`, if there is one.
+fn found_type<S: Service>(node: &Node<S>, name: &ServiceName) -> Option<(String, usize)> {
+    let d = S::details(name, node.config(), MessagingPattern::PublishSubscribe).ok()??;
+    let p = &d
+        .static_details
+        .publish_subscribe()
+        .message_type_details()
+        .payload;
+    Some((p.type_name().to_string(), p.size()))
 }
 
 fn event<S: Service, T: Message>(
@@ -88,8 +131,8 @@ fn event<S: Service, T: Message>(
         })?;
     node.service_builder(&name)
         .event()
-        .max_notifiers(t.max_publishers.max(4) + 2)
-        .max_listeners(t.max_subscribers + 2)
+        .max_notifiers(t.event_max_notifiers())
+        .max_listeners(t.event_max_listeners())
         .max_nodes(32)
         .open_or_create()
         .map_err(|e| PortError::Open {
@@ -351,5 +394,77 @@ impl<S: Service, T: Message> Input<S, T> {
     /// Messages lost to gaps so far (with [`Input::tolerate_gaps`]).
     pub fn lost(&self) -> u64 {
         self.lost
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::domain::Domain;
+    use atitude_msgs::{Estimate, Header, Layout, Topic};
+
+    /// An estimate as an older build would have had it: the same topic, a
+    /// shorter layout and an older version in the type name.
+    #[derive(Debug, Clone, Copy, ZeroCopySend, bincode::Encode, bincode::Decode)]
+    #[repr(C)]
+    #[type_name("atitude::Estimate.v0")]
+    struct EstimateV0 {
+        header: Header,
+        angles_rad: [f64; 3],
+    }
+
+    impl Layout for EstimateV0 {
+        const TYPE_NAME: &'static str = "atitude::Estimate.v0";
+        fn fields() -> Vec<atitude_msgs::Field> {
+            Vec::new()
+        }
+    }
+
+    impl Message for EstimateV0 {
+        const TOPIC: Topic = atitude_msgs::topics::ESTIMATE;
+        fn header(&self) -> &Header {
+            &self.header
+        }
+        fn header_mut(&mut self) -> &mut Header {
+            &mut self.header
+        }
+        fn zeroed() -> Self {
+            Self {
+                header: Header::default(),
+                angles_rad: [0.0; 3],
+            }
+        }
+    }
+
+    /// A component built against another layout version is refused when it
+    /// opens the topic, with the topic, the expected and the found version.
+    #[test]
+    fn another_layout_version_is_refused_naming_both() {
+        let dom = Domain::unique();
+        let node = dom.node::<ipc::Service>("estimator").expect("node");
+        let current = Output::<ipc::Service, Estimate>::open(&node, 10).expect("current layout");
+        let old = node_err(Input::<ipc::Service, EstimateV0>::open(
+            &node,
+            10,
+            Check::Stream,
+        ));
+        let msg = old.to_string();
+        assert!(matches!(old, PortError::Version { .. }), "{msg}");
+        assert!(
+            msg.contains("`atitude/estimate`")
+                && msg.contains("`atitude::Estimate.v0` (72 bytes)")
+                && msg.contains("`atitude::Estimate.v1` (448 bytes)"),
+            "{msg}"
+        );
+        drop(current);
+        drop(node);
+        dom.remove_all();
+    }
+
+    fn node_err<T>(r: Result<T, PortError>) -> PortError {
+        match r {
+            Ok(_) => panic!("the old layout was accepted"),
+            Err(e) => e,
+        }
     }
 }

@@ -1,0 +1,227 @@
+"""The atitude messages as ctypes structures, and the topic table.
+
+GENERATED from crates/msgs (atitude_msgs::python_module); do not edit.
+Regenerate with `ATITUDE_BLESS=1 cargo test --release -p atitude-msgs`.
+Layouts, units and frames: docs/icd.md.
+"""
+
+import ctypes
+
+FLAG_LAST = 1
+FLAG_EMPTY = 2
+
+
+class Header(ctypes.Structure):
+    """`atitude::Header.v1`, 48 bytes."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),  # 1
+        ("step", ctypes.c_uint64),  # 1
+        ("t_sim_ns", ctypes.c_uint64),  # ns
+        ("t_pub_mono_ns", ctypes.c_uint64),  # ns
+        ("t_origin_mono_ns", ctypes.c_uint64),  # ns
+        ("flags", ctypes.c_uint32),  # bits
+        ("_pad", ctypes.c_uint32),  # -
+    ]
+
+
+class Truth(ctypes.Structure):
+    """`atitude::Truth.v2` on `atitude/truth`, 288 bytes, align 8."""
+
+    _fields_ = [
+        ("header", Header),
+        ("q_bi", ctypes.c_double * 4),  # 1
+        ("omega_bi_b_rps", ctypes.c_double * 3),  # rad/s
+        ("omega_bo_b_rps", ctypes.c_double * 3),  # rad/s
+        ("angles_bo_rad", ctypes.c_double * 3),  # rad
+        ("h_wheel_b_nms", ctypes.c_double * 3),  # N m s
+        ("sun_b", ctypes.c_double * 3),  # 1
+        ("torque_dist_b_nm", ctypes.c_double * 3),  # N m
+        ("torque_applied_b_nm", ctypes.c_double * 3),  # N m
+        ("tick_mono_ns", ctypes.c_uint64),  # ns
+        ("cmd_step", ctypes.c_uint64),  # 1
+        ("cmd_recv_mono_ns", ctypes.c_uint64),  # ns
+        ("cmd_origin_mono_ns", ctypes.c_uint64),  # ns
+        ("in_eclipse", ctypes.c_uint32),  # bool
+        ("_pad", ctypes.c_uint32),  # -
+    ]
+
+    TOPIC = "atitude/truth"
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 type name."""
+        return "atitude::Truth.v2"
+
+
+class Gyro(ctypes.Structure):
+    """`atitude::Gyro.v1` on `atitude/gyro`, 72 bytes, align 8."""
+
+    _fields_ = [
+        ("header", Header),
+        ("rate_b_rps", ctypes.c_double * 3),  # rad/s
+    ]
+
+    TOPIC = "atitude/gyro"
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 type name."""
+        return "atitude::Gyro.v1"
+
+
+class GyroTruth(ctypes.Structure):
+    """`atitude::GyroTruth.v1` on `atitude/gyro_truth`, 72 bytes, align 8."""
+
+    _fields_ = [
+        ("header", Header),
+        ("drift_b_rps", ctypes.c_double * 3),  # rad/s
+    ]
+
+    TOPIC = "atitude/gyro_truth"
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 type name."""
+        return "atitude::GyroTruth.v1"
+
+
+class Horizon(ctypes.Structure):
+    """`atitude::Horizon.v1` on `atitude/horizon`, 72 bytes, align 8."""
+
+    _fields_ = [
+        ("header", Header),
+        ("roll_rad", ctypes.c_double),  # rad
+        ("pitch_rad", ctypes.c_double),  # rad
+        ("valid", ctypes.c_uint32),  # bool
+        ("_pad", ctypes.c_uint32),  # -
+    ]
+
+    TOPIC = "atitude/horizon"
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 type name."""
+        return "atitude::Horizon.v1"
+
+
+class Sun(ctypes.Structure):
+    """`atitude::Sun.v1` on `atitude/sun`, 88 bytes, align 8."""
+
+    _fields_ = [
+        ("header", Header),
+        ("yaw_rad", ctypes.c_double),  # rad
+        ("sun_b", ctypes.c_double * 3),  # 1
+        ("valid", ctypes.c_uint32),  # bool
+        ("_pad", ctypes.c_uint32),  # -
+    ]
+
+    TOPIC = "atitude/sun"
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 type name."""
+        return "atitude::Sun.v1"
+
+
+class Estimate(ctypes.Structure):
+    """`atitude::Estimate.v1` on `atitude/estimate`, 448 bytes, align 8."""
+
+    _fields_ = [
+        ("header", Header),
+        ("angles_rad", ctypes.c_double * 3),  # rad
+        ("drift_b_rps", ctypes.c_double * 3),  # rad/s
+        ("p_row_major", ctypes.c_double * 36),  # rad², rad²/s, rad²/s²
+        ("rate_cal_b_rps", ctypes.c_double * 3),  # rad/s
+        ("innovation_rad", ctypes.c_double * 3),  # rad
+        ("nis", ctypes.c_double),  # 1
+        ("n_obs", ctypes.c_uint32),  # 1
+        ("status", ctypes.c_uint32),  # bits
+    ]
+
+    TOPIC = "atitude/estimate"
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 type name."""
+        return "atitude::Estimate.v1"
+
+
+class Command(ctypes.Structure):
+    """`atitude::Command.v1` on `atitude/command`, 104 bytes, align 8."""
+
+    _fields_ = [
+        ("header", Header),
+        ("torque_b_nm", ctypes.c_double * 3),  # N m
+        ("torque_unsat_b_nm", ctypes.c_double * 3),  # N m
+        ("saturated", ctypes.c_uint32),  # bits
+        ("_pad", ctypes.c_uint32),  # -
+    ]
+
+    TOPIC = "atitude/command"
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 type name."""
+        return "atitude::Command.v1"
+
+
+class Ready(ctypes.Structure):
+    """`atitude::Ready.v1` on `atitude/ready`, 72 bytes, align 8."""
+
+    _fields_ = [
+        ("header", Header),
+        ("role", ctypes.c_uint8 * 16),  # ascii
+        ("pid", ctypes.c_uint32),  # 1
+        ("_pad", ctypes.c_uint32),  # -
+    ]
+
+    TOPIC = "atitude/ready"
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 type name."""
+        return "atitude::Ready.v1"
+
+
+class Progress(ctypes.Structure):
+    """`atitude::Progress.v1` on `atitude/progress`, 56 bytes, align 8."""
+
+    _fields_ = [
+        ("header", Header),
+        ("records", ctypes.c_uint64),  # 1
+    ]
+
+    TOPIC = "atitude/progress"
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 type name."""
+        return "atitude::Progress.v1"
+
+
+# Service settings of every topic (docs/runtime.md §2). `depth_periods`
+# > 0: subscriber buffer = depth_periods·Q + 4, Q = base steps per queue
+# unit (the control period in lockstep); else `fixed_depth`.
+TOPICS = {
+    "atitude/truth": dict(type=Truth, max_publishers=2, max_subscribers=8, history=0, depth_periods=3, fixed_depth=0, event="atitude/truth.ev", event_max_notifiers=6, event_max_listeners=10),
+    "atitude/gyro": dict(type=Gyro, max_publishers=2, max_subscribers=6, history=0, depth_periods=3, fixed_depth=0, event="atitude/gyro.ev", event_max_notifiers=6, event_max_listeners=8),
+    "atitude/gyro_truth": dict(type=GyroTruth, max_publishers=2, max_subscribers=4, history=0, depth_periods=3, fixed_depth=0, event="atitude/gyro_truth.ev", event_max_notifiers=6, event_max_listeners=6),
+    "atitude/horizon": dict(type=Horizon, max_publishers=2, max_subscribers=6, history=0, depth_periods=3, fixed_depth=0, event="atitude/horizon.ev", event_max_notifiers=6, event_max_listeners=8),
+    "atitude/sun": dict(type=Sun, max_publishers=2, max_subscribers=6, history=0, depth_periods=3, fixed_depth=0, event="atitude/sun.ev", event_max_notifiers=6, event_max_listeners=8),
+    "atitude/estimate": dict(type=Estimate, max_publishers=2, max_subscribers=6, history=0, depth_periods=3, fixed_depth=0, event="atitude/estimate.ev", event_max_notifiers=6, event_max_listeners=8),
+    "atitude/command": dict(type=Command, max_publishers=2, max_subscribers=6, history=0, depth_periods=3, fixed_depth=0, event="atitude/command.ev", event_max_notifiers=6, event_max_listeners=8),
+    "atitude/ready": dict(type=Ready, max_publishers=12, max_subscribers=12, history=16, depth_periods=0, fixed_depth=16, event="atitude/ready.ev", event_max_notifiers=14, event_max_listeners=14),
+    "atitude/progress": dict(type=Progress, max_publishers=12, max_subscribers=12, history=1, depth_periods=0, fixed_depth=4, event="atitude/progress.ev", event_max_notifiers=14, event_max_listeners=14),
+}
+
+# Settings shared by every topic.
+MAX_NODES = 32
+SUBSCRIBER_MAX_BORROWED_SAMPLES = 2
+SAFE_OVERFLOW = True
+
+
+def depth(topic: str, q: int) -> int:
+    """Subscriber buffer size of `topic` for Q base steps per queue unit."""
+    t = TOPICS[topic]
+    return t["fixed_depth"] if t["fixed_depth"] > 0 else t["depth_periods"] * max(q, 1) + 4

@@ -1,0 +1,238 @@
+//! Swapping a component: the controller role played by a Python program
+//! (iceoryx2 Python package, ctypes mirrors of the ICD) and by a Rust PD a
+//! user could have written (examples/), selected from a scenario with no
+//! change to the rest; and `atitude replay`, which feeds one role its
+//! recorded inputs and compares its outputs with the recorded ones.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+use common::{leftovers, processes_mentioning, root};
+
+fn atitude() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_atitude"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("atitude-swap-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("scratch dir");
+    d
+}
+
+/// The Python of the environment launch/setup.sh makes.
+fn python() -> PathBuf {
+    let p = root().join("target/pyenv/bin/python");
+    assert!(
+        p.exists(),
+        "{} missing: run launch/setup.sh (launch/test.sh does)",
+        p.display()
+    );
+    p
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).expect("json")
+}
+
+/// `atitude run` of a shipped scenario into `out`; the launcher's pid and output.
+fn run(scenario: &str, out: &Path) -> (u32, Output) {
+    let child = atitude()
+        .arg("run")
+        .arg(root().join(scenario))
+        .arg("--out")
+        .arg(out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("atitude run starts");
+    let pid = child.id();
+    (pid, child.wait_with_output().expect("atitude run ends"))
+}
+
+/// The ctypes structures of examples/python/atitude_msgs.py have the Rust
+/// layouts: type name, size, alignment, and every field's offset and size,
+/// as Python's ctypes computes them.
+#[test]
+fn python_ctypes_layouts_match_the_rust_layouts() {
+    let script = r#"
+import ctypes, json, sys
+sys.path.insert(0, sys.argv[1])
+import atitude_msgs as m
+out = {}
+for name, t in m.TOPICS.items():
+    c = t["type"]
+    fields = []
+    for f, ft in c._fields_:
+        off = getattr(c, f).offset
+        if f == "header":
+            for hf, _ in m.Header._fields_:
+                d = getattr(m.Header, hf)
+                fields.append(["header." + hf, off + d.offset, d.size])
+        else:
+            fields.append([f, off, getattr(c, f).size])
+    out[name] = dict(type_name=c.type_name(), size=ctypes.sizeof(c), align=ctypes.alignment(c), fields=fields)
+print(json.dumps(out))
+"#;
+    let o = Command::new(python())
+        .arg("-c")
+        .arg(script)
+        .arg(root().join("examples/python"))
+        .output()
+        .expect("python runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let py: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let layouts = atitude_msgs::layouts();
+    assert_eq!(py.as_object().map(|m| m.len()), Some(layouts.len()));
+    for l in layouts {
+        let p = &py[l.topic.name];
+        assert_eq!(p["type_name"], l.type_name, "{}", l.topic.name);
+        assert_eq!(p["size"], l.size, "{}", l.type_name);
+        assert_eq!(p["align"], l.align, "{}", l.type_name);
+        let fields = p["fields"].as_array().expect("fields");
+        assert_eq!(fields.len(), l.fields.len(), "{}", l.type_name);
+        for (f, pf) in l.fields.iter().zip(fields) {
+            assert_eq!(pf[0], f.name, "{}", l.type_name);
+            assert_eq!(pf[1], f.offset, "{}.{}", l.type_name, f.name);
+            assert_eq!(pf[2], f.size(), "{}.{}", l.type_name, f.name);
+        }
+    }
+}
+
+/// The nominal loop with the controller played by the Python PD
+/// (launch/python-controller.toml) and by the Rust PD example
+/// (launch/rust-pd-controller.toml): both run to the end, meet the §8
+/// pointing and rate requirements (p99.7 ≤ 1° and ≤ 3e-3/3e-3/5e-3 °/s over
+/// 500–1500 s), give the same trajectory byte for byte (the same law in
+/// IEEE double arithmetic), and leave nothing behind.
+#[test]
+fn python_and_rust_pd_controllers_run_the_loop() {
+    let dir = scratch("pd");
+    let mut trajectories = Vec::new();
+    for (scenario, out) in [
+        ("launch/python-controller.toml", dir.join("python")),
+        ("launch/rust-pd-controller.toml", dir.join("rust")),
+    ] {
+        let (pid, o) = run(scenario, &out);
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        println!("{scenario}:\n{stdout}");
+        assert!(
+            o.status.success(),
+            "{scenario}: {:?}\n{}",
+            o.status,
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let s = json(&out.join("summary.json"));
+        assert_eq!(s["requirements_met"], true, "{scenario}: {s}");
+        for i in 0..3 {
+            let p = s["pointing_p997_deg"][i].as_f64().expect("number");
+            let r = s["rate_p997_deg_s"][i].as_f64().expect("number");
+            assert!(
+                p <= 1.0 && r <= [3e-3, 3e-3, 5e-3][i],
+                "{scenario}: axis {i}: {p} deg, {r} deg/s"
+            );
+        }
+        assert!(
+            leftovers(pid).is_empty(),
+            "iceoryx2 files left: {:?}",
+            leftovers(pid)
+        );
+        let procs = processes_mentioning(&out.to_string_lossy());
+        assert!(procs.is_empty(), "processes left: {procs:?}");
+        trajectories.push(std::fs::read(out.join("trajectory.csv")).expect("trajectory"));
+    }
+    let log = std::fs::read_to_string(dir.join("python/logs/controller.log")).expect("log");
+    assert!(
+        log.contains("Python PD"),
+        "the Python controller ran: {log}"
+    );
+    assert!(
+        trajectories[0] == trajectories[1],
+        "Python and Rust PD trajectories differ"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `atitude replay`: the shipped estimator and controller fed their
+/// recorded inputs reproduce their recorded outputs bit for bit; the PD
+/// example in place of the controller gives a table of differences.
+#[test]
+fn replay_reproduces_the_recorded_outputs_bit_for_bit() {
+    let dir = scratch("replay");
+    let out = dir.join("run");
+    let o = atitude()
+        .arg("run")
+        .arg(root().join("launch/nominal.toml"))
+        .args(["--duration", "600", "--out"])
+        .arg(&out)
+        .output()
+        .expect("atitude run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let log = out.join("record.log");
+    for role in ["estimator", "controller"] {
+        let j = dir.join(format!("{role}.json"));
+        let o = atitude()
+            .arg("replay")
+            .arg(&log)
+            .args(["--role", role, "--json"])
+            .arg(&j)
+            .output()
+            .expect("atitude replay");
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        println!("{stdout}");
+        assert!(
+            o.status.success(),
+            "{role}: {stdout}{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let r = json(&j);
+        assert_eq!(r["identical"], true, "{r}");
+        let n = if role == "estimator" { 6001 } else { 601 };
+        assert_eq!(r["recorded"], n);
+        assert_eq!(r["replayed"], n);
+    }
+    // another implementation: the differences, and exit 1 with --check
+    let pd = root().join("target/release/pd-controller");
+    assert!(pd.exists(), "build it: cargo build --release --workspace");
+    let j = dir.join("pd.json");
+    let o = atitude()
+        .arg("replay")
+        .arg(&log)
+        .args(["--role", "controller", "--with"])
+        .arg(&pd)
+        .arg("--json")
+        .arg(&j)
+        .arg("--check")
+        .output()
+        .expect("atitude replay");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    println!("{stdout}");
+    assert_eq!(o.status.code(), Some(1), "{stdout}");
+    let r = json(&j);
+    assert_eq!(r["identical"], false);
+    assert_eq!(r["missing"], 0);
+    let fields: Vec<&str> = r["fields"]
+        .as_array()
+        .expect("fields")
+        .iter()
+        .filter_map(|f| f["field"].as_str())
+        .collect();
+    assert!(fields.contains(&"torque_b_nm"), "{fields:?}");
+    assert!(
+        stdout.contains("torque_b_nm") && stdout.contains("max |Δ|"),
+        "{stdout}"
+    );
+    // an unknown role is refused
+    let o = atitude()
+        .arg("replay")
+        .arg(&log)
+        .args(["--role", "plant"])
+        .output()
+        .expect("atitude replay");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("estimator"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
