@@ -148,14 +148,14 @@ class Estimate(ctypes.Structure):
 
 
 class Command(ctypes.Structure):
-    """`atitude::Command.v1` on `atitude/command`, 104 bytes, align 8."""
+    """`atitude::Command.v2` on `atitude/command`, 104 bytes, align 8."""
 
     _fields_ = [
         ("header", Header),
         ("torque_b_nm", ctypes.c_double * 3),  # N m
         ("torque_unsat_b_nm", ctypes.c_double * 3),  # N m
         ("saturated", ctypes.c_uint32),  # bits
-        ("_pad", ctypes.c_uint32),  # -
+        ("status", ctypes.c_uint32),  # bits
     ]
 
     TOPIC = "atitude/command"
@@ -163,7 +163,7 @@ class Command(ctypes.Structure):
     @staticmethod
     def type_name() -> str:
         """The iceoryx2 type name."""
-        return "atitude::Command.v1"
+        return "atitude::Command.v2"
 
 
 class Ready(ctypes.Structure):

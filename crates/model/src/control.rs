@@ -197,7 +197,10 @@ impl ControllerModel {
         };
         self.acc = Vector3::zeros();
         self.n_acc = 0;
-        let ready = est.status & status::INITIALISED != 0;
+        // safe mode: zero torque unless the estimate is usable
+        let usable =
+            est.angles_rad.iter().all(|x| x.is_finite()) && omega.iter().all(|x| x.is_finite());
+        let ready = est.status & status::INITIALISED != 0 && usable;
         let unsat = if ready {
             self.law.torque(&Vector3::from(est.angles_rad), &omega)
         } else {
@@ -223,6 +226,11 @@ impl ControllerModel {
             torque_b_nm: u,
             torque_unsat_b_nm: unsat.into(),
             saturated: sat,
+            status: if ready {
+                0
+            } else {
+                crate::types::cmd_status::SAFE
+            },
         })
     }
 }

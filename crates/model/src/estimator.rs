@@ -12,6 +12,44 @@ use crate::params::Params;
 use crate::types::{Estimate, GyroSample, HorizonSample, SunSample, status};
 use crate::{DEG, DEG_PER_H, ns_to_s};
 
+/// Inputs the estimator refused, by cause.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Rejections {
+    /// Gyro samples non-finite or above [`MAX_RATE_RPS`].
+    pub gyro_invalid: u64,
+    /// Horizon samples non-finite or above [`MAX_ANGLE_RAD`].
+    pub horizon_invalid: u64,
+    /// Sun samples likewise.
+    pub sun_invalid: u64,
+    /// Horizon angles outside the NIS gate.
+    pub horizon_gated: u64,
+    /// Sun yaw observations outside the NIS gate.
+    pub sun_gated: u64,
+    /// Times an angle was re-acquired: after [`REACQUIRE_AFTER`] gated
+    /// observations in a row its variance is inflated to take the
+    /// measurement again (otherwise a filter that has drifted off would
+    /// reject every measurement from then on).
+    pub reacquired: u64,
+}
+
+impl Rejections {
+    pub fn total(&self) -> u64 {
+        self.gyro_invalid
+            + self.horizon_invalid
+            + self.sun_invalid
+            + self.horizon_gated
+            + self.sun_gated
+    }
+}
+
+/// Gated observations in a row after which an angle is re-acquired.
+pub const REACQUIRE_AFTER: u32 = 5;
+
+/// A gyro rate above this (rad/s) is not a measurement.
+pub const MAX_RATE_RPS: f64 = 1.0;
+/// A small-angle observation above this (rad) is not one.
+pub const MAX_ANGLE_RAD: f64 = std::f64::consts::FRAC_PI_2;
+
 /// The estimator.
 #[derive(Debug, Clone)]
 pub struct EstimatorModel {
@@ -20,6 +58,13 @@ pub struct EstimatorModel {
     initialised: bool,
     trapezoidal: bool,
     last_gyro: Option<[f64; 3]>,
+    nis_gate: f64,
+    stale_after_ns: u64,
+    last_horizon_ns: u64,
+    last_sun_ns: u64,
+    gated_in_row: [u32; 3],
+    /// What was refused so far.
+    pub rejected: Rejections,
 }
 
 impl EstimatorModel {
@@ -48,6 +93,12 @@ impl EstimatorModel {
             initialised: false,
             trapezoidal: e.trapezoidal,
             last_gyro: None,
+            nis_gate: e.nis_gate,
+            stale_after_ns: (e.stale_after_s * 1e9).round() as u64,
+            last_horizon_ns: 0,
+            last_sun_ns: 0,
+            gated_in_row: [0; 3],
+            rejected: Rejections::default(),
         }
     }
 
@@ -65,15 +116,38 @@ impl EstimatorModel {
         sun: Option<&SunSample>,
     ) -> Estimate {
         let mut st = 0;
+        // a gyro sample that is not a measurement: keep the last good one
+        let gyro_ok = gyro
+            .rate_b_rps
+            .iter()
+            .all(|w| w.is_finite() && w.abs() <= MAX_RATE_RPS);
+        let rate = if gyro_ok {
+            gyro.rate_b_rps
+        } else {
+            self.rejected.gyro_invalid += 1;
+            st |= status::GYRO_REJECTED;
+            self.last_gyro.unwrap_or([0.0; 3])
+        };
         if let (true, Some(prev)) = (self.initialised, self.last_gyro) {
             let mut w = Vector3::from(prev);
             if self.trapezoidal {
-                w = (w + Vector3::from(gyro.rate_b_rps)) * 0.5;
+                w = (w + Vector3::from(rate)) * 0.5;
             }
             self.kf.propagate(&w);
         }
-        let h = horizon.filter(|h| h.valid && h.roll_rad.is_finite() && h.pitch_rad.is_finite());
-        let s = sun.filter(|s| s.valid && s.yaw_rad.is_finite());
+        let angle_ok = |a: f64| a.is_finite() && a.abs() <= MAX_ANGLE_RAD;
+        let mut h = horizon.filter(|h| h.valid);
+        if h.is_some_and(|h| !(angle_ok(h.roll_rad) && angle_ok(h.pitch_rad))) {
+            self.rejected.horizon_invalid += 1;
+            st |= status::HORIZON_REJECTED;
+            h = None;
+        }
+        let mut s = sun.filter(|s| s.valid);
+        if s.is_some_and(|s| !angle_ok(s.yaw_rad)) {
+            self.rejected.sun_invalid += 1;
+            st |= status::SUN_REJECTED;
+            s = None;
+        }
         let mut upd = crate::kf::Update::default();
         if !self.initialised {
             if let Some(h) = h {
@@ -81,6 +155,8 @@ impl EstimatorModel {
                 self.kf
                     .init([h.roll_rad, h.pitch_rad, yaw], [0.0; 3], self.p0_diag);
                 self.initialised = true;
+                self.last_horizon_ns = gyro.t_ns;
+                self.last_sun_ns = gyro.t_ns;
                 st |= status::HORIZON_USED;
                 if s.is_some() {
                     st |= status::SUN_USED;
@@ -92,15 +168,51 @@ impl EstimatorModel {
                 h.map_or(0.0, |h| h.pitch_rad),
                 s.map_or(0.0, |s| s.yaw_rad),
             ];
-            upd = self.kf.update(y, [h.is_some(), h.is_some(), s.is_some()]);
-            if h.is_some() {
-                st |= status::HORIZON_USED;
+            let mut use_ = [h.is_some(), h.is_some(), s.is_some()];
+            // outlier gate, per observed angle, on ν²/S (χ²₁)
+            if self.nis_gate > 0.0 {
+                for i in 0..3 {
+                    if !use_[i] {
+                        continue;
+                    }
+                    if self.kf.innovation_test(i, y[i]) <= self.nis_gate {
+                        self.gated_in_row[i] = 0;
+                    } else if self.gated_in_row[i] + 1 >= REACQUIRE_AFTER {
+                        self.kf.inflate(i, y[i]);
+                        self.gated_in_row[i] = 0;
+                        self.rejected.reacquired += 1;
+                    } else {
+                        self.gated_in_row[i] += 1;
+                        use_[i] = false;
+                        if i < 2 {
+                            self.rejected.horizon_gated += 1;
+                            st |= status::HORIZON_REJECTED;
+                        } else {
+                            self.rejected.sun_gated += 1;
+                            st |= status::SUN_REJECTED;
+                        }
+                    }
+                }
             }
-            if s.is_some() {
+            upd = self.kf.update(y, use_);
+            if use_[0] || use_[1] {
+                st |= status::HORIZON_USED;
+                self.last_horizon_ns = gyro.t_ns;
+            }
+            if use_[2] {
                 st |= status::SUN_USED;
+                self.last_sun_ns = gyro.t_ns;
             }
         }
-        self.last_gyro = Some(gyro.rate_b_rps);
+        if self.initialised {
+            if gyro.t_ns.saturating_sub(self.last_horizon_ns) > self.stale_after_ns {
+                st |= status::HORIZON_STALE;
+            }
+            if gyro.t_ns.saturating_sub(self.last_sun_ns) > self.stale_after_ns {
+                st |= status::SUN_STALE;
+            }
+        }
+        self.last_gyro = Some(rate);
         if self.initialised {
             st |= status::INITIALISED;
         }
@@ -118,11 +230,7 @@ impl EstimatorModel {
             angles_rad: [x[0], x[1], x[2]],
             drift_b_rps: drift,
             p_row_major: p,
-            rate_cal_b_rps: [
-                gyro.rate_b_rps[0] - drift[0],
-                gyro.rate_b_rps[1] - drift[1],
-                gyro.rate_b_rps[2] - drift[2],
-            ],
+            rate_cal_b_rps: [rate[0] - drift[0], rate[1] - drift[1], rate[2] - drift[2]],
             innovation_rad: upd.innovation_rad,
             nis: upd.nis,
             n_obs: upd.n_obs,
@@ -148,7 +256,11 @@ mod tests {
 
     #[test]
     fn covariance_matches_the_deterministic_table_within_one_percent() {
-        let p = Params::default();
+        // the covariance alone: the data here (an inertially fixed truth
+        // that the filter's kinematics do not expect) would trip the
+        // data-dependent outlier gate, which T3 is not about
+        let mut p = Params::default();
+        p.estimator.nis_gate = 0.0;
         let mut est = EstimatorModel::new(&p);
         let mut gyro = GyroModel::new(&p, stream(1, "gyro"));
         let mut hor = HorizonModel::new(&p, stream(1, "horizon"));

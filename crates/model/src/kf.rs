@@ -125,6 +125,21 @@ impl Kf {
 
     /// Update with the observed components of `y` (roll, pitch, yaw, rad),
     /// Joseph form `P⁺ = (I − KH) P⁻ (I − KH)ᵀ + K R Kᵀ`.
+    /// ν²/S of a scalar observation `y_rad` of angle `i` (χ²₁ for a
+    /// consistent filter).
+    pub fn innovation_test(&self, i: usize, y_rad: f64) -> f64 {
+        let nu = y_rad - self.x[i];
+        nu * nu / (self.p[(i, i)] + self.r_diag[i])
+    }
+
+    /// Inflate the variance of angle `i` so that observation `y_rad` lies
+    /// inside one sigma of the prediction (re-acquisition after the gate
+    /// has rejected an axis for too long).
+    pub fn inflate(&mut self, i: usize, y_rad: f64) {
+        let nu = y_rad - self.x[i];
+        self.p[(i, i)] += nu * nu;
+    }
+
     pub fn update(&mut self, y_rad: [f64; 3], observed: [bool; 3]) -> Update {
         let mut out = Update::default();
         // H has a zero row for an unobserved axis, so that axis decouples:

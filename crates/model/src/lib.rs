@@ -16,6 +16,7 @@
 pub mod control;
 pub mod discrete;
 pub mod estimator;
+pub mod faults;
 pub mod kf;
 pub mod params;
 pub mod plant;

@@ -231,6 +231,11 @@ pub struct Estimator {
     pub q_scale: f64,
     /// Propagate with the mean of two consecutive gyro samples (method.md §5.7).
     pub trapezoidal: bool,
+    /// Reject an observation whose normalised innovation squared ν²/S
+    /// exceeds this (χ²₁; 16 = 4σ, false alarm 6e-5); 0 disables the gate.
+    pub nis_gate: f64,
+    /// An input with no usable observation for this long is reported stale, s.
+    pub stale_after_s: f64,
 }
 
 impl Default for Estimator {
@@ -244,6 +249,8 @@ impl Default for Estimator {
             sun_noise_deg: None,
             q_scale: 1.0,
             trapezoidal: false,
+            nis_gate: 16.0,
+            stale_after_s: 3.0,
         }
     }
 }
@@ -310,6 +317,8 @@ pub struct Params {
     pub sun: Sun,
     pub estimator: Estimator,
     pub controller: Controller,
+    /// Injected faults (`[[faults]]`).
+    pub faults: Vec<crate::faults::Fault>,
 }
 
 /// A parameter outside its valid range.
@@ -540,6 +549,21 @@ impl Params {
             p.estimator.angle_sigma0_deg > 0.0,
             "must be > 0",
         )?;
+        check(
+            "estimator.nis_gate",
+            p.estimator.nis_gate,
+            p.estimator.nis_gate >= 0.0,
+            "must be ≥ 0 (0 disables the gate)",
+        )?;
+        check(
+            "estimator.stale_after_s",
+            p.estimator.stale_after_s,
+            p.estimator.stale_after_s > 0.0,
+            "must be > 0 s",
+        )?;
+        for (i, f) in p.faults.iter().enumerate() {
+            f.validate(i)?;
+        }
         check(
             "estimator.q_scale",
             p.estimator.q_scale,

@@ -4,6 +4,7 @@
 
 use rand_distr::{Distribution, Normal, StandardNormal};
 
+use crate::faults::{Injector, Sensor};
 use crate::params::Params;
 use crate::rng::Stream;
 use crate::types::{GyroSample, GyroTruth, HorizonSample, SunSample, Truth};
@@ -32,6 +33,7 @@ pub struct GyroModel {
     drift: [f64; 3],
     sigma_n: f64,
     sigma_rw: f64,
+    faults: Injector,
 }
 
 impl GyroModel {
@@ -49,6 +51,7 @@ impl GyroModel {
             drift,
             sigma_n: p.gyro.arw_rad_sqrt_s / dt.sqrt(),
             sigma_rw: p.gyro.drift_rw_rad_s15 * dt.sqrt(),
+            faults: Injector::new(&p.faults, Sensor::Gyro),
         }
     }
 
@@ -61,9 +64,17 @@ impl GyroModel {
         for i in 0..3 {
             rate[i] = truth.omega_bi_b_rps[i] + self.drift[i] + self.sigma_n * n[i];
         }
-        let drift = self.drift;
+        let mut drift = self.drift;
         for i in 0..3 {
             self.drift[i] += self.sigma_rw * w[i];
+        }
+        if !self.faults.is_empty() {
+            let b = self.faults.gyro_bias(truth.t_ns);
+            for i in 0..3 {
+                rate[i] += b[i];
+                drift[i] += b[i];
+            }
+            self.faults.gyro(truth.t_ns, &mut rate);
         }
         (
             GyroSample {
@@ -88,6 +99,7 @@ pub struct HorizonModel {
     period_ns: u64,
     noise: Normal<f64>,
     bias: [f64; 2],
+    faults: Injector,
 }
 
 impl HorizonModel {
@@ -97,6 +109,7 @@ impl HorizonModel {
             period_ns: period_ns(p.horizon.rate_hz),
             noise: Normal::new(0.0, p.horizon.noise_deg * DEG).expect("validated σ"),
             bias: p.horizon.bias_deg.map(|b| b * DEG),
+            faults: Injector::new(&p.faults, Sensor::Horizon),
         }
     }
 
@@ -107,11 +120,18 @@ impl HorizonModel {
         }
         let nr = self.noise.sample(&mut self.rng);
         let np = self.noise.sample(&mut self.rng);
+        let mut a = [
+            truth.angles_bo_rad[0] + self.bias[0] + nr,
+            truth.angles_bo_rad[1] + self.bias[1] + np,
+        ];
+        if !self.faults.is_empty() && !self.faults.observation(truth.t_ns, &mut a) {
+            return None;
+        }
         Some(HorizonSample {
             k: truth.k,
             t_ns: truth.t_ns,
-            roll_rad: truth.angles_bo_rad[0] + self.bias[0] + nr,
-            pitch_rad: truth.angles_bo_rad[1] + self.bias[1] + np,
+            roll_rad: a[0],
+            pitch_rad: a[1],
             valid: true,
         })
     }
@@ -123,6 +143,7 @@ pub struct SunModel {
     rng: Stream,
     period_ns: u64,
     noise: Normal<f64>,
+    faults: Injector,
 }
 
 impl SunModel {
@@ -131,6 +152,7 @@ impl SunModel {
             rng,
             period_ns: period_ns(p.sun.rate_hz),
             noise: Normal::new(0.0, p.sun.noise_deg * DEG).expect("validated σ"),
+            faults: Injector::new(&p.faults, Sensor::Sun),
         }
     }
 
@@ -141,14 +163,18 @@ impl SunModel {
         }
         let ny = self.noise.sample(&mut self.rng);
         let valid = !truth.in_eclipse;
+        let mut yaw = [if valid {
+            truth.angles_bo_rad[2] + ny
+        } else {
+            0.0
+        }];
+        if !self.faults.is_empty() && !self.faults.observation(truth.t_ns, &mut yaw) {
+            return None;
+        }
         Some(SunSample {
             k: truth.k,
             t_ns: truth.t_ns,
-            yaw_rad: if valid {
-                truth.angles_bo_rad[2] + ny
-            } else {
-                0.0
-            },
+            yaw_rad: yaw[0],
             sun_b: if valid { truth.sun_b } else { [0.0; 3] },
             valid,
         })

@@ -185,15 +185,15 @@ messages! {
     }
 
     /// Body torque command, at control instants (topic `command`).
-    Command = "atitude::Command.v1" {
+    Command = "atitude::Command.v2" {
         /// Commanded body torque (u = −ḣ), in B.
         torque_b_nm: [f64; 3] => "N m",
         /// The law's torque before saturation, in B.
         torque_unsat_b_nm: [f64; 3] => "N m",
         /// Bit i: axis i clamped to the torque limit.
         saturated: u32 => "bits",
-        /// Explicit padding, 0.
-        _pad: u32 => "",
+        /// 1: safe mode, the estimate was not usable (not initialised or not finite) and the torque is zero.
+        status: u32 => "bits",
     }
 
     /// A component announces that its ports exist (topic `ready`).

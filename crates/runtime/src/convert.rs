@@ -173,7 +173,7 @@ impl Wire for m::TorqueCmd {
             torque_b_nm: self.torque_b_nm,
             torque_unsat_b_nm: self.torque_unsat_b_nm,
             saturated: self.saturated,
-            _pad: 0,
+            status: self.status,
         }
     }
     fn from_msg(x: &w::Command) -> Self {
@@ -183,6 +183,7 @@ impl Wire for m::TorqueCmd {
             torque_b_nm: x.torque_b_nm,
             torque_unsat_b_nm: x.torque_unsat_b_nm,
             saturated: x.saturated,
+            status: x.status,
         }
     }
 }

@@ -131,6 +131,8 @@ pub struct Scenario {
     pub runtime: RuntimeCfg,
     /// Executable per role, for `atitude run`.
     pub roles: BTreeMap<String, Role>,
+    /// Injected faults (`[[faults]]`, docs/reliability.md).
+    pub faults: Vec<atitude_model::faults::Fault>,
     /// Directory of the scenario file (for relative paths); not a key.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -159,6 +161,7 @@ impl Default for Scenario {
             open_loop: None,
             runtime: RuntimeCfg::default(),
             roles: BTreeMap::new(),
+            faults: Vec::new(),
             base_dir: PathBuf::from("."),
         }
     }
@@ -239,6 +242,7 @@ impl Scenario {
             sun: self.sun.clone(),
             estimator: self.estimator.clone(),
             controller: self.controller.clone(),
+            faults: self.faults.clone(),
         }
     }
 

@@ -1,0 +1,347 @@
+//! Faults and bad input on the in-process loop (the same model code runs
+//! in the processes): each shipped scenario of launch/faults/, and random
+//! input to the validators. Figures: docs/reliability.md.
+
+mod common;
+
+use atitude_model::types::{Estimate, status};
+use atitude_model::{DEG, DEG_PER_H};
+use atitude_sim::harness::{Observer, StepRecord};
+use atitude_sim::{Accumulator, Components, Scenario, Summary};
+use common::scenario;
+use rand::{RngExt, SeedableRng};
+
+/// What the tests look at, per 0.1 s step.
+#[derive(Default)]
+struct Trace {
+    t_s: Vec<f64>,
+    err_deg: Vec<[f64; 3]>,
+    sigma_deg: Vec<[f64; 3]>,
+    drift_err_deg_h: Vec<[f64; 3]>,
+    status: Vec<u32>,
+    finite: bool,
+    safe_cmds: u64,
+}
+
+impl Observer for Trace {
+    fn on_step(&mut self, r: &StepRecord<'_>) {
+        let e: &Estimate = r.estimate;
+        let t = r.truth;
+        if self.t_s.is_empty() {
+            self.finite = true;
+        }
+        self.t_s.push(atitude_model::ns_to_s(t.t_ns));
+        self.err_deg.push(std::array::from_fn(|i| {
+            (e.angles_rad[i] - t.angles_bo_rad[i]) / DEG
+        }));
+        self.sigma_deg
+            .push(std::array::from_fn(|i| e.p_row_major[i * 7].sqrt() / DEG));
+        self.drift_err_deg_h.push(std::array::from_fn(|i| {
+            (e.drift_b_rps[i] - r.gyro_truth.drift_b_rps[i]) / DEG_PER_H
+        }));
+        self.status.push(e.status);
+        self.finite &= e
+            .angles_rad
+            .iter()
+            .chain(&e.p_row_major)
+            .all(|x| x.is_finite());
+        if let Some(c) = r.command {
+            self.finite &= c.torque_b_nm.iter().all(|x| x.is_finite());
+            if c.status != 0 {
+                self.safe_cmds += 1;
+            }
+        }
+    }
+}
+
+impl Trace {
+    fn at(&self, t_s: f64) -> usize {
+        self.t_s
+            .iter()
+            .position(|&t| t >= t_s - 1e-9)
+            .expect("time in run")
+    }
+}
+
+fn run(sc: &Scenario) -> (Trace, Summary, atitude_model::estimator::Rejections) {
+    let mut c = Components::new(sc).expect("components");
+    let mut obs = (
+        Accumulator::new(&sc.summary, sc.n_steps() as usize + 1),
+        Trace::default(),
+    );
+    atitude_sim::run(&mut c, sc.n_steps(), &mut obs);
+    (obs.1, obs.0.summary(), c.estimator.rejected)
+}
+
+fn window(tr: &Trace, from_s: f64, to_s: f64) -> std::ops::Range<usize> {
+    tr.at(from_s)..tr.at(to_s)
+}
+
+/// The summary of the same run over another steady-state window.
+fn summary_from(sc: &Scenario, start_s: f64) -> Summary {
+    let mut sc = sc.clone();
+    sc.summary.steady_state_start_s = start_s;
+    run(&sc).1
+}
+
+/// Sun sensor dropped 600–900 s: yaw runs on the gyro (SUN_STALE from 3 s
+/// into the gap until the Sun returns), its √P grows by more than 1.4× and
+/// the yaw error stays inside 3√P; 100 s after the Sun returns yaw √P is
+/// back within 30 % of its value before the gap; the requirements hold over
+/// 500–1500 s, gap included.
+#[test]
+fn sun_dropout_yaw_runs_on_the_gyro_and_reconverges() {
+    let sc = scenario("launch/faults/sun-dropout.toml");
+    let (tr, s, _) = run(&sc);
+    let before = tr.sigma_deg[tr.at(599.0)][2];
+    let end_gap = tr.sigma_deg[tr.at(899.9)][2];
+    let after = tr.sigma_deg[tr.at(1000.0)][2];
+    println!(
+        "yaw √P: {before:.4} before, {end_gap:.4} at the end of the gap, {after:.4} 100 s after"
+    );
+    assert!(end_gap > 1.4 * before, "yaw √P {before} → {end_gap}");
+    for i in window(&tr, 600.0, 900.0) {
+        assert!(
+            tr.err_deg[i][2].abs() <= 3.0 * tr.sigma_deg[i][2],
+            "t {}: yaw error outside 3√P",
+            tr.t_s[i]
+        );
+    }
+    for i in window(&tr, 604.0, 900.0) {
+        assert!(
+            tr.status[i] & status::SUN_STALE != 0,
+            "t {}: not stale",
+            tr.t_s[i]
+        );
+    }
+    assert!(tr.status[tr.at(901.0)] & status::SUN_STALE == 0);
+    assert!(
+        after <= 1.3 * before,
+        "yaw √P {after} 100 s after the gap vs {before}"
+    );
+    assert!(s.requirements_met, "{s}");
+}
+
+/// Horizon dropped 600–720 s: roll and pitch run on the gyro
+/// (HORIZON_STALE), their √P grows, their errors stay inside 3√P, and the
+/// requirements hold.
+#[test]
+fn horizon_dropout_roll_pitch_run_on_the_gyro() {
+    let sc = scenario("launch/faults/horizon-dropout.toml");
+    let (tr, s, _) = run(&sc);
+    let (b, e) = (tr.sigma_deg[tr.at(599.0)], tr.sigma_deg[tr.at(719.9)]);
+    println!(
+        "roll/pitch √P {:.4}/{:.4} → {:.4}/{:.4}",
+        b[0], b[1], e[0], e[1]
+    );
+    assert!(e[0] > 1.2 * b[0] && e[1] > 1.2 * b[1]);
+    for i in window(&tr, 600.0, 720.0) {
+        for a in 0..2 {
+            assert!(tr.err_deg[i][a].abs() <= 3.0 * tr.sigma_deg[i][a]);
+        }
+    }
+    assert!(tr.status[tr.at(700.0)] & status::HORIZON_STALE != 0);
+    assert!(tr.status[tr.at(730.0)] & status::HORIZON_STALE == 0);
+    assert!(s.requirements_met, "{s}");
+}
+
+/// 5° spikes on roll and pitch every 10 s for 300 s (30 samples): the NIS
+/// gate rejects all 60 angles, none is taken, the estimation error stays
+/// below 0.05°, and the requirements hold.
+#[test]
+fn horizon_outliers_are_gated() {
+    let sc = scenario("launch/faults/horizon-outliers.toml");
+    let (tr, s, rej) = run(&sc);
+    println!("{rej:?}");
+    assert_eq!(rej.horizon_gated, 60);
+    assert_eq!(rej.reacquired, 0);
+    for i in window(&tr, 600.0, 900.0) {
+        assert!(tr.err_deg[i][0].abs() < 0.05 && tr.err_deg[i][1].abs() < 0.05);
+    }
+    assert!(s.requirements_met, "{s}");
+}
+
+/// One NaN in each of gyro, horizon and Sun: each rejected and counted
+/// (status bit at that step), everything downstream stays finite, and the
+/// requirements hold.
+#[test]
+fn nan_in_a_message_is_rejected_and_counted() {
+    let sc = scenario("launch/faults/nan-injection.toml");
+    let (tr, s, rej) = run(&sc);
+    assert_eq!(
+        (rej.gyro_invalid, rej.horizon_invalid, rej.sun_invalid),
+        (1, 1, 1),
+        "{rej:?}"
+    );
+    assert!(tr.status[tr.at(700.0)] & status::GYRO_REJECTED != 0);
+    assert!(tr.status[tr.at(800.0)] & status::HORIZON_REJECTED != 0);
+    assert!(tr.status[tr.at(900.0)] & status::SUN_REJECTED != 0);
+    assert!(tr.finite);
+    assert_eq!(tr.safe_cmds, 0);
+    assert!(s.requirements_met, "{s}");
+}
+
+/// A 5 °/h bias step on the x gyro at 600 s: the filter takes it as drift,
+/// slowly (its Q allows a drift random walk of 0.0124 °/h/√h): the drift
+/// error falls from 5 to below 2.5 °/h by 1500 s; pointing stays inside the
+/// 1° requirement (about 0.2°). The filter is overconfident meanwhile (see
+/// docs/reliability.md).
+#[test]
+fn gyro_bias_step_is_learnt_as_drift() {
+    let sc = scenario("launch/faults/gyro-bias-step.toml");
+    let (tr, s, _) = run(&sc);
+    let e600 = tr.drift_err_deg_h[tr.at(600.0)][0].abs();
+    let e1500 = tr.drift_err_deg_h[tr.at(1500.0)][0].abs();
+    println!(
+        "x drift error {e600:.3} → {e1500:.3} deg/h; pointing p99.7 {:?}",
+        s.pointing_p997_deg
+    );
+    assert!(e600 > 4.9 && e1500 < 2.5);
+    assert!(s.requirements_met, "{s}");
+}
+
+/// The y gyro frozen 600–660 s: the pitch estimate drifts off, the gate
+/// rejects it, and after 5 rejections in a row the filter re-acquires the
+/// horizon instead of locking out (as it did before re-acquisition: a
+/// permanent 0.9° pitch error). 100 s after the gyro recovers the pitch
+/// error is below 0.05° and the requirements hold from then on.
+#[test]
+fn gyro_freeze_is_survived_by_reacquisition() {
+    let sc = scenario("launch/faults/gyro-freeze.toml");
+    let (tr, _, rej) = run(&sc);
+    println!("{rej:?}");
+    assert!(rej.reacquired >= 1, "{rej:?}");
+    for i in window(&tr, 760.0, 1500.0) {
+        assert!(
+            tr.err_deg[i][1].abs() < 0.05,
+            "t {}: pitch error {}",
+            tr.t_s[i],
+            tr.err_deg[i][1]
+        );
+    }
+    let after = summary_from(&sc, 760.0);
+    assert!(after.requirements_met, "{after}");
+}
+
+/// Random bytes as gyro, horizon and Sun messages into the estimator:
+/// 20 000 steps, no panic; every sample that is not a finite, in-range
+/// measurement is rejected with its cause counted, and the estimate stays
+/// finite.
+#[test]
+fn random_messages_are_rejected_with_a_reason() {
+    use atitude_model::types::{GyroSample, HorizonSample, SunSample};
+    let sc = scenario("launch/nominal.toml");
+    let mut est = atitude_model::estimator::EstimatorModel::new(&sc.params());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut f = || {
+        // any bit pattern: NaN, infinities, huge and tiny values, and some normal ones
+        if rng.random_bool(0.5) {
+            f64::from_bits(rng.random())
+        } else {
+            rng.random_range(-0.01..0.01)
+        }
+    };
+    let n = 20_000u64;
+    let mut bad = 0u64;
+    for k in 0..n {
+        let t_ns = k * 100_000_000;
+        let g = GyroSample {
+            k,
+            t_ns,
+            rate_b_rps: [f(), f(), f()],
+        };
+        let h = HorizonSample {
+            k,
+            t_ns,
+            roll_rad: f(),
+            pitch_rad: f(),
+            valid: true,
+        };
+        let s = SunSample {
+            k,
+            t_ns,
+            yaw_rad: f(),
+            sun_b: [0.0; 3],
+            valid: true,
+        };
+        let ok = |x: f64, lim: f64| x.is_finite() && x.abs() <= lim;
+        bad += !g.rate_b_rps.iter().all(|&x| ok(x, 1.0)) as u64;
+        let e = est.step(&g, Some(&h), Some(&s));
+        assert!(
+            e.angles_rad
+                .iter()
+                .chain(&e.p_row_major)
+                .all(|x| x.is_finite()),
+            "step {k}"
+        );
+    }
+    let r = est.rejected;
+    println!("{n} random steps: {r:?}");
+    assert_eq!(r.gyro_invalid, bad);
+    assert!(r.horizon_invalid > 0 && r.sun_invalid > 0);
+}
+
+/// Random scenario files: the nominal file with bytes flipped, lines cut
+/// and keys or values replaced, 5000 cases. The parser never panics; every
+/// refusal names the file, and a value error the key.
+#[test]
+fn random_scenario_files_are_refused_with_a_reason() {
+    let base = std::fs::read_to_string(common::root().join("launch/faults/sun-dropout.toml"))
+        .expect("file");
+    let lines: Vec<&str> = base.lines().collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let junk = [
+        "-1",
+        "nan",
+        "\"x\"",
+        "1e400",
+        "[1, 2]",
+        "{ a = 1 }",
+        "true",
+        "0",
+        "=",
+        "[[faults]]",
+        "kind = \"boom\"",
+    ];
+    let (mut ok, mut refused) = (0, 0);
+    let path = std::path::Path::new("fuzz.toml");
+    for _ in 0..5000 {
+        let mut text: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+        for _ in 0..rng.random_range(1..4) {
+            let i = rng.random_range(0..text.len());
+            match rng.random_range(0..4) {
+                0 => {
+                    text.remove(i);
+                    if text.is_empty() {
+                        text.push(String::new());
+                    }
+                }
+                1 => {
+                    if let Some((k, _)) = text[i].clone().split_once('=') {
+                        text[i] = format!("{k}= {}", junk[rng.random_range(0..junk.len())]);
+                    }
+                }
+                2 => text.insert(i, junk[rng.random_range(0..junk.len())].to_string()),
+                _ => {
+                    let mut b = text[i].clone().into_bytes();
+                    if !b.is_empty() {
+                        let j = rng.random_range(0..b.len());
+                        b[j] = rng.random_range(0x20..0x7f);
+                    }
+                    text[i] = String::from_utf8_lossy(&b).into_owned();
+                }
+            }
+        }
+        match Scenario::parse(&text.join("\n"), path) {
+            Ok(_) => ok += 1,
+            Err(e) => {
+                refused += 1;
+                let m = e.to_string();
+                assert!(m.starts_with("fuzz.toml"), "{m}");
+                assert!(m.len() > "fuzz.toml: ".len() + 5, "{m}");
+            }
+        }
+    }
+    println!("5000 mutated scenario files: {ok} accepted, {refused} refused with a message");
+    assert!(refused > 1000);
+}
