@@ -345,3 +345,64 @@ fn random_scenario_files_are_refused_with_a_reason() {
     println!("5000 mutated scenario files: {ok} accepted, {refused} refused with a message");
     assert!(refused > 1000);
 }
+
+/// SIGKILL of each role in turn (a `kill` fault at t ≥ 300 s of a 6000 s
+/// lockstep run, sent by the launcher): the run stops with the role's exit
+/// code (3 + its index) and an error naming it, never hangs, the recorder's
+/// log stays readable up to its last complete record (`atitude export`
+/// succeeds, also when the recorder itself was killed), and no process or
+/// iceoryx2 file is left.
+#[test]
+fn sigkill_of_each_role_stops_the_run_cleanly() {
+    let dir = std::env::temp_dir().join(format!("atitude-kill-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch");
+    for (i, role) in atitude_sim::scenario::ROLES.iter().enumerate() {
+        let sc = dir.join(format!("kill-{role}.toml"));
+        std::fs::write(
+            &sc,
+            format!("name = \"kill-{role}\"\nseed = 101\nduration_s = 6000.0\n[[faults]]\nkind = \"kill\"\nrole = \"{role}\"\nat_s = 300.0\n"),
+        )
+        .expect("scenario");
+        let out = dir.join(role);
+        let child = std::process::Command::new(env!("CARGO_BIN_EXE_atitude"))
+            .arg("run")
+            .arg(&sc)
+            .arg("--out")
+            .arg(&out)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("atitude run");
+        let pid = child.id();
+        let o = child.wait_with_output().expect("ends");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(3 + i as i32), "{role}: {err}");
+        assert!(
+            err.contains(&format!("role `{role}` failed")),
+            "{role}: {err}"
+        );
+        let x = std::process::Command::new(env!("CARGO_BIN_EXE_atitude"))
+            .arg("export")
+            .arg(out.join("record.log"))
+            .output()
+            .expect("export");
+        assert!(
+            x.status.success(),
+            "{role}: export: {}",
+            String::from_utf8_lossy(&x.stderr)
+        );
+        assert!(
+            String::from_utf8_lossy(&x.stdout).contains("truth.csv"),
+            "{role}"
+        );
+        assert!(
+            common::leftovers(pid).is_empty(),
+            "{role}: {:?}",
+            common::leftovers(pid)
+        );
+        let procs = common::processes_mentioning(&out.to_string_lossy());
+        assert!(procs.is_empty(), "{role}: processes left: {procs:?}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

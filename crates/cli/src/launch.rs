@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use atitude_runtime::domain::{self, DOMAIN_ENV, Domain};
-use atitude_runtime::supervisor::{self, Exit, Spec};
+use atitude_runtime::supervisor::{self, Exit, Poll, Spec};
 use atitude_sim::Scenario;
 use atitude_sim::harness::Observer;
 use atitude_sim::scenario::ROLES;
@@ -188,6 +188,17 @@ pub fn run_observed(
     }
     let t0 = Instant::now();
     let deadline = sc.runtime.run_timeout_s.map(Duration::from_secs_f64);
+    let mut kills: Vec<(String, f64)> = sc
+        .faults
+        .iter()
+        .filter_map(|f| match f {
+            atitude_model::faults::Fault::Kill { role, at_s } => Some((role.clone(), *at_s)),
+            _ => None,
+        })
+        .collect();
+    let mut logged_step = 0u64;
+    let step_s = atitude_model::ns_to_s(sc.params().base_step_ns());
+    let events = std::cell::RefCell::new(&mut say);
     let report = supervisor::run(
         &specs,
         deadline,
@@ -201,13 +212,28 @@ pub fn run_observed(
                 }
                 if let Some(k) = last {
                     bar.set(k);
+                    logged_step = k;
                 }
             }
-            iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
+            if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+                return Poll::Interrupt;
+            }
+            // injected kills whose time the recorder has logged
+            if let Some(i) = kills
+                .iter()
+                .position(|(_, at)| logged_step as f64 * step_s >= *at)
+            {
+                let (role, at) = kills.remove(i);
+                (events.borrow_mut())(&format!(
+                    "injected fault: SIGKILL to `{role}` at t ≥ {at} s"
+                ));
+                return Poll::Kill(role);
+            }
+            Poll::Continue
         },
         |role, e| {
             if !e.ok() {
-                say(&format!("{role}: {e}"));
+                (events.borrow_mut())(&format!("{role}: {e}"));
             }
         },
     );

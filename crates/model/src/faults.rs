@@ -71,6 +71,9 @@ pub enum Fault {
         start_s: f64,
         end_s: f64,
     },
+    /// `atitude run` only: the launcher sends SIGKILL to `role` once the
+    /// recorder has logged `at_s` (it looks every 50 ms of wall time).
+    Kill { role: String, at_s: f64 },
 }
 
 fn ns(s: f64) -> u64 {
@@ -86,13 +89,14 @@ fn bad(i: usize, key: &str, v: f64, reason: &str) -> ParamError {
 }
 
 impl Fault {
-    /// The sensor it acts on.
-    pub fn sensor(&self) -> Sensor {
+    /// The sensor it acts on (none for a kill).
+    pub fn sensor(&self) -> Option<Sensor> {
         match self {
             Fault::Dropout { sensor, .. }
             | Fault::Outliers { sensor, .. }
-            | Fault::Nan { sensor, .. } => *sensor,
-            Fault::GyroBias { .. } | Fault::GyroFreeze { .. } => Sensor::Gyro,
+            | Fault::Nan { sensor, .. } => Some(*sensor),
+            Fault::GyroBias { .. } | Fault::GyroFreeze { .. } => Some(Sensor::Gyro),
+            Fault::Kill { .. } => None,
         }
     }
 
@@ -178,6 +182,7 @@ impl Fault {
                 }
             }
             Fault::GyroFreeze { start_s, end_s, .. } => window(*start_s, *end_s),
+            Fault::Kill { at_s, .. } => time("at_s", *at_s),
         }
     }
 }
@@ -197,7 +202,7 @@ impl Injector {
         Self {
             faults: list
                 .iter()
-                .filter(|f| f.sensor() == sensor)
+                .filter(|f| f.sensor() == Some(sensor))
                 .map(|f| (f.clone(), false))
                 .collect(),
             ..Self::default()
@@ -242,7 +247,7 @@ impl Injector {
                         self.injected += 1;
                     }
                 }
-                Fault::GyroBias { .. } | Fault::GyroFreeze { .. } => {}
+                Fault::GyroBias { .. } | Fault::GyroFreeze { .. } | Fault::Kill { .. } => {}
             }
         }
         keep
@@ -293,7 +298,10 @@ impl Injector {
                         self.injected += 1;
                     }
                 }
-                Fault::Dropout { .. } | Fault::Outliers { .. } | Fault::GyroBias { .. } => {}
+                Fault::Dropout { .. }
+                | Fault::Outliers { .. }
+                | Fault::GyroBias { .. }
+                | Fault::Kill { .. } => {}
             }
         }
     }

@@ -107,13 +107,25 @@ fn kill(pid: u32, sig: i32) {
     }
 }
 
+/// What the launcher's poll asks of the supervisor.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Poll {
+    /// Carry on.
+    Continue,
+    /// Stop the run (Ctrl-C, SIGTERM).
+    Interrupt,
+    /// Send SIGKILL to this role now (an injected fault).
+    Kill(String),
+}
+
 /// Start every spec and supervise until all have exited. `deadline` bounds
-/// the whole run; `interrupted` is polled to honour Ctrl-C.
+/// the whole run; `poll` is called every 50 ms, to honour Ctrl-C and the
+/// injected kills.
 pub fn run(
     specs: &[Spec],
     deadline: Option<Duration>,
     grace: Duration,
-    mut interrupted: impl FnMut() -> bool,
+    mut poll: impl FnMut() -> Poll,
     mut on_exit: impl FnMut(&str, &Exit),
 ) -> Result<Report, SuperviseError> {
     let (tx, rx) = mpsc::channel::<(usize, ExitStatus)>();
@@ -197,8 +209,19 @@ pub fn run(
             Err(mpsc::RecvTimeoutError::Timeout) => {}
             Err(mpsc::RecvTimeoutError::Disconnected) => break,
         }
-        if stopping.is_none() && interrupted() {
-            was_interrupted = true;
+        if stopping.is_none() {
+            match poll() {
+                Poll::Continue => {}
+                Poll::Interrupt => was_interrupted = true,
+                Poll::Kill(role) => {
+                    if let Some(i) = specs.iter().position(|s| s.role == role)
+                        && exits[i].is_none()
+                    {
+                        tracing::info!(role, "injected fault: SIGKILL");
+                        kill(pids[i], libc::SIGKILL);
+                    }
+                }
+            }
         }
         if stopping.is_none() && deadline.is_some_and(|d| t0.elapsed() > d) {
             timed_out = true;

@@ -277,6 +277,17 @@ impl Scenario {
             value: v,
             reason: reason.into(),
         };
+        for (i, f) in self.faults.iter().enumerate() {
+            if let atitude_model::faults::Fault::Kill { role, .. } = f
+                && !ROLES.contains(&role.as_str())
+            {
+                return Err(bad(
+                    &format!("faults[{i}].role"),
+                    role.clone(),
+                    &format!("not a role of the loop ({})", ROLES.join(", ")),
+                ));
+            }
+        }
         if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 1e7) {
             return Err(bad(
                 "duration_s",
