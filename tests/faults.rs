@@ -406,3 +406,44 @@ fn sigkill_of_each_role_stops_the_run_cleanly() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The faults act inside the sensor models, so a fault scenario over shared
+/// memory gives the in-process trajectory byte for byte; the estimator
+/// process logs each rejected input with its topic, step and reason.
+#[test]
+fn faults_act_the_same_over_shared_memory() {
+    let dir = std::env::temp_dir().join(format!("atitude-faultmp-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let sc = common::root().join("launch/faults/nan-injection.toml");
+    for cmd in ["run", "sim"] {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_atitude"))
+            .arg(cmd)
+            .arg(&sc)
+            .arg("--out")
+            .arg(dir.join(cmd))
+            .output()
+            .expect("atitude");
+        assert!(
+            o.status.success(),
+            "{cmd}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    let a = std::fs::read(dir.join("run/trajectory.csv")).expect("run trajectory");
+    let b = std::fs::read(dir.join("sim/trajectory.csv")).expect("sim trajectory");
+    assert!(a == b, "multi-process and in-process fault runs differ");
+    let log = std::fs::read_to_string(dir.join("run/logs/estimator.log")).expect("log");
+    for (topic, step) in [
+        ("atitude/gyro", 7000),
+        ("atitude/horizon", 8000),
+        ("atitude/sun", 9000),
+    ] {
+        assert!(
+            log.lines().any(|l| l.contains("input rejected")
+                && l.contains(&format!("topic=\"{topic}\""))
+                && l.contains(&format!("step={step}"))),
+            "{topic} step {step} not logged:\n{log}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

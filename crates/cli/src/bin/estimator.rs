@@ -88,6 +88,7 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
                 h.map(|m| HorizonSample::from_msg(&m)).as_ref(),
                 s.map(|m| SunSample::from_msg(&m)).as_ref(),
             );
+            log_rejections(k, e.status);
             let last = g.header.flags & FLAG_LAST != 0;
             out.publish(e.to_msg(header(
                 k,
@@ -104,5 +105,43 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
             }
         }
     })?;
+    let r = est.rejected;
+    tracing::info!(
+        gyro_invalid = r.gyro_invalid,
+        horizon_invalid = r.horizon_invalid,
+        sun_invalid = r.sun_invalid,
+        horizon_gated = r.horizon_gated,
+        sun_gated = r.sun_gated,
+        reacquired = r.reacquired,
+        "inputs rejected: {}",
+        r.total()
+    );
     Ok(())
+}
+
+/// One log line per rejected input: topic, step and reason (the status
+/// bits of the estimate say which input; `EstimatorModel::rejected` says why).
+fn log_rejections(k: u64, st: u32) {
+    use atitude_model::types::status;
+    for (bit, topic, what) in [
+        (
+            status::GYRO_REJECTED,
+            "atitude/gyro",
+            "not a finite rate within ±1 rad/s: propagated with the last good sample",
+        ),
+        (
+            status::HORIZON_REJECTED,
+            "atitude/horizon",
+            "not finite, out of range, or outside the NIS gate",
+        ),
+        (
+            status::SUN_REJECTED,
+            "atitude/sun",
+            "not finite, out of range, or outside the NIS gate",
+        ),
+    ] {
+        if st & bit != 0 {
+            tracing::warn!(topic, step = k, "input rejected: {what}");
+        }
+    }
 }
