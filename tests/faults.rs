@@ -155,6 +155,11 @@ fn horizon_outliers_are_gated() {
     println!("{rej:?}");
     assert_eq!(rej.horizon_gated, 60);
     assert_eq!(rej.reacquired, 0);
+    assert_eq!(
+        s.inputs_rejected,
+        [0, 30, 0],
+        "30 horizon samples, both angles gated"
+    );
     for i in window(&tr, 600.0, 900.0) {
         assert!(tr.err_deg[i][0].abs() < 0.05 && tr.err_deg[i][1].abs() < 0.05);
     }
@@ -178,6 +183,8 @@ fn nan_in_a_message_is_rejected_and_counted() {
     assert!(tr.status[tr.at(900.0)] & status::SUN_REJECTED != 0);
     assert!(tr.finite);
     assert_eq!(tr.safe_cmds, 0);
+    assert_eq!(s.inputs_rejected, [1, 1, 1], "the summary counts them too");
+    assert_eq!(s.safe_mode_commands, 0);
     assert!(s.requirements_met, "{s}");
 }
 

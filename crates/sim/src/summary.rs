@@ -14,6 +14,7 @@
 //! - NEES: `x̃ᵀ P⁻¹ x̃` over the 6 states at window epochs with an update;
 //! - NIS: mean of the update's NIS over the same epochs, with its mean dof.
 
+use atitude_model::types::{cmd_status, status};
 use atitude_model::{DEG, DEG_PER_H, NS_PER_S};
 use serde::{Deserialize, Serialize};
 
@@ -39,6 +40,8 @@ pub struct Accumulator {
     ctl_n: u64,
     sat_n: u64,
     max_h: f64,
+    rejected: [u64; 3],
+    safe_cmds: u64,
     runs: u64,
     /// Per run: time of the last sample outside the settling threshold.
     unsettled_s: Vec<Option<f64>>,
@@ -120,6 +123,8 @@ impl Accumulator {
             ctl_n: 0,
             sat_n: 0,
             max_h: 0.0,
+            rejected: [0; 3],
+            safe_cmds: 0,
             runs: 1,
             unsettled_s: vec![None],
             step_s: 0.0,
@@ -173,6 +178,10 @@ impl Accumulator {
         self.ctl_n += o.ctl_n;
         self.sat_n += o.sat_n;
         self.max_h = self.max_h.max(o.max_h);
+        for i in 0..3 {
+            self.rejected[i] += o.rejected[i];
+        }
+        self.safe_cmds += o.safe_cmds;
         self.runs += o.runs;
         self.unsettled_s.extend_from_slice(&o.unsettled_s);
         self.drift_err_1000.extend_from_slice(&o.drift_err_1000);
@@ -256,6 +265,8 @@ impl Accumulator {
                 self.sat_n as f64 / self.ctl_n as f64
             },
             max_wheel_momentum_nms: self.max_h,
+            inputs_rejected: self.rejected,
+            safe_mode_commands: self.safe_cmds,
             estimation_error_rms_deg: std::array::from_fn(|i| (self.est_err_sq[i] / n_est).sqrt()),
             within_1sigma_fraction: std::array::from_fn(|i| self.within1[i] as f64 / n_est),
             within_3sigma_fraction: std::array::from_fn(|i| self.within3[i] as f64 / n_est),
@@ -294,6 +305,26 @@ impl Observer for Accumulator {
         let thr = self.cfg.settling_threshold_deg * DEG;
         if t.angles_bo_rad.iter().any(|a| a.abs() >= thr) {
             *self.unsettled_s.last_mut().expect("one run") = Some(t_s);
+        }
+        // over the whole run, not only the window: what the estimator refused
+        // and the commands the controller gave in safe mode
+        for (i, bit) in [
+            status::GYRO_REJECTED,
+            status::HORIZON_REJECTED,
+            status::SUN_REJECTED,
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            if rec.estimate.status & bit != 0 {
+                self.rejected[i] += 1;
+            }
+        }
+        if rec
+            .command
+            .is_some_and(|c| c.status & cmd_status::SAFE != 0)
+        {
+            self.safe_cmds += 1;
         }
         for h in t.h_wheel_b_nms {
             self.max_h = self.max_h.max(h.abs());
@@ -375,6 +406,14 @@ pub struct Summary {
     pub settling_s: Option<f64>,
     pub saturated_fraction: f64,
     pub max_wheel_momentum_nms: f64,
+    /// Steps at which the estimator rejected its (gyro, horizon, Sun) input:
+    /// not finite, out of range or outside the NIS gate; whole run.
+    #[serde(default)]
+    pub inputs_rejected: [u64; 3],
+    /// Commands in safe mode (zero torque: the estimate was not usable),
+    /// whole run.
+    #[serde(default)]
+    pub safe_mode_commands: u64,
     pub estimation_error_rms_deg: [f64; 3],
     pub within_1sigma_fraction: [f64; 3],
     pub within_3sigma_fraction: [f64; 3],
@@ -514,6 +553,16 @@ impl std::fmt::Display for Summary {
             "  max |wheel momentum|: {:.4} N m s",
             self.max_wheel_momentum_nms
         )?;
+        if self.inputs_rejected.iter().any(|&n| n > 0) || self.safe_mode_commands > 0 {
+            writeln!(
+                f,
+                "  inputs rejected (gyro/horizon/Sun steps): {}/{}/{}; safe-mode commands: {}",
+                self.inputs_rejected[0],
+                self.inputs_rejected[1],
+                self.inputs_rejected[2],
+                self.safe_mode_commands
+            )?;
+        }
         writeln!(
             f,
             "  NEES mean {:.2} (ideal 6) over {} update epochs; NIS mean {:.2} ({:.1} dof)",
