@@ -14,6 +14,14 @@ use atitude_sim::trajectory::Trajectory;
 use atitude_sim::{Accumulator, Components, Scenario};
 use common::{leftovers, processes_mentioning, root};
 
+/// The tests of this file run one at a time: the realtime test measures a
+/// loop paced to the wall clock, and on 2 cores another loop running beside
+/// it stalls the plant for tens of milliseconds.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn atitude() -> Command {
     Command::new(env!("CARGO_BIN_EXE_atitude"))
 }
@@ -82,6 +90,7 @@ fn assert_clean(pid: u32, out: &Path) {
 /// byte, every process exited 0, nothing is left behind.
 #[test]
 fn lockstep_loop_equals_the_in_process_run_bit_for_bit() {
+    let _one_at_a_time = serial();
     let dir = scratch("lockstep");
     let out = dir.join("run");
     let (pid, o) = finish(start_run(
@@ -118,6 +127,7 @@ fn lockstep_loop_equals_the_in_process_run_bit_for_bit() {
 /// domain and its own correct result.
 #[test]
 fn two_parallel_runs_do_not_cross_talk() {
+    let _one_at_a_time = serial();
     let dir = scratch("parallel");
     let (a, b) = (dir.join("a"), dir.join("b"));
     let ca = start_run(
@@ -163,6 +173,7 @@ fn two_parallel_runs_do_not_cross_talk() {
 /// that moment is readable by `atitude export`.
 #[test]
 fn killed_component_stops_the_run_and_the_log_stays_readable() {
+    let _one_at_a_time = serial();
     let dir = scratch("kill");
     let out = dir.join("run");
     let child = start_run("launch/nominal.toml", &out, &["--duration", "200000"]);
@@ -222,6 +233,7 @@ fn killed_component_stops_the_run_and_the_log_stays_readable() {
 /// file, key and line.
 #[test]
 fn bad_scenario_is_refused_with_file_key_and_line() {
+    let _one_at_a_time = serial();
     let dir = scratch("bad");
     let f = dir.join("bad.toml");
     std::fs::write(&f, "seed = 1\n[controller]\nperiod_s = 0.35\n").expect("write");
@@ -248,6 +260,7 @@ fn bad_scenario_is_refused_with_file_key_and_line() {
 /// counts are present; `atitude report` draws every plot.
 #[test]
 fn realtime_loop_meets_requirements_with_latency_statistics_and_report() {
+    let _one_at_a_time = serial();
     let dir = scratch("realtime");
     let sc = dir.join("rt.toml");
     std::fs::write(
