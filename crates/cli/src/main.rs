@@ -387,13 +387,8 @@ fn mc(a: McArgs) -> anyhow::Result<End> {
         return Ok(End::Config("--jobs and --runs need at least 1".into()));
     }
     let prepare = |sc: Scenario, label: &Path| -> Result<Scenario, End> {
-        let mut sc = sc
-            .with_overrides(a.seed, a.duration)
-            .map_err(|e| End::Config(format!("{}: command line: {e}", label.display())))?;
-        if a.seed.is_some() {
-            sc.seed = a.seed.unwrap_or(sc.seed);
-        }
-        Ok(sc)
+        sc.with_overrides(a.seed, a.duration)
+            .map_err(|e| End::Config(format!("{}: command line: {e}", label.display())))
     };
     let plan = |runs: usize, dir: &Path| mc::Plan {
         runs,

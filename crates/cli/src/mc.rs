@@ -577,7 +577,7 @@ fn hist_panel(
             .map_err(err)?;
     }
     let mut seen: Vec<f64> = Vec::new();
-    for (i, &l) in limits.iter().enumerate() {
+    for &l in limits {
         if seen.contains(&l) {
             continue;
         }
@@ -594,10 +594,7 @@ fn hist_panel(
             .map_err(err)?
             .label(format!("requirement {l:.1e} ({})", axes.join(", ")))
             .legend(move |(x, y)| {
-                PathElement::new(
-                    vec![(x, y), (x + 20, y)],
-                    BLACK.stroke_width(3 - (i as u32).min(1)),
-                )
+                PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(3))
             });
     }
     legend(&mut chart, SeriesLabelPosition::UpperLeft)

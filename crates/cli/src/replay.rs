@@ -9,7 +9,6 @@
 //! has answered that period before it sends the next, as the plant does.
 
 use std::collections::BTreeMap;
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -471,11 +470,9 @@ fn compare<O: Message>(
         want.iter().map(|m| m.header().step).collect();
     let extra = got.keys().filter(|k| !steps_wanted.contains(k)).count() as u64;
     let fields: Vec<FieldDiff> = diff.fields.into_values().collect();
-    let mut exe_s = String::new();
-    let _ = write!(exe_s, "{}", exe.display());
     ReplayReport {
         role: role.to_string(),
-        executable: exe_s,
+        executable: exe.display().to_string(),
         output_topic: O::TOPIC.name.to_string(),
         steps: n_steps + 1,
         recorded: want.len() as u64,

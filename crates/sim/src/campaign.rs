@@ -322,47 +322,34 @@ struct Merger {
 }
 
 impl Merger {
-    fn add(&mut self, index: usize, seed: u64, r: RunResult) {
-        match r {
-            Err(e) => self.rows.push(RunRow {
-                index,
-                seed,
-                summary: None,
-                error: Some(e),
-            }),
-            Ok((acc, series)) => {
-                let s = acc.clone().summary();
-                for ep in &series.epochs {
-                    let a = self.epochs.entry(ep.step).or_insert_with(|| EpochAgg {
-                        t_s: ep.t_s,
-                        in_window: ep.in_window,
-                        err_min: [f64::INFINITY; 6],
-                        err_max: [f64::NEG_INFINITY; 6],
-                        ..EpochAgg::default()
-                    });
-                    a.runs += 1;
-                    a.nees_sum += ep.nees;
-                    a.nis_sum += ep.nis;
-                    a.dof_sum += ep.dof as u64;
-                    for i in 0..6 {
-                        a.err_min[i] = a.err_min[i].min(ep.err[i]);
-                        a.err_max[i] = a.err_max[i].max(ep.err[i]);
-                        a.err_sq_sum[i] += ep.err[i] * ep.err[i];
-                        a.var_sum[i] += ep.var[i];
-                    }
-                }
-                match &mut self.pool {
-                    None => self.pool = Some(acc),
-                    Some(p) => p.merge(&acc),
-                }
-                self.rows.push(RunRow {
-                    index,
-                    seed,
-                    summary: Some(s),
-                    error: None,
+    /// Pool run `row.index` (its summary already in `row`).
+    fn add(&mut self, row: RunRow, r: RunResult) {
+        if let Ok((acc, series)) = r {
+            for ep in &series.epochs {
+                let a = self.epochs.entry(ep.step).or_insert_with(|| EpochAgg {
+                    t_s: ep.t_s,
+                    in_window: ep.in_window,
+                    err_min: [f64::INFINITY; 6],
+                    err_max: [f64::NEG_INFINITY; 6],
+                    ..EpochAgg::default()
                 });
+                a.runs += 1;
+                a.nees_sum += ep.nees;
+                a.nis_sum += ep.nis;
+                a.dof_sum += ep.dof as u64;
+                for i in 0..6 {
+                    a.err_min[i] = a.err_min[i].min(ep.err[i]);
+                    a.err_max[i] = a.err_max[i].max(ep.err[i]);
+                    a.err_sq_sum[i] += ep.err[i] * ep.err[i];
+                    a.var_sum[i] += ep.var[i];
+                }
+            }
+            match &mut self.pool {
+                None => self.pool = Some(acc),
+                Some(p) => p.merge(&acc),
             }
         }
+        self.rows.push(row);
     }
 }
 
@@ -385,7 +372,7 @@ pub fn campaign(
     };
     let seed_of = |i: usize| sc.seed.wrapping_add(i as u64);
     std::thread::scope(|scope| {
-        let (tx, rx) = mpsc::channel::<(usize, RunResult)>();
+        let (tx, rx) = mpsc::channel::<(RunRow, RunResult)>();
         for _ in 0..jobs {
             let tx = tx.clone();
             let next = &next;
@@ -397,7 +384,23 @@ pub fn campaign(
                     }
                     let mut s = sc.clone();
                     s.seed = seed_of(i);
-                    if tx.send((i, one(runner, i, &s))).is_err() {
+                    let r = one(runner, i, &s);
+                    // the run's own summary, once, on the worker thread
+                    let row = match &r {
+                        Ok((acc, _)) => RunRow {
+                            index: i,
+                            seed: s.seed,
+                            summary: Some(acc.clone().summary()),
+                            error: None,
+                        },
+                        Err(e) => RunRow {
+                            index: i,
+                            seed: s.seed,
+                            summary: None,
+                            error: Some(e.clone()),
+                        },
+                    };
+                    if tx.send((row, r)).is_err() {
                         break;
                     }
                 }
@@ -405,27 +408,13 @@ pub fn campaign(
         }
         drop(tx);
         // merge in run order, whatever order the runs finish in
-        let mut pending: BTreeMap<usize, RunResult> = BTreeMap::new();
+        let mut pending: BTreeMap<usize, (RunRow, RunResult)> = BTreeMap::new();
         let mut want = 0;
-        for (i, r) in rx {
-            let row = match &r {
-                Ok((acc, _)) => RunRow {
-                    index: i,
-                    seed: seed_of(i),
-                    summary: Some(acc.clone().summary()),
-                    error: None,
-                },
-                Err(e) => RunRow {
-                    index: i,
-                    seed: seed_of(i),
-                    summary: None,
-                    error: Some(e.clone()),
-                },
-            };
-            done(i, &row);
-            pending.insert(i, r);
-            while let Some(r) = pending.remove(&want) {
-                m.add(want, seed_of(want), r);
+        for (row, r) in rx {
+            done(row.index, &row);
+            pending.insert(row.index, (row, r));
+            while let Some((row, r)) = pending.remove(&want) {
+                m.add(row, r);
                 want += 1;
             }
         }
