@@ -13,6 +13,7 @@ use nalgebra::{Matrix3, Matrix3x6, Matrix6, SMatrix, Vector3, Vector6};
 
 use crate::discrete::Discrete;
 use crate::params::{Law, Params};
+use crate::schedule::Instants;
 use crate::types::{Estimate, TorqueCmd, status};
 use crate::{DEG, ns_to_s};
 
@@ -133,7 +134,7 @@ impl ControlLaw {
 #[derive(Debug, Clone)]
 pub struct ControllerModel {
     law: ControlLaw,
-    period_ns: u64,
+    instants: Instants,
     base_dt_s: f64,
     tau_max: f64,
     k_nom: Matrix3<f64>,
@@ -148,7 +149,7 @@ impl ControllerModel {
         let i_nom = Matrix3::from_diagonal(&Vector3::from(p.spacecraft.nominal_inertia_kgm2));
         Self {
             law: ControlLaw::new(p),
-            period_ns: (p.controller.period_s * 1e9).round() as u64,
+            instants: Instants::new((p.controller.period_s * 1e9).round() as u64),
             base_dt_s: ns_to_s(p.base_step_ns()),
             tau_max: p.spacecraft.max_torque_nm,
             k_nom: i_nom.try_inverse().expect("validated positive inertia"),
@@ -171,12 +172,12 @@ impl ControllerModel {
 
     /// Control period, ns.
     pub fn period_ns(&self) -> u64 {
-        self.period_ns
+        self.instants.period_ns()
     }
 
     /// Whether `t_ns` is a control instant.
-    pub fn is_control_instant(&self, t_ns: u64) -> bool {
-        t_ns.is_multiple_of(self.period_ns)
+    pub fn is_control_instant(&mut self, t_ns: u64) -> bool {
+        self.instants.is_instant(t_ns)
     }
 
     /// Feed every estimate; returns the command at control instants.
@@ -190,7 +191,7 @@ impl ControllerModel {
         let omega = if self.averaging && self.n_acc > 1 {
             // mean over the samples after the last control instant up to this
             // one, plus the ramp the held torque produced since that mean (§5.7)
-            let dt = ns_to_s(self.period_ns);
+            let dt = ns_to_s(self.period_ns());
             self.acc / self.n_acc as f64 + self.k_nom * self.last_u * (0.5 * (dt - self.base_dt_s))
         } else {
             rate

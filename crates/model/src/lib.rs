@@ -22,6 +22,7 @@ pub mod params;
 pub mod plant;
 pub mod rng;
 pub mod rot;
+pub mod schedule;
 pub mod sensors;
 pub mod types;
 

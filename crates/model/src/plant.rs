@@ -36,6 +36,8 @@ pub struct PlantModel {
     step_ns: u64,
     substeps: u32,
     gg: bool,
+    /// `3 w0²`, the gravity-gradient gain, rad²/s².
+    gg_gain: f64,
     dist_const: Vector3<f64>,
     dist_amp: f64,
     tau_max: f64,
@@ -96,6 +98,7 @@ impl PlantModel {
             step_ns: p.base_step_ns(),
             substeps: p.plant.substeps,
             gg: p.disturbance.gravity_gradient,
+            gg_gain: 3.0 * w0 * w0,
             dist_const: Vector3::from(p.disturbance.constant_nm) * p.disturbance.scale,
             dist_amp: p.disturbance.amplitude_nm * p.disturbance.scale,
             tau_max: p.spacecraft.max_torque_nm,
@@ -178,19 +181,35 @@ impl PlantModel {
         col0 * s + col2 * c
     }
 
-    #[inline]
+    /// `M v` written out, in nalgebra's order of summation (so the same
+    /// bits as `Matrix3 * Vector3`), without its generic loop.
+    #[inline(always)]
+    fn mv(m: &Matrix3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+        Vector3::new(
+            m[(0, 0)] * v.x + m[(0, 1)] * v.y + m[(0, 2)] * v.z,
+            m[(1, 0)] * v.x + m[(1, 1)] * v.y + m[(1, 2)] * v.z,
+            m[(2, 0)] * v.x + m[(2, 1)] * v.y + m[(2, 2)] * v.z,
+        )
+    }
+
+    #[inline(always)]
     fn deriv(&self, st: &State, u: &Vector3<f64>, env: &Vector3<f64>, sc: (f64, f64)) -> State {
         let mut torque = env + u;
         if self.gg {
             let n = Self::zenith_b(&st.q, sc.0, sc.1);
-            torque += 3.0 * self.w0 * self.w0 * n.cross(&(self.inertia * n));
+            torque += self.gg_gain * n.cross(&Self::mv(&self.inertia, &n));
         }
-        let hb = self.inertia * st.w + st.h;
-        let wdot = self.inertia_inv * (torque - st.w.cross(&hb));
-        let w = [0.0, st.w.x, st.w.y, st.w.z];
-        let qp = rot::quat_mul(&w, &st.q);
+        let hb = Self::mv(&self.inertia, &st.w) + st.h;
+        let wdot = Self::mv(&self.inertia_inv, &(torque - st.w.cross(&hb)));
+        // q̇ = −½ (0, ω) ⊗ q, the product written without its zero terms
+        let (w, q) = (&st.w, &st.q);
         State {
-            q: [-0.5 * qp[0], -0.5 * qp[1], -0.5 * qp[2], -0.5 * qp[3]],
+            q: [
+                -0.5 * (-(w.x * q[1]) - w.y * q[2] - w.z * q[3]),
+                -0.5 * (w.x * q[0] + w.y * q[3] - w.z * q[2]),
+                -0.5 * (-(w.x * q[3]) + w.y * q[0] + w.z * q[1]),
+                -0.5 * (w.x * q[2] - w.y * q[1] + w.z * q[0]),
+            ],
             w: wdot,
             h: -u,
         }
@@ -286,26 +305,39 @@ impl PlantModel {
     /// The truth sample at the current step.
     pub fn truth(&self) -> Truth {
         let (s, c) = self.sc_now;
+        // R_BI by columns; R_BO = R_BI·R_IO with R_IO = [[c, 0, s], [0, 1, 0],
+        // [−s, 0, c]], so R_BO's third column is the zenith in B
         let r_bi = rot::quat_to_dcm(&self.q_bi);
-        let r_bo = r_bi * Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c);
-        let zen_b = Self::zenith_b(&self.q_bi, s, c);
+        let (b0, b1, b2) = (
+            r_bi.column(0).into_owned(),
+            r_bi.column(1).into_owned(),
+            r_bi.column(2).into_owned(),
+        );
+        let o0 = b0 * c - b2 * s;
+        let zen_b = b0 * s + b2 * c;
         let mut dist = self.env_torque(s, c);
         if self.gg {
-            dist += 3.0 * self.w0 * self.w0 * zen_b.cross(&(self.inertia * zen_b));
+            dist += self.gg_gain * zen_b.cross(&(self.inertia * zen_b));
         }
-        let omega_bo = self.omega - r_bo * Vector3::new(0.0, self.w0, 0.0);
-        let sun_b = r_bi * self.sun_i;
+        let omega_bo = self.omega - b1 * self.w0;
+        let sun_b = b0 * self.sun_i.x + b2 * self.sun_i.z;
         let zen_i = Vector3::new(s, 0.0, c);
         let cos_sun = zen_i.dot(&self.sun_i);
         let in_eclipse =
             self.eclipse && cos_sun < 0.0 && (1.0 - cos_sun * cos_sun).sqrt() < self.shadow_sin;
+        // the antisymmetric part of R_BO (rot::small_angles)
+        let angles_bo_rad = [
+            0.5 * (zen_b.y - b1.z),
+            0.5 * (o0.z - zen_b.x),
+            0.5 * (b1.x - o0.y),
+        ];
         Truth {
             k: self.k,
             t_ns: self.t_ns(),
             q_bi: self.q_bi,
             omega_bi_b_rps: self.omega.into(),
             omega_bo_b_rps: omega_bo.into(),
-            angles_bo_rad: rot::small_angles(&r_bo),
+            angles_bo_rad,
             h_wheel_b_nms: self.h.into(),
             sun_b: sun_b.into(),
             in_eclipse,
@@ -425,6 +457,32 @@ mod tests {
         assert!((a[2] - r).abs() < 0.01 * r, "yaw {} vs {r}", a[2]);
         assert!(a[0].abs() < 0.01 * r, "roll {}", a[0]);
         assert!(a[1].abs() < 0.01 * r, "pitch {}", a[1]);
+    }
+
+    #[test]
+    fn truth_by_columns_equals_the_full_rotation_products() {
+        let mut p = Params::default();
+        p.sun.sun_phase_deg = 37.0;
+        let mut plant = PlantModel::new(&p, &mut stream(3, "plant"));
+        plant.set_inertial([0.8, 0.2, -0.5, 0.26], [0.02, -0.05, 0.03], [0.0; 3]);
+        for _ in 0..1234 {
+            plant.step(&[1e-3, -2e-3, 5e-4]);
+        }
+        let t = plant.truth();
+        let w0t = plant.w0_rps() * ns_to_s(plant.t_ns());
+        let r_bi = rot::quat_to_dcm(&plant.q_bi);
+        let r_bo = r_bi * rot::r_io(w0t);
+        let want = rot::small_angles(&r_bo);
+        let omega_bo = plant.omega - r_bo * Vector3::new(0.0, plant.w0, 0.0);
+        let sun_b = r_bi * plant.sun_i;
+        for i in 0..3 {
+            assert!((t.angles_bo_rad[i] - want[i]).abs() < 1e-15, "angle {i}");
+            assert!(
+                (t.omega_bo_b_rps[i] - omega_bo[i]).abs() < 1e-18,
+                "rate {i}"
+            );
+            assert!((t.sun_b[i] - sun_b[i]).abs() < 1e-15, "sun {i}");
+        }
     }
 
     #[test]

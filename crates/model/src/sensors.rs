@@ -7,6 +7,7 @@ use rand_distr::{Distribution, Normal, StandardNormal};
 use crate::faults::{Injector, Sensor};
 use crate::params::Params;
 use crate::rng::Stream;
+use crate::schedule::Instants;
 use crate::types::{GyroSample, GyroTruth, HorizonSample, SunSample, Truth};
 use crate::{DEG, DEG_PER_H, ns_to_s};
 
@@ -96,7 +97,7 @@ impl GyroModel {
 #[derive(Debug, Clone)]
 pub struct HorizonModel {
     rng: Stream,
-    period_ns: u64,
+    instants: Instants,
     noise: Normal<f64>,
     bias: [f64; 2],
     faults: Injector,
@@ -106,7 +107,7 @@ impl HorizonModel {
     pub fn new(p: &Params, rng: Stream) -> Self {
         Self {
             rng,
-            period_ns: period_ns(p.horizon.rate_hz),
+            instants: Instants::new(period_ns(p.horizon.rate_hz)),
             noise: Normal::new(0.0, p.horizon.noise_deg * DEG).expect("validated σ"),
             bias: p.horizon.bias_deg.map(|b| b * DEG),
             faults: Injector::new(&p.faults, Sensor::Horizon),
@@ -115,7 +116,7 @@ impl HorizonModel {
 
     /// A sample at the sensor's instants (t multiple of its period).
     pub fn sample(&mut self, truth: &Truth) -> Option<HorizonSample> {
-        if !truth.t_ns.is_multiple_of(self.period_ns) {
+        if !self.instants.is_instant(truth.t_ns) {
             return None;
         }
         let nr = self.noise.sample(&mut self.rng);
@@ -141,7 +142,7 @@ impl HorizonModel {
 #[derive(Debug, Clone)]
 pub struct SunModel {
     rng: Stream,
-    period_ns: u64,
+    instants: Instants,
     noise: Normal<f64>,
     faults: Injector,
 }
@@ -150,7 +151,7 @@ impl SunModel {
     pub fn new(p: &Params, rng: Stream) -> Self {
         Self {
             rng,
-            period_ns: period_ns(p.sun.rate_hz),
+            instants: Instants::new(period_ns(p.sun.rate_hz)),
             noise: Normal::new(0.0, p.sun.noise_deg * DEG).expect("validated σ"),
             faults: Injector::new(&p.faults, Sensor::Sun),
         }
@@ -158,7 +159,7 @@ impl SunModel {
 
     /// A sample at the sensor's instants.
     pub fn sample(&mut self, truth: &Truth) -> Option<SunSample> {
-        if !truth.t_ns.is_multiple_of(self.period_ns) {
+        if !self.instants.is_instant(truth.t_ns) {
             return None;
         }
         let ny = self.noise.sample(&mut self.rng);

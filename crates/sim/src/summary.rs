@@ -27,9 +27,12 @@ pub struct Accumulator {
     cfg: SummaryCfg,
     start_ns: u64,
     end_ns: u64,
-    angle_deg: [Vec<f64>; 3],
-    rate_deg_s: [Vec<f64>; 3],
-    est_err_sq: [f64; 3],
+    /// Window samples of |angle| (rad) and |rate relative to O| (rad/s);
+    /// converted to degrees only for the figures, off the per-step path.
+    angle_rad: [Vec<f64>; 3],
+    rate_rps: [Vec<f64>; 3],
+    /// Σ (â − a)², rad².
+    est_err_sq_rad2: [f64; 3],
     within1: [u64; 3],
     within3: [u64; 3],
     n_est: u64,
@@ -110,9 +113,9 @@ impl Accumulator {
             end_ns: cfg
                 .steady_state_end_s
                 .map_or(u64::MAX, |e| (e * 1e9).round() as u64),
-            angle_deg: [v(), v(), v()],
-            rate_deg_s: [v(), v(), v()],
-            est_err_sq: [0.0; 3],
+            angle_rad: [v(), v(), v()],
+            rate_rps: [v(), v(), v()],
+            est_err_sq_rad2: [0.0; 3],
             within1: [0; 3],
             within3: [0; 3],
             n_est: 0,
@@ -150,9 +153,10 @@ impl Accumulator {
     /// Move out the pooled steady-state samples: |angle| in deg and |rate
     /// relative to O| in deg/s, per axis (for histograms).
     pub fn take_window_samples(&mut self) -> crate::campaign::WindowSamples {
+        let deg = |v: Vec<f64>| v.into_iter().map(|x| x / DEG).collect();
         (
-            std::mem::take(&mut self.angle_deg),
-            std::mem::take(&mut self.rate_deg_s),
+            std::mem::take(&mut self.angle_rad).map(deg),
+            std::mem::take(&mut self.rate_rps).map(deg),
         )
     }
 
@@ -164,9 +168,9 @@ impl Accumulator {
         self.last = None;
         let (od, op) = o.end_figures();
         for i in 0..3 {
-            self.angle_deg[i].extend_from_slice(&o.angle_deg[i]);
-            self.rate_deg_s[i].extend_from_slice(&o.rate_deg_s[i]);
-            self.est_err_sq[i] += o.est_err_sq[i];
+            self.angle_rad[i].extend_from_slice(&o.angle_rad[i]);
+            self.rate_rps[i].extend_from_slice(&o.rate_rps[i]);
+            self.est_err_sq_rad2[i] += o.est_err_sq_rad2[i];
             self.within1[i] += o.within1[i];
             self.within3[i] += o.within3[i];
         }
@@ -205,22 +209,23 @@ impl Accumulator {
         let mut rate_rms = [0.0; 3];
         let mut pointing_max = [0.0; 3];
         let mut rate_max = [0.0; 3];
+        // a percentile or maximum of |x|/DEG is that of |x|, divided by DEG
         for i in 0..3 {
-            let a = &mut self.angle_deg[i];
-            pointing_rms[i] = rms(a);
-            pointing_max[i] = a.iter().copied().fold(0.0, f64::max);
-            pointing_p997[i] = nearest_rank(a, 0.997);
-            let r = &mut self.rate_deg_s[i];
-            rate_rms[i] = rms(r);
-            rate_max[i] = r.iter().copied().fold(0.0, f64::max);
-            rate_p997[i] = nearest_rank(r, 0.997);
+            let a = &mut self.angle_rad[i];
+            pointing_rms[i] = rms(a) / DEG;
+            pointing_max[i] = a.iter().copied().fold(0.0, f64::max) / DEG;
+            pointing_p997[i] = nearest_rank(a, 0.997) / DEG;
+            let r = &mut self.rate_rps[i];
+            rate_rms[i] = rms(r) / DEG;
+            rate_max[i] = r.iter().copied().fold(0.0, f64::max) / DEG;
+            rate_p997[i] = nearest_rank(r, 0.997) / DEG;
         }
         let n_est = self.n_est.max(1) as f64;
         let pointing_ok: [bool; 3] =
             std::array::from_fn(|i| pointing_p997[i] <= self.cfg.pointing_limit_deg[i]);
         let rate_ok: [bool; 3] =
             std::array::from_fn(|i| rate_p997[i] <= self.cfg.rate_limit_deg_s[i]);
-        let samples = self.angle_deg[0].len() as u64;
+        let samples = self.angle_rad[0].len() as u64;
         let settled: Vec<Option<f64>> = self
             .unsettled_s
             .iter()
@@ -267,7 +272,9 @@ impl Accumulator {
             max_wheel_momentum_nms: self.max_h,
             inputs_rejected: self.rejected,
             safe_mode_commands: self.safe_cmds,
-            estimation_error_rms_deg: std::array::from_fn(|i| (self.est_err_sq[i] / n_est).sqrt()),
+            estimation_error_rms_deg: std::array::from_fn(|i| {
+                (self.est_err_sq_rad2[i] / n_est).sqrt() / DEG
+            }),
             within_1sigma_fraction: std::array::from_fn(|i| self.within1[i] as f64 / n_est),
             within_3sigma_fraction: std::array::from_fn(|i| self.within3[i] as f64 / n_est),
             sqrt_p_angles_deg: [sqrt_p_end[0], sqrt_p_end[1], sqrt_p_end[2]],
@@ -331,10 +338,10 @@ impl Observer for Accumulator {
         }
         let e = rec.estimate;
         let b_true = rec.gyro_truth.drift_b_rps;
-        let drift_err: [f64; 3] =
-            std::array::from_fn(|i| (e.drift_b_rps[i] - b_true[i]) / DEG_PER_H);
         if t.t_ns == 1000 * NS_PER_S {
-            self.drift_err_1000.push(drift_err);
+            self.drift_err_1000.push(std::array::from_fn(|i| {
+                (e.drift_b_rps[i] - b_true[i]) / DEG_PER_H
+            }));
         }
         self.last = Some((
             e.drift_b_rps,
@@ -345,11 +352,11 @@ impl Observer for Accumulator {
             return;
         }
         for i in 0..3 {
-            self.angle_deg[i].push(t.angles_bo_rad[i].abs() / DEG);
-            self.rate_deg_s[i].push(t.omega_bo_b_rps[i].abs() / DEG);
+            self.angle_rad[i].push(t.angles_bo_rad[i].abs());
+            self.rate_rps[i].push(t.omega_bo_b_rps[i].abs());
             let err = e.angles_rad[i] - t.angles_bo_rad[i];
             let (e2, var) = (err * err, e.p_row_major[i * 7]);
-            self.est_err_sq[i] += e2 / (DEG * DEG);
+            self.est_err_sq_rad2[i] += e2;
             if e2 <= var {
                 self.within1[i] += 1;
             }

@@ -1,6 +1,7 @@
 //! The trajectory file: one CSV row per base step, every float written in
-//! Rust's shortest round-trip form, so that identical runs give identical
-//! files and a file reproduces the run's numbers exactly.
+//! its shortest round-trip form (by `zmij`, several times faster than
+//! `core::fmt`), so that identical runs give identical files and a file
+//! reproduces the run's numbers exactly.
 
 use std::io::{self, Write};
 
@@ -55,6 +56,7 @@ pub struct Trajectory<W: Write> {
     out: W,
     err: Option<io::Error>,
     line: String,
+    num: zmij::Buffer,
 }
 
 impl<W: Write> Trajectory<W> {
@@ -65,6 +67,7 @@ impl<W: Write> Trajectory<W> {
             out,
             err: None,
             line: String::with_capacity(1024),
+            num: zmij::Buffer::new(),
         })
     }
 
@@ -87,10 +90,12 @@ impl<W: Write> Observer for Trajectory<W> {
         let t = rec.truth;
         let e = rec.estimate;
         let l = &mut self.line;
+        let num = &mut self.num;
         l.clear();
-        let _ = write!(l, "{}", ns_to_s(t.t_ns));
+        l.push_str(num.format(ns_to_s(t.t_ns)));
         let mut put = |v: f64| {
-            let _ = write!(l, ",{v}");
+            l.push(',');
+            l.push_str(num.format(v));
         };
         t.angles_bo_rad.iter().for_each(|a| put(a / DEG));
         e.angles_rad.iter().for_each(|a| put(a / DEG));
@@ -112,5 +117,59 @@ impl<W: Write> Observer for Trajectory<W> {
         if let Err(err) = self.out.write_all(l.as_bytes()) {
             self.err = Some(err);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use atitude_model::types::{Estimate, GyroSample, GyroTruth, Truth};
+
+    #[test]
+    fn every_number_reads_back_to_the_same_bits() {
+        let odd = [0.1, 1e-17, -3.5e-300, 123.0, -0.0, 6180.0, f64::MAX, 5e-324];
+        let truth = Truth {
+            t_ns: 6_180_100_000_000,
+            q_bi: [odd[0], odd[1], odd[2], odd[3]],
+            omega_bi_b_rps: [odd[4], odd[5], odd[6]],
+            torque_applied_b_nm: [odd[7], f64::NAN, f64::INFINITY],
+            ..Truth::default()
+        };
+        let est = Estimate {
+            nis: f64::NEG_INFINITY,
+            n_obs: 3,
+            ..Estimate::default()
+        };
+        let mut tj = Trajectory::new(Vec::new()).expect("header");
+        tj.on_step(&StepRecord {
+            truth: &truth,
+            gyro: &GyroSample::default(),
+            gyro_truth: &GyroTruth::default(),
+            horizon: None,
+            sun: None,
+            estimate: &est,
+            command: None,
+        });
+        let text = String::from_utf8(tj.finish().expect("in memory")).expect("utf-8");
+        let mut lines = text.lines();
+        assert_eq!(lines.next(), Some(COLUMNS.join(",").as_str()));
+        let row: Vec<&str> = lines.next().expect("one row").split(',').collect();
+        assert_eq!(row.len(), COLUMNS.len());
+        let col = |name: &str| {
+            let i = COLUMNS.iter().position(|c| *c == name).expect("column");
+            row[i].parse::<f64>().expect("a number")
+        };
+        assert_eq!(col("t_s"), 6180.1);
+        let q = ["q_bi_w", "q_bi_x", "q_bi_y", "q_bi_z"].map(col);
+        let w = ["wx_bi_rps", "wy_bi_rps", "wz_bi_rps"].map(col);
+        let u = ["ux_nm", "uy_nm", "uz_nm"].map(col);
+        for (got, want) in q.iter().chain(&w).zip(&odd) {
+            assert_eq!(got.to_bits(), want.to_bits(), "{want:e}");
+        }
+        assert_eq!(u[0].to_bits(), odd[7].to_bits());
+        assert!(u[1].is_nan());
+        assert_eq!(u[2], f64::INFINITY);
+        assert_eq!(col("nis"), f64::NEG_INFINITY);
+        assert_eq!(row[COLUMNS.len() - 1], "3");
     }
 }
