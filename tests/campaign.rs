@@ -11,7 +11,7 @@ use std::process::Command;
 use atitude_sim::campaign::{InProcess, campaign};
 mod common;
 
-use common::{leftovers, processes_mentioning, root, scenario};
+use common::{root, scenario};
 
 /// T4 and T5 on the baseline, 20 runs: the run-averaged NEES lies in the
 /// χ²(120)/20 band [4.58, 7.61] at ≥ 90 % of window epochs and its mean is
@@ -232,13 +232,7 @@ fn multiprocess_campaign_equals_the_in_process_one() {
     for i in 0..3 {
         assert!(dir.join(format!("mp/runs/run-{i:04}/record.log")).exists());
     }
-    assert!(
-        leftovers(pid).is_empty(),
-        "iceoryx2 files left: {:?}",
-        leftovers(pid)
-    );
-    let procs = processes_mentioning(&dir.to_string_lossy());
-    assert!(procs.is_empty(), "processes left: {procs:?}");
+    common::nothing_left(pid, &dir);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

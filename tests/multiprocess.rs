@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use atitude_sim::trajectory::Trajectory;
 use atitude_sim::{Accumulator, Components, Scenario};
-use common::{leftovers, processes_mentioning, root};
+use common::{processes_mentioning, root};
 
 /// The tests of this file run one at a time: the realtime test measures a
 /// loop paced to the wall clock, and on 2 cores another loop running beside
@@ -76,13 +76,7 @@ fn summary(dir: &Path) -> serde_json::Value {
 }
 
 fn assert_clean(pid: u32, out: &Path) {
-    assert!(
-        leftovers(pid).is_empty(),
-        "iceoryx2 files left: {:?}",
-        leftovers(pid)
-    );
-    let procs = processes_mentioning(&out.to_string_lossy());
-    assert!(procs.is_empty(), "processes left: {procs:?}");
+    common::nothing_left(pid, out);
 }
 
 /// 1000 s of the nominal scenario in lockstep, seven processes: the

@@ -9,7 +9,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-use common::{leftovers, processes_mentioning, root};
+use common::root;
 
 fn atitude() -> Command {
     Command::new(env!("CARGO_BIN_EXE_atitude"))
@@ -135,13 +135,7 @@ fn python_and_rust_pd_controllers_run_the_loop() {
                 "{scenario}: axis {i}: {p} deg, {r} deg/s"
             );
         }
-        assert!(
-            leftovers(pid).is_empty(),
-            "iceoryx2 files left: {:?}",
-            leftovers(pid)
-        );
-        let procs = processes_mentioning(&out.to_string_lossy());
-        assert!(procs.is_empty(), "processes left: {procs:?}");
+        common::nothing_left(pid, &out);
         trajectories.push(std::fs::read(out.join("trajectory.csv")).expect("trajectory"));
     }
     let log = std::fs::read_to_string(dir.join("python/logs/controller.log")).expect("log");

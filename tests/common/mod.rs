@@ -75,3 +75,59 @@ pub fn leftovers(launcher_pid: u32) -> Vec<String> {
     }
     v
 }
+
+/// A fresh scratch folder for test `name` of this process.
+pub fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("atitude-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("scratch");
+    d
+}
+
+/// Run `atitude ARGS` to its end: its output, and the pid it ran as (the
+/// name of the iceoryx2 domain it made, for [`leftovers`]).
+pub fn atitude_cmd(args: &[&str]) -> (std::process::Output, u32) {
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_atitude"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("atitude");
+    let pid = child.id();
+    (child.wait_with_output().expect("ends"), pid)
+}
+
+/// `atitude run SCENARIO --out OUT`, which must succeed: its stdout and pid.
+pub fn run_ok(scenario: &Path, out: &Path) -> (String, u32) {
+    let (o, pid) = atitude_cmd(&[
+        "run",
+        scenario.to_str().expect("utf-8 path"),
+        "--out",
+        out.to_str().expect("utf-8 path"),
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        o.status.success(),
+        "atitude run {}:\n{text}\n{}",
+        scenario.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    (text, pid)
+}
+
+/// A JSON file.
+pub fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).expect("json file")).expect("valid json")
+}
+
+/// No iceoryx2 file of the launcher `pid` and no process mentioning `out`
+/// is left.
+pub fn nothing_left(pid: u32, out: &Path) {
+    assert!(
+        leftovers(pid).is_empty(),
+        "iceoryx2 files left: {:?}",
+        leftovers(pid)
+    );
+    let procs = processes_mentioning(&out.to_string_lossy());
+    assert!(procs.is_empty(), "processes left: {procs:?}");
+}

@@ -12,6 +12,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
+use atitude_model::faults::topic_delays;
 use atitude_model::types::{Estimate as EstimateV, TorqueCmd, Truth as TruthV};
 use atitude_msgs::{Command, Estimate, FLAG_EMPTY, FLAG_LAST, Message, Ready, Truth};
 use atitude_runtime::convert::{Wire, header};
@@ -24,6 +25,20 @@ use iceoryx2::prelude::*;
 
 /// The service type of the processes.
 pub type Ipc = ipc::Service;
+
+/// The topic (short name) each answering role publishes, for delay faults.
+const ROLE_TOPIC: [(&str, &str); 5] = [
+    ("gyro", "gyro"),
+    ("horizon", "horizon"),
+    ("sun", "sun"),
+    ("estimator", "estimate"),
+    ("controller", "command"),
+];
+
+/// `atitude/gyro` → `gyro`.
+fn short_topic(name: &str) -> &str {
+    name.strip_prefix("atitude/").unwrap_or(name)
+}
 
 /// Arguments every process takes.
 #[derive(Debug, Clone, clap::Args)]
@@ -99,11 +114,16 @@ pub fn setup(role: &'static str, a: &CommonArgs) -> Result<Ctx, Fail> {
         .node::<Ipc>(role)
         .map_err(|e| Fail::Other(e.to_string()))?;
     let rt = &sc.runtime;
+    // a role whose output is delayed wakes every millisecond to send what
+    // has become due
+    let delayed = ROLE_TOPIC
+        .iter()
+        .any(|(r, t)| *r == role && !topic_delays(&sc.faults, t).is_empty());
     let cfg = CycleCfg {
         role: role.to_string(),
         timeout: Duration::from_secs_f64(rt.timeout_s),
         spin: Duration::from_micros(sc.spin_us()),
-        tick: None,
+        tick: delayed.then(|| Duration::from_millis(1)),
     };
     let startup = CycleCfg {
         timeout: Duration::from_secs_f64(rt.startup_timeout_s),
@@ -125,15 +145,36 @@ pub fn setup(role: &'static str, a: &CommonArgs) -> Result<Ctx, Fail> {
 }
 
 impl Ctx {
-    /// Open an output of this role.
+    /// Open an output of this role, with the scenario's delay faults on its
+    /// topic.
     pub fn output<T: Message>(&self) -> Result<Output<Ipc, T>, Fail> {
-        Output::open(&self.node, self.ctl_steps).map_err(|e| RunError::port(self.role, e).into())
+        let mut out =
+            Output::open(&self.node, self.ctl_steps).map_err(|e| RunError::port(self.role, e))?;
+        out.set_delays(topic_delays(&self.sc.faults, short_topic(T::TOPIC.name)));
+        Ok(out)
     }
 
-    /// Open an input that checks messages as `check` says.
+    /// Open an input that checks messages as `check` says. In realtime it
+    /// counts gaps instead of failing on them and accepts a publisher that
+    /// starts again (a restarted role rejoining the loop).
     pub fn input<T: Message>(&self, check: Check) -> Result<Input<Ipc, T>, Fail> {
-        Input::open(&self.node, self.ctl_steps, check)
-            .map_err(|e| RunError::port(self.role, e).into())
+        let mut input = Input::open(&self.node, self.ctl_steps, check)
+            .map_err(|e| RunError::port(self.role, e))?;
+        if self.realtime() && check != Check::Any {
+            input.tolerate_gaps();
+        }
+        Ok(input)
+    }
+
+    /// The loop runs on the realtime clock.
+    pub fn realtime(&self) -> bool {
+        self.sc.clock == atitude_sim::scenario::Clock::Realtime
+    }
+
+    /// A truth sample standing for step `k`, for advancing a model over
+    /// steps it did not see (its noise streams, its drift walk).
+    pub fn placeholder_truth(&self, k: u64) -> TruthV {
+        placeholder_truth(k, self.sc.params().base_step_ns())
     }
 
     /// Open a stream input (one message per step, checked in order).
@@ -227,6 +268,15 @@ pub fn relay_role<I: Message, O: Message>(
     Ok(())
 }
 
+/// A truth sample standing for step `k` (base step `step_ns`).
+fn placeholder_truth(k: u64, step_ns: u64) -> TruthV {
+    TruthV {
+        k,
+        t_ns: k * step_ns,
+        ..TruthV::default()
+    }
+}
+
 /// An empty step marker of `O` answering header `h`.
 fn marker<O: Message>(h: &atitude_msgs::Header, last: bool) -> O {
     let mut e = O::zeroed();
@@ -235,13 +285,22 @@ fn marker<O: Message>(h: &atitude_msgs::Header, last: bool) -> O {
 }
 
 /// The loop of a sensor that samples the truth at its own instants: one
-/// message per truth step, the sample or an empty step marker.
+/// message per truth step, the sample or an empty step marker. Steps it did
+/// not see (it was restarted, or messages were lost in realtime) are
+/// sampled on placeholders and dropped, so its noise streams stay those of
+/// the scenario's seed at every step.
 pub fn sensor_role<V: Wire>(
     ctx: Ctx,
     mut sample: impl FnMut(&TruthV) -> Option<V>,
 ) -> Result<(), Fail> {
-    relay_role::<Truth, V::Msg>(ctx, |m, last| {
+    let mut next = 0u64;
+    let step_ns = ctx.sc.params().base_step_ns();
+    relay_role::<Truth, V::Msg>(ctx, move |m, last| {
         let h = m.header;
+        for j in next..h.step {
+            sample(&placeholder_truth(j, step_ns));
+        }
+        next = h.step + 1;
         Some(match sample(&TruthV::from_msg(m)) {
             Some(s) => s.to_msg(header(
                 h.step,

@@ -10,10 +10,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use atitude_runtime::domain::{self, DOMAIN_ENV, Domain};
-use atitude_runtime::supervisor::{self, Exit, Poll, Spec};
+use atitude_runtime::supervisor::{self, Event, Exit, Poll, Spec};
 use atitude_sim::Scenario;
 use atitude_sim::harness::Observer;
-use atitude_sim::scenario::ROLES;
+use atitude_sim::scenario::{OnFailure, ROLES};
 use atitude_sim::summary::Summary;
 
 use crate::latency::LatencyReport;
@@ -49,6 +49,11 @@ impl RunDir {
     }
     pub fn process_log(&self, role: &str) -> PathBuf {
         self.dir.join("logs").join(format!("{role}.log"))
+    }
+    /// Every line the launcher said during the run (exits, restarts,
+    /// injected faults, cleanups), as it said them.
+    pub fn events(&self) -> PathBuf {
+        self.dir.join("events.log")
     }
 }
 
@@ -128,13 +133,21 @@ pub fn run_observed(
     dir: &Path,
     progress: bool,
     extra: &mut dyn Observer,
-    mut say: impl FnMut(&str),
+    mut say_out: impl FnMut(&str),
 ) -> anyhow::Result<Outcome> {
     let rd = RunDir {
         dir: dir.to_owned(),
     };
     fs::create_dir_all(rd.dir.join("logs"))
         .with_context(|| format!("creating {}", rd.dir.display()))?;
+    // every event line also goes to events.log, written as it happens
+    let mut events_file = fs::File::create(rd.events())
+        .with_context(|| format!("creating {}", rd.events().display()))?;
+    let mut say = |line: &str| {
+        use std::io::Write as _;
+        let _ = writeln!(events_file, "{line}");
+        say_out(line);
+    };
     fs::write(rd.scenario(), resolved(sc)?)
         .with_context(|| format!("writing {}", rd.scenario().display()))?;
     for d in domain::clean_stale(false) {
@@ -162,12 +175,18 @@ pub fn run_observed(
         if role == "recorder" {
             args.extend(["--log".into(), rd.log().to_string_lossy().into_owned()]);
         }
+        let max_restarts = sc
+            .roles
+            .get(role)
+            .filter(|r| r.on_failure == OnFailure::Restart)
+            .map_or(0, |r| r.max_restarts);
         specs.push(Spec {
             role: role.to_string(),
             exe,
             args,
             env: vec![(DOMAIN_ENV.into(), dom.name().into())],
             log: rd.process_log(role),
+            max_restarts,
         });
     }
     // install the signal handler before anything starts
@@ -197,6 +216,7 @@ pub fn run_observed(
         })
         .collect();
     let mut logged_step = 0u64;
+    let mut polls = 0u64;
     let step_s = atitude_model::ns_to_s(sc.params().base_step_ns());
     let events = std::cell::RefCell::new(&mut say);
     let report = supervisor::run(
@@ -218,6 +238,12 @@ pub fn run_observed(
             if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
                 return Poll::Interrupt;
             }
+            // iceoryx2's dead-node detection, about once a second: a process
+            // that died leaves its node behind; remove it, say whose it was
+            polls += 1;
+            if polls.is_multiple_of(20) {
+                report_dead_nodes(&dom, &mut **events.borrow_mut());
+            }
             // injected kills whose time the recorder has logged
             if let Some(i) = kills
                 .iter()
@@ -231,9 +257,19 @@ pub fn run_observed(
             }
             Poll::Continue
         },
-        |role, e| {
-            if !e.ok() {
-                (events.borrow_mut())(&format!("{role}: {e}"));
+        |ev| match ev {
+            Event::Exited { role, exit } if !exit.ok() => {
+                let mut say = events.borrow_mut();
+                say(&format!("{role}: {exit}"));
+                // its node is dead now: detect it and free its port slots
+                // before anything starts again
+                report_dead_nodes(&dom, &mut **say);
+            }
+            Event::Exited { .. } => {}
+            Event::Restarted { role, pid, n, max } => {
+                (events.borrow_mut())(&format!(
+                    "restarting `{role}` (restart {n} of {max}, pid {pid}): it rejoins the running loop"
+                ));
             }
         },
     );
@@ -269,13 +305,35 @@ pub fn run_observed(
             rd.log().display()
         ));
     }
+    let realtime = sc.clock == atitude_sim::scenario::Clock::Realtime;
+    let mut left_out = 0;
     let summary = crate::runlog::outputs(sc, Some(&rd.dir), |obs| {
-        crate::runlog::replay(
+        left_out = crate::runlog::replay(
             &contents.records,
             sc.n_steps(),
+            realtime,
             &mut crate::runlog::Tee(obs, extra),
-        )
+        )?;
+        Ok(())
     })?;
+    if left_out > 0 {
+        say(&format!(
+            "{left_out} of {} steps lack a truth, gyro or estimate message in the log (a role was down): left out of the summary and trajectory",
+            sc.n_steps() + 1
+        ));
+    }
+    if !report.restarts.is_empty() {
+        let list: Vec<String> = report
+            .restarts
+            .iter()
+            .map(|(r, e)| format!("{r} ({e})"))
+            .collect();
+        say(&format!(
+            "{} restart(s): {}",
+            report.restarts.len(),
+            list.join(", ")
+        ));
+    }
     let latency = latency_of(sc, &contents.records);
     crate::runlog::write_summary(&rd.dir, sc, &summary, Some(&latency))?;
     say(&format!(
@@ -286,6 +344,23 @@ pub fn run_observed(
         sc.duration_s / wall
     ));
     Ok(Outcome::Ok(Box::new((summary, latency))))
+}
+
+/// iceoryx2's dead-node detection over the run's domain: remove the nodes
+/// of processes that are gone, one line each.
+fn report_dead_nodes(dom: &Domain, say: &mut dyn FnMut(&str)) {
+    for d in dom.remove_dead_nodes::<iceoryx2::prelude::ipc::Service>() {
+        say(&format!(
+            "iceoryx2: node `{}` of dead process {} {}",
+            d.name,
+            d.pid,
+            if d.removed {
+                "detected; its stale resources were removed"
+            } else {
+                "detected; its resources could not be removed yet"
+            }
+        ));
+    }
 }
 
 /// The latency report of a run's records.

@@ -113,8 +113,17 @@ impl Observer for Tee<'_, '_> {
 }
 
 /// Replay a log's records through `obs`, step by step from 0 to `n_steps`,
-/// exactly as the in-process loop would have produced them.
-pub fn replay(records: &[Record], n_steps: u64, obs: &mut dyn Observer) -> anyhow::Result<()> {
+/// exactly as the in-process loop would have produced them. A step with a
+/// message missing is an error, unless `lenient` (realtime, where a role
+/// may have been down and restarted): then a step without its truth, gyro
+/// or estimate is left out, a missing horizon or Sun message counts as no
+/// observation, and the number of steps left out is returned.
+pub fn replay(
+    records: &[Record],
+    n_steps: u64,
+    lenient: bool,
+    obs: &mut dyn Observer,
+) -> anyhow::Result<u64> {
     let n = n_steps as usize + 1;
     let mut truth = vec![None; n];
     let mut gyro = vec![None; n];
@@ -154,26 +163,45 @@ pub fn replay(records: &[Record], n_steps: u64, obs: &mut dyn Observer) -> anyho
             Record::Command(_) => {}
         }
     }
+    let mut left_out = 0;
     for k in 0..n {
         let missing =
             |what: &str| anyhow::anyhow!("log incomplete: no `{what}` message for step {k}");
-        let t = truth[k].as_ref().ok_or_else(|| missing("truth"))?;
-        let g = gyro[k].as_ref().ok_or_else(|| missing("gyro"))?;
-        let gt = gyro_truth[k]
-            .as_ref()
-            .ok_or_else(|| missing("gyro_truth"))?;
-        let h = horizon[k].as_ref().ok_or_else(|| missing("horizon"))?;
-        let s = sun[k].as_ref().ok_or_else(|| missing("sun"))?;
-        let e = est[k].as_ref().ok_or_else(|| missing("estimate"))?;
+        let (Some(t), Some(g), Some(gt), Some(e)) = (&truth[k], &gyro[k], &gyro_truth[k], &est[k])
+        else {
+            if lenient {
+                left_out += 1;
+                continue;
+            }
+            let what = [
+                ("truth", truth[k].is_none()),
+                ("gyro", gyro[k].is_none()),
+                ("gyro_truth", gyro_truth[k].is_none()),
+                ("estimate", est[k].is_none()),
+            ]
+            .into_iter()
+            .find_map(|(w, absent)| absent.then_some(w))
+            .unwrap_or("estimate");
+            return Err(missing(what));
+        };
+        let (h, s) = match (&horizon[k], &sun[k]) {
+            (Some(h), Some(s)) => (h.as_ref(), s.as_ref()),
+            _ if lenient => (
+                horizon[k].as_ref().and_then(Option::as_ref),
+                sun[k].as_ref().and_then(Option::as_ref),
+            ),
+            (None, _) => return Err(missing("horizon")),
+            (_, None) => return Err(missing("sun")),
+        };
         obs.on_step(&StepRecord {
             truth: t,
             gyro: g,
             gyro_truth: gt,
-            horizon: h.as_ref(),
-            sun: s.as_ref(),
+            horizon: h,
+            sun: s,
             estimate: e,
             command: cmd[k].as_ref(),
         });
     }
-    Ok(())
+    Ok(left_out)
 }

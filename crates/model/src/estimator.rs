@@ -30,6 +30,10 @@ pub struct Rejections {
     /// measurement again (otherwise a filter that has drifted off would
     /// reject every measurement from then on).
     pub reacquired: u64,
+    /// Base steps without a gyro sample, coasted over (realtime gaps).
+    pub gyro_missing_steps: u64,
+    /// Gaps too long to coast over, after which the filter started again.
+    pub restarted: u64,
 }
 
 impl Rejections {
@@ -45,6 +49,10 @@ impl Rejections {
 /// Gated observations in a row after which an angle is re-acquired.
 pub const REACQUIRE_AFTER: u32 = 5;
 
+/// The longest gap in the gyro samples the filter coasts over, base steps;
+/// after a longer one it starts again from the next horizon sample.
+pub const MAX_COAST_STEPS: u64 = 3000;
+
 /// A gyro rate above this (rad/s) is not a measurement.
 pub const MAX_RATE_RPS: f64 = 1.0;
 /// A small-angle observation above this (rad) is not one.
@@ -58,6 +66,9 @@ pub struct EstimatorModel {
     initialised: bool,
     trapezoidal: bool,
     last_gyro: Option<[f64; 3]>,
+    /// Time of the last gyro sample, ns.
+    last_t_ns: Option<u64>,
+    step_ns: u64,
     nis_gate: f64,
     stale_after_ns: u64,
     last_horizon_ns: u64,
@@ -93,6 +104,8 @@ impl EstimatorModel {
             initialised: false,
             trapezoidal: e.trapezoidal,
             last_gyro: None,
+            last_t_ns: None,
+            step_ns: p.base_step_ns(),
             nis_gate: e.nis_gate,
             stale_after_ns: (e.stale_after_s * 1e9).round() as u64,
             last_horizon_ns: 0,
@@ -128,7 +141,25 @@ impl EstimatorModel {
             st |= status::GYRO_REJECTED;
             self.last_gyro.unwrap_or([0.0; 3])
         };
+        // base steps whose gyro sample never came (realtime, the gyro was
+        // down): coast on the last good rate, or start again after too long
+        let missed = match self.last_t_ns {
+            Some(t0) if gyro.t_ns > t0 => ((gyro.t_ns - t0) / self.step_ns).saturating_sub(1),
+            _ => 0,
+        };
+        self.last_t_ns = Some(gyro.t_ns);
+        if missed > MAX_COAST_STEPS && self.initialised {
+            self.initialised = false;
+            self.rejected.restarted += 1;
+        }
         if let (true, Some(prev)) = (self.initialised, self.last_gyro) {
+            if missed > 0 {
+                st |= status::GYRO_MISSING;
+                self.rejected.gyro_missing_steps += missed;
+                for _ in 0..missed {
+                    self.kf.propagate(&Vector3::from(prev));
+                }
+            }
             let mut w = Vector3::from(prev);
             if self.trapezoidal {
                 w = (w + Vector3::from(rate)) * 0.5;
@@ -294,6 +325,42 @@ mod tests {
             }
         }
         assert_eq!(next, TABLE.len());
+    }
+
+    #[test]
+    fn a_gap_in_the_gyro_samples_is_coasted_over_on_the_last_rate() {
+        let p = Params::default();
+        let step = p.base_step_ns();
+        let h = HorizonSample {
+            valid: true,
+            ..Default::default()
+        };
+        let g = |k: u64| GyroSample {
+            k,
+            t_ns: k * step,
+            rate_b_rps: [1e-4, -1e-3, 2e-4],
+        };
+        // the same rates with and without the samples of steps 3..=9
+        let (mut a, mut b) = (EstimatorModel::new(&p), EstimatorModel::new(&p));
+        for k in 0..=10 {
+            let ea = a.step(&g(k), (k == 0).then_some(&h), None);
+            if !(3..=9).contains(&k) {
+                let eb = b.step(&g(k), (k == 0).then_some(&h), None);
+                assert_eq!(eb.status & status::GYRO_MISSING != 0, k == 10, "step {k}");
+                if k == 10 {
+                    assert_eq!(ea.angles_rad, eb.angles_rad);
+                    assert_eq!(ea.p_row_major, eb.p_row_major);
+                }
+            }
+        }
+        assert_eq!(b.rejected.gyro_missing_steps, 7);
+        assert_eq!(a.rejected.gyro_missing_steps, 0);
+        // a gap longer than MAX_COAST_STEPS: start again from the horizon
+        let e = b.step(&g(20 + MAX_COAST_STEPS), None, None);
+        assert_eq!(e.status & status::INITIALISED, 0);
+        assert_eq!(b.rejected.restarted, 1);
+        let e = b.step(&g(21 + MAX_COAST_STEPS), Some(&h), None);
+        assert_ne!(e.status & status::INITIALISED, 0);
     }
 
     #[test]

@@ -74,6 +74,46 @@ pub enum Fault {
     /// `atitude run` only: the launcher sends SIGKILL to `role` once the
     /// recorder has logged `at_s` (it looks every 50 ms of wall time).
     Kill { role: String, at_s: f64 },
+    /// `atitude run` only: the messages of `topic` whose simulated time is
+    /// in the window are published `delay_ms` of wall time late (by the
+    /// shipped components' output port; order is kept).
+    Delay {
+        topic: String,
+        delay_ms: f64,
+        start_s: f64,
+        end_s: f64,
+    },
+}
+
+/// Topics a delay fault can act on (the outputs of the shipped roles that
+/// answer their inputs; the plant's truth is paced by its own clock).
+pub const DELAYABLE: [&str; 5] = ["gyro", "horizon", "sun", "estimate", "command"];
+
+/// A delay of wall time on one topic, for a window of simulated time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TopicDelay {
+    pub delay_ns: u64,
+    pub start_ns: u64,
+    pub end_ns: u64,
+}
+
+/// The delay faults of `list` on `topic` (its short name, e.g. "gyro").
+pub fn topic_delays(list: &[Fault], topic: &str) -> Vec<TopicDelay> {
+    list.iter()
+        .filter_map(|f| match f {
+            Fault::Delay {
+                topic: t,
+                delay_ms,
+                start_s,
+                end_s,
+            } if t == topic => Some(TopicDelay {
+                delay_ns: (delay_ms * 1e6).round() as u64,
+                start_ns: ns(*start_s),
+                end_ns: ns(*end_s),
+            }),
+            _ => None,
+        })
+        .collect()
 }
 
 fn ns(s: f64) -> u64 {
@@ -96,7 +136,7 @@ impl Fault {
             | Fault::Outliers { sensor, .. }
             | Fault::Nan { sensor, .. } => Some(*sensor),
             Fault::GyroBias { .. } | Fault::GyroFreeze { .. } => Some(Sensor::Gyro),
-            Fault::Kill { .. } => None,
+            Fault::Kill { .. } | Fault::Delay { .. } => None,
         }
     }
 
@@ -183,6 +223,26 @@ impl Fault {
             }
             Fault::GyroFreeze { start_s, end_s, .. } => window(*start_s, *end_s),
             Fault::Kill { at_s, .. } => time("at_s", *at_s),
+            Fault::Delay {
+                topic,
+                delay_ms,
+                start_s,
+                end_s,
+            } => {
+                if !DELAYABLE.contains(&topic.as_str()) {
+                    return Err(ParamError {
+                        key: format!("faults[{i}].topic"),
+                        value: topic.clone(),
+                        reason: format!("a delay applies to one of {}", DELAYABLE.join(", ")),
+                    });
+                }
+                window(*start_s, *end_s)?;
+                if delay_ms.is_finite() && *delay_ms > 0.0 && *delay_ms <= 10_000.0 {
+                    Ok(())
+                } else {
+                    Err(bad(i, "delay_ms", *delay_ms, "must be in (0, 10000] ms"))
+                }
+            }
         }
     }
 }
@@ -247,7 +307,10 @@ impl Injector {
                         self.injected += 1;
                     }
                 }
-                Fault::GyroBias { .. } | Fault::GyroFreeze { .. } | Fault::Kill { .. } => {}
+                Fault::GyroBias { .. }
+                | Fault::GyroFreeze { .. }
+                | Fault::Kill { .. }
+                | Fault::Delay { .. } => {}
             }
         }
         keep
@@ -301,7 +364,8 @@ impl Injector {
                 Fault::Dropout { .. }
                 | Fault::Outliers { .. }
                 | Fault::GyroBias { .. }
-                | Fault::Kill { .. } => {}
+                | Fault::Kill { .. }
+                | Fault::Delay { .. } => {}
             }
         }
     }

@@ -101,6 +101,9 @@ pub mod status {
     /// No Sun observation used for that long (a dropout or an eclipse): yaw
     /// runs on the gyro alone.
     pub const SUN_STALE: u32 = 128;
+    /// Gyro samples were missing before this one (realtime, the gyro was
+    /// down): the filter coasted on the last good rate over the gap.
+    pub const GYRO_MISSING: u32 = 256;
 }
 
 /// Estimator output at one base step.

@@ -4,6 +4,7 @@
 
 use std::path::PathBuf;
 
+use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 
 /// Environment variable that carries the domain name to components started
@@ -152,6 +153,36 @@ impl Domain {
             n += 1;
         }
         n
+    }
+}
+
+/// A node whose process died without removing its resources.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DeadNode {
+    /// The node's name (atitude names nodes after their role).
+    pub name: String,
+    pub pid: i32,
+    /// Its resources were removed.
+    pub removed: bool,
+}
+
+impl Domain {
+    /// iceoryx2's dead-node detection over this domain: every node whose
+    /// process is gone, with its stale resources removed (so that a
+    /// restarted role finds its port slots free).
+    pub fn remove_dead_nodes<S: Service>(&self) -> Vec<DeadNode> {
+        let mut dead = Vec::new();
+        let _ = Node::<S>::list(&self.config(), |state| {
+            if let NodeState::Dead(view) = state {
+                let (name, pid) = view.details().as_ref().map_or((String::new(), 0), |d| {
+                    (d.name().as_str().to_string(), d.process_id().value())
+                });
+                let removed = view.try_remove_stale_resources().is_ok();
+                dead.push(DeadNode { name, pid, removed });
+            }
+            CallbackProgression::Continue
+        });
+        dead
     }
 }
 

@@ -15,6 +15,8 @@ use iceoryx2::service::builder::publish_subscribe::{
 };
 use iceoryx2::service::messaging_pattern::MessagingPattern;
 
+use atitude_model::faults::TopicDelay;
+
 use crate::monotonic_ns;
 
 /// A port operation that failed, naming the topic.
@@ -55,12 +57,25 @@ pub enum PortError {
         got: u64,
         seq: u64,
     },
-    #[error("topic `{topic}`: sequence gap: expected seq {expected}, got {got} ({} message(s) lost)", got.saturating_sub(*expected))]
+    #[error("topic `{topic}`: {}", gap_text(*expected, *got))]
     Gap {
         topic: &'static str,
         expected: u64,
         got: u64,
     },
+}
+
+fn gap_text(expected: u64, got: u64) -> String {
+    if got > expected {
+        format!(
+            "sequence gap: expected seq {expected}, got {got} ({} message(s) lost)",
+            got - expected
+        )
+    } else {
+        format!(
+            "sequence went back: expected seq {expected}, got {got} (its publisher started again)"
+        )
+    }
 }
 
 fn service<S: Service, T: Message>(
@@ -147,6 +162,10 @@ pub struct Output<S: Service, T: Message> {
     notifier: Notifier<S>,
     seq: u64,
     dirty: bool,
+    /// Injected delays (a fault scenario), and the messages they hold back
+    /// with the monotonic time each is due.
+    delays: Vec<TopicDelay>,
+    pending: VecDeque<(u64, T)>,
 }
 
 impl<S: Service, T: Message> Output<S, T> {
@@ -176,12 +195,47 @@ impl<S: Service, T: Message> Output<S, T> {
             notifier,
             seq: 0,
             dirty: false,
+            delays: Vec::new(),
+            pending: VecDeque::new(),
         })
     }
 
-    /// Publish `msg`, stamping `seq` and the publish time; the caller has
-    /// set `step`, `t_sim_ns`, `t_origin_mono_ns` and the flags.
-    pub fn publish(&mut self, mut msg: T) -> Result<(), PortError> {
+    /// Hold back the messages whose simulated time falls in a delay's
+    /// window by that delay of wall time (fault injection). Order is kept:
+    /// a message is never sent before one published earlier.
+    pub fn set_delays(&mut self, delays: Vec<TopicDelay>) {
+        self.delays = delays;
+    }
+
+    /// Messages held back by a delay, not yet sent.
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Publish `msg` (now, or when its injected delay has passed: see
+    /// [`Output::flush`]), stamping `seq` and the publish time; the caller
+    /// has set `step`, `t_sim_ns`, `t_origin_mono_ns` and the flags.
+    pub fn publish(&mut self, msg: T) -> Result<(), PortError> {
+        if self.delays.is_empty() {
+            return self.send(msg);
+        }
+        let t = msg.header().t_sim_ns;
+        let delay = self
+            .delays
+            .iter()
+            .filter(|d| (d.start_ns..d.end_ns).contains(&t))
+            .map(|d| d.delay_ns)
+            .max()
+            .unwrap_or(0);
+        if delay == 0 && self.pending.is_empty() {
+            return self.send(msg);
+        }
+        let due = (monotonic_ns() + delay).max(self.pending.back().map_or(0, |p| p.0));
+        self.pending.push_back((due, msg));
+        Ok(())
+    }
+
+    fn send(&mut self, mut msg: T) -> Result<(), PortError> {
         let h = msg.header_mut();
         h.seq = self.seq;
         h.t_pub_mono_ns = monotonic_ns();
@@ -204,8 +258,25 @@ impl<S: Service, T: Message> Output<S, T> {
         Ok(())
     }
 
-    /// Wake the subscribers if anything was published since the last call.
+    /// Send the held-back messages that are due (all of them, waiting as
+    /// long as needed, once the last message of the run is among them),
+    /// then wake the subscribers if anything was sent since the last call.
     pub fn flush(&mut self) -> Result<(), PortError> {
+        let last_held = self
+            .pending
+            .back()
+            .is_some_and(|(_, m)| m.header().flags & FLAG_LAST != 0);
+        while let Some(&(due, _)) = self.pending.front() {
+            if monotonic_ns() < due {
+                if !last_held {
+                    break;
+                }
+                crate::sleep_until(due);
+                continue;
+            }
+            let (_, msg) = self.pending.pop_front().expect("front checked");
+            self.send(msg)?;
+        }
         if self.dirty {
             self.notifier.notify().map_err(|e| PortError::Send {
                 topic: T::TOPIC.name,
@@ -243,6 +314,7 @@ pub struct Input<S: Service, T: Message> {
     check: Check,
     tolerate_gaps: bool,
     lost: u64,
+    restarts: u64,
     last_seen: bool,
     received: u64,
 }
@@ -269,6 +341,7 @@ impl<S: Service, T: Message> Input<S, T> {
             check,
             tolerate_gaps: false,
             lost: 0,
+            restarts: 0,
             last_seen: false,
             received: 0,
         })
@@ -307,6 +380,21 @@ impl<S: Service, T: Message> Input<S, T> {
                 && h.seq > exp
             {
                 self.lost += h.seq - exp;
+            } else if let Some(exp) = self.next_seq
+                && self.check != Check::Any
+                && self.tolerate_gaps
+                && h.seq < exp
+                && self.next_step.is_none_or(|s| h.step >= s)
+            {
+                // a publisher that starts counting again at a later step: a
+                // restarted component rejoining the loop (realtime)
+                self.restarts += 1;
+                tracing::warn!(
+                    topic,
+                    seq = h.seq,
+                    step = h.step,
+                    "publisher restarted: sequence starts again"
+                );
             } else if let Some(exp) = self.next_seq
                 && self.check != Check::Any
                 && h.seq != exp
@@ -386,7 +474,9 @@ impl<S: Service, T: Message> Input<S, T> {
     }
 
     /// Count sequence gaps (messages overwritten in a full queue, which only
-    /// a slow consumer in realtime can see) instead of failing on them.
+    /// a slow consumer in realtime can see, or lost while their publisher
+    /// was down) instead of failing on them, and accept a publisher that
+    /// starts its sequence again at a later step (a restarted component).
     pub fn tolerate_gaps(&mut self) {
         self.tolerate_gaps = true;
     }
@@ -394,6 +484,16 @@ impl<S: Service, T: Message> Input<S, T> {
     /// Messages lost to gaps so far (with [`Input::tolerate_gaps`]).
     pub fn lost(&self) -> u64 {
         self.lost
+    }
+
+    /// Times the publisher started over (with [`Input::tolerate_gaps`]).
+    pub fn restarts(&self) -> u64 {
+        self.restarts
+    }
+
+    /// Messages queued, not yet taken.
+    pub fn queued(&self) -> usize {
+        self.queue.len()
     }
 }
 

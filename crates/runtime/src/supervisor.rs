@@ -1,11 +1,13 @@
 //! Starting, watching and stopping the processes of a run.
 //!
 //! Each child's stdout and stderr go to its log file. A thread per child
-//! waits for its exit and reports it; the supervisor acts on the first
-//! failure (or a Ctrl-C / SIGTERM of its own): SIGTERM to every child still
-//! running, then SIGKILL after a grace period, and every child is reaped.
+//! waits for its exit and reports it. A child that fails and may be
+//! restarted ([`Spec::max_restarts`]) is started again, its log appended
+//! to, as long as the run is not ending (no child has finished yet);
+//! otherwise the supervisor acts on the first failure (or a Ctrl-C /
+//! SIGTERM of its own): SIGTERM to every child still running, then SIGKILL
+//! after a grace period, and every child is reaped.
 
-use std::fs::File;
 use std::path::PathBuf;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::mpsc;
@@ -20,6 +22,8 @@ pub struct Spec {
     pub env: Vec<(String, String)>,
     /// File that receives the child's stdout and stderr.
     pub log: PathBuf,
+    /// Restarts allowed after a failure (0: a failure stops the run).
+    pub max_restarts: u32,
 }
 
 /// How one child ended.
@@ -82,6 +86,8 @@ pub struct Report {
     pub interrupted: bool,
     /// The overall deadline passed.
     pub timed_out: bool,
+    /// Restarts, in order: the role and how its process had ended.
+    pub restarts: Vec<(String, Exit)>,
 }
 
 /// Why the processes could not be started.
@@ -118,68 +124,98 @@ pub enum Poll {
     Kill(String),
 }
 
+/// What the supervisor tells the launcher as the run goes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Event<'a> {
+    /// A child ended (any way: success, failure, stopped).
+    Exited { role: &'a str, exit: &'a Exit },
+    /// A failed child was started again: restart `n` of `max`.
+    Restarted {
+        role: &'a str,
+        pid: u32,
+        n: u32,
+        max: u32,
+    },
+}
+
+fn spawn(spec: &Spec, append: bool) -> Result<Child, SuperviseError> {
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .write(true)
+        .append(append)
+        .truncate(!append)
+        .open(&spec.log)
+        .map_err(|source| SuperviseError::Log {
+            path: spec.log.clone(),
+            source,
+        })?;
+    let err = log.try_clone().map_err(|source| SuperviseError::Log {
+        path: spec.log.clone(),
+        source,
+    })?;
+    let mut cmd = Command::new(&spec.exe);
+    cmd.args(&spec.args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::from(log))
+        .stderr(Stdio::from(err));
+    for (k, v) in &spec.env {
+        cmd.env(k, v);
+    }
+    cmd.spawn().map_err(|source| SuperviseError::Spawn {
+        role: spec.role.clone(),
+        exe: spec.exe.clone(),
+        source,
+    })
+}
+
+/// A thread that reaps `child` and reports its status as child `i`.
+fn reaper(
+    i: usize,
+    mut child: Child,
+    tx: mpsc::Sender<(usize, ExitStatus)>,
+) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        if let Ok(s) = child.wait() {
+            let _ = tx.send((i, s));
+        }
+    })
+}
+
 /// Start every spec and supervise until all have exited. `deadline` bounds
 /// the whole run; `poll` is called every 50 ms, to honour Ctrl-C and the
-/// injected kills.
+/// injected kills; `event` hears of every exit and restart.
 pub fn run(
     specs: &[Spec],
     deadline: Option<Duration>,
     grace: Duration,
     mut poll: impl FnMut() -> Poll,
-    mut on_exit: impl FnMut(&str, &Exit),
+    mut event: impl FnMut(Event<'_>),
 ) -> Result<Report, SuperviseError> {
     let (tx, rx) = mpsc::channel::<(usize, ExitStatus)>();
     let mut pids = Vec::new();
     let mut threads = Vec::new();
-    let mut children: Vec<Option<Child>> = Vec::new();
-    for spec in specs {
-        let log = File::create(&spec.log).map_err(|source| SuperviseError::Log {
-            path: spec.log.clone(),
-            source,
-        })?;
-        let err = log.try_clone().map_err(|source| SuperviseError::Log {
-            path: spec.log.clone(),
-            source,
-        })?;
-        let mut cmd = Command::new(&spec.exe);
-        cmd.args(&spec.args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::from(log))
-            .stderr(Stdio::from(err));
-        for (k, v) in &spec.env {
-            cmd.env(k, v);
-        }
-        match cmd.spawn() {
+    for (i, spec) in specs.iter().enumerate() {
+        match spawn(spec, false) {
             Ok(c) => {
                 pids.push(c.id());
-                children.push(Some(c));
+                threads.push(reaper(i, c, tx.clone()));
             }
-            Err(source) => {
+            Err(e) => {
                 // stop what was started, then report
-                for (i, c) in children.iter_mut().enumerate() {
-                    if let Some(c) = c.as_mut() {
-                        kill(pids[i], libc::SIGKILL);
-                        let _ = c.wait();
-                    }
+                for &pid in &pids {
+                    kill(pid, libc::SIGKILL);
                 }
-                return Err(SuperviseError::Spawn {
-                    role: spec.role.clone(),
-                    exe: spec.exe.clone(),
-                    source,
-                });
+                drop(tx);
+                for t in threads {
+                    let _ = t.join();
+                }
+                return Err(e);
             }
         }
     }
-    for (i, c) in children.iter_mut().enumerate() {
-        let mut child = c.take().expect("just spawned");
-        let tx = tx.clone();
-        threads.push(std::thread::spawn(move || {
-            if let Ok(s) = child.wait() {
-                let _ = tx.send((i, s));
-            }
-        }));
-    }
-    drop(tx);
+    let mut restarted = vec![0u32; specs.len()];
+    let mut restarts = Vec::new();
+    let mut any_finished = false;
     let n = specs.len();
     let mut exits: Vec<Option<Exit>> = vec![None; n];
     let mut first_failure = None;
@@ -200,7 +236,34 @@ pub fn run(
                 {
                     e = Exit::Stopped(Box::new(e));
                 }
-                on_exit(&specs[i].role, &e);
+                event(Event::Exited {
+                    role: &specs[i].role,
+                    exit: &e,
+                });
+                let spec = &specs[i];
+                if !e.ok()
+                    && stopping.is_none()
+                    && !any_finished
+                    && restarted[i] < spec.max_restarts
+                {
+                    match spawn(spec, true) {
+                        Ok(c) => {
+                            restarted[i] += 1;
+                            pids[i] = c.id();
+                            event(Event::Restarted {
+                                role: &spec.role,
+                                pid: c.id(),
+                                n: restarted[i],
+                                max: spec.max_restarts,
+                            });
+                            threads.push(reaper(i, c, tx.clone()));
+                            restarts.push((spec.role.clone(), e));
+                            continue;
+                        }
+                        Err(err) => tracing::error!("{err}"),
+                    }
+                }
+                any_finished |= e.ok();
                 if !e.ok() && first_failure.is_none() && stopping.is_none() {
                     first_failure = Some((specs[i].role.clone(), e.clone()));
                 }
@@ -258,5 +321,6 @@ pub fn run(
         first_failure,
         interrupted: was_interrupted,
         timed_out,
+        restarts,
     })
 }

@@ -91,16 +91,46 @@ pub struct OpenLoop {
     pub torque_profile: PathBuf,
 }
 
+/// What the launcher does when a role's process exits with an error or
+/// is killed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OnFailure {
+    /// Stop the whole run and report which role failed, how (the default).
+    #[default]
+    Stop,
+    /// Start the role again; it rejoins the running loop (realtime only).
+    Restart,
+}
+
 /// How one role is played in a multi-process run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct Role {
     /// Executable (default: the shipped `atitude-<role>` next to `atitude`).
     pub exec: Option<PathBuf>,
     /// Extra arguments.
-    #[serde(default)]
     pub args: Vec<String>,
+    /// Policy when the process fails.
+    pub on_failure: OnFailure,
+    /// With `on_failure = "restart"`: restarts allowed before the run stops.
+    pub max_restarts: u32,
 }
+
+impl Default for Role {
+    fn default() -> Self {
+        Self {
+            exec: None,
+            args: Vec::new(),
+            on_failure: OnFailure::Stop,
+            max_restarts: 3,
+        }
+    }
+}
+
+/// Roles that can be restarted: not the plant (it owns simulated time and
+/// the truth) and not the recorder (it owns the log).
+pub const RESTARTABLE: [&str; 5] = ["gyro", "horizon", "sun", "estimator", "controller"];
 
 /// A scenario file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -341,13 +371,40 @@ impl Scenario {
                 "must be at least 1",
             ));
         }
-        for r in self.roles.keys() {
+        for (r, role) in &self.roles {
             if !ROLES.contains(&r.as_str()) {
                 return Err(bad(
                     &format!("roles.{r}"),
                     r.clone(),
                     &format!("unknown role; roles are {}", ROLES.join(", ")),
                 ));
+            }
+            if role.on_failure == OnFailure::Restart {
+                let key = format!("roles.{r}.on_failure");
+                if !RESTARTABLE.contains(&r.as_str()) {
+                    return Err(bad(
+                        &key,
+                        "restart".into(),
+                        &format!(
+                            "only {} can be restarted (the plant owns time, the recorder the log)",
+                            RESTARTABLE.join(", ")
+                        ),
+                    ));
+                }
+                if self.clock != Clock::Realtime {
+                    return Err(bad(
+                        &key,
+                        "restart".into(),
+                        "needs clock = \"realtime\": in lockstep the loop waits for the dead role's step, which a new process cannot give",
+                    ));
+                }
+                if role.max_restarts == 0 || role.max_restarts > 100 {
+                    return Err(bad(
+                        &format!("roles.{r}.max_restarts"),
+                        format!("{}", role.max_restarts),
+                        "must be between 1 and 100",
+                    ));
+                }
             }
         }
         Ok(())
@@ -434,6 +491,38 @@ mod tests {
         assert!(
             e.to_string()
                 .starts_with("test.toml:4: controller.period_s = -1"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn restart_policy_needs_realtime_and_a_restartable_role() {
+        let e = parse("seed = 3\n\n[roles.gyro]\non_failure = \"restart\"\n").unwrap_err();
+        match &e {
+            ScenarioError::Value { line, source, .. } => {
+                assert_eq!(*line, 4, "{e}");
+                assert_eq!(source.key, "roles.gyro.on_failure");
+                assert!(source.reason.contains("realtime"), "{e}");
+            }
+            other => panic!("{other}"),
+        }
+        let e = parse("clock = \"realtime\"\n[roles.plant]\non_failure = \"restart\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("roles.plant.on_failure") && e.contains("owns time"),
+            "{e}"
+        );
+        let ok = parse(
+            "clock = \"realtime\"\n[roles.estimator]\non_failure = \"restart\"\nmax_restarts = 5\n",
+        )
+        .expect("valid");
+        assert_eq!(ok.roles["estimator"].max_restarts, 5);
+        let e = parse("[[faults]]\nkind = \"delay\"\ntopic = \"truth\"\ndelay_ms = 5.0\nstart_s = 1.0\nend_s = 2.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("faults[0].topic") && e.contains("command"),
             "{e}"
         );
     }

@@ -8,6 +8,8 @@ use atitude_model::types::{GyroSample, HorizonSample, SunSample};
 use atitude_msgs::{Estimate, FLAG_LAST, Gyro, Horizon, Sun};
 use atitude_runtime::convert::{Wire, header};
 use atitude_runtime::cycle::{Flow, RunError, cycle};
+use atitude_runtime::port::Input;
+use atitude_sim::scenario::Clock;
 use clap::Parser;
 
 /// The estimator: propagates on the gyro, updates on horizon and Sun
@@ -46,43 +48,61 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
             + sun_in.drain().map_err(|e| ctx.port(e))?;
         Ok(n > 0)
     })?;
+    let realtime = ctx.sc.clock == Clock::Realtime;
     let mut k = 0u64;
+    let mut late = 0u64;
     cycle(&ctx.cfg, &ls_all, || {
         let mut progressed = gyro_in.drain().map_err(|e| ctx.port(e))? > 0;
         progressed |= hor_in.drain().map_err(|e| ctx.port(e))? > 0;
         progressed |= sun_in.drain().map_err(|e| ctx.port(e))? > 0;
         loop {
-            let (Some(g), Some(h), Some(s)) = (gyro_in.front(), hor_in.front(), sun_in.front())
-            else {
-                out.flush().map_err(|e| ctx.port(e))?;
-                let topic = if gyro_in.front().is_none() {
-                    "atitude/gyro"
-                } else if hor_in.front().is_none() {
-                    "atitude/horizon"
+            let missing = if realtime {
+                // realtime: the gyro drives; observations of steps whose gyro
+                // sample never came are dropped, and once the gyro has moved
+                // a step on, a horizon or Sun message that has not come (its
+                // process is late or down) is no observation
+                if let Some(g) = gyro_in.front() {
+                    k = g.header.step;
+                    late += drop_before(&mut hor_in, k) + drop_before(&mut sun_in, k);
+                }
+                if gyro_in.front().is_none() {
+                    Some("atitude/gyro")
+                } else if gyro_in.queued() >= 2 {
+                    None
                 } else {
-                    "atitude/sun"
-                };
+                    first_missing(&hor_in, &sun_in)
+                }
+            } else if gyro_in.front().is_none() {
+                Some("atitude/gyro")
+            } else {
+                first_missing(&hor_in, &sun_in)
+            };
+            if let Some(topic) = missing {
+                out.flush().map_err(|e| ctx.port(e))?;
                 return Ok(Flow::Wait {
                     topic,
                     step: k,
                     progressed,
                 });
-            };
-            for (topic, step) in [
-                ("atitude/gyro", g.header.step),
-                ("atitude/horizon", h.header.step),
-                ("atitude/sun", s.header.step),
-            ] {
-                if step != k {
-                    return Err(RunError::Component {
-                        role: "estimator".into(),
-                        reason: format!("topic `{topic}`: expected step {k}, got step {step}"),
-                    });
+            }
+            if !realtime {
+                // lockstep: every input at the same step, in order
+                for (topic, step) in [
+                    ("atitude/gyro", gyro_in.next_step()),
+                    ("atitude/horizon", hor_in.next_step()),
+                    ("atitude/sun", sun_in.next_step()),
+                ] {
+                    if step != k {
+                        return Err(RunError::Component {
+                            role: "estimator".into(),
+                            reason: format!("topic `{topic}`: expected step {k}, got step {step}"),
+                        });
+                    }
                 }
             }
             let g = gyro_in.pop().expect("front checked");
-            let h = hor_in.take_step(k).expect("front checked");
-            let s = sun_in.take_step(k).expect("front checked");
+            let h = hor_in.take_step(k).flatten();
+            let s = sun_in.take_step(k).flatten();
             let e = est.step(
                 &GyroSample::from_msg(&g),
                 h.map(|m| HorizonSample::from_msg(&m)).as_ref(),
@@ -105,6 +125,12 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
             }
         }
     })?;
+    if late > 0 {
+        tracing::warn!(
+            late,
+            "horizon/Sun messages dropped: they came after the gyro sample of a later step"
+        );
+    }
     let r = est.rejected;
     tracing::info!(
         gyro_invalid = r.gyro_invalid,
@@ -113,10 +139,36 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
         horizon_gated = r.horizon_gated,
         sun_gated = r.sun_gated,
         reacquired = r.reacquired,
+        gyro_missing_steps = r.gyro_missing_steps,
+        restarted = r.restarted,
         "inputs rejected: {}",
         r.total()
     );
     Ok(())
+}
+
+/// The first of the horizon and Sun inputs with nothing queued.
+fn first_missing(
+    h: &Input<atitude::app::Ipc, Horizon>,
+    s: &Input<atitude::app::Ipc, Sun>,
+) -> Option<&'static str> {
+    if h.front().is_none() {
+        Some("atitude/horizon")
+    } else if s.front().is_none() {
+        Some("atitude/sun")
+    } else {
+        None
+    }
+}
+
+/// Drop the queued messages of steps before `k`; how many.
+fn drop_before<T: atitude_msgs::Message>(inp: &mut Input<atitude::app::Ipc, T>, k: u64) -> u64 {
+    let mut n = 0;
+    while inp.front().is_some_and(|m| m.header().step < k) {
+        inp.pop();
+        n += 1;
+    }
+    n
 }
 
 /// One log line per rejected input: topic, step and reason (the status

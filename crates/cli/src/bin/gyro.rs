@@ -33,10 +33,17 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
     ctx.announce_until("atitude/truth", &[&l], || {
         Ok(truth_in.drain().map_err(|e| ctx.port(e))? > 0)
     })?;
+    // steps not seen (a restart, or realtime losses): the model advances
+    // over them on placeholders, so its noise and drift walk stay the seed's
+    let mut next = 0u64;
     cycle(&ctx.cfg, &[&l], || {
         let mut progressed = truth_in.drain().map_err(|e| ctx.port(e))? > 0;
         while let Some(m) = truth_in.pop() {
             let h = m.header;
+            for j in next..h.step {
+                gyro.sample(&ctx.placeholder_truth(j));
+            }
+            next = h.step + 1;
             let (g, gt) = gyro.sample(&TruthV::from_msg(&m));
             let hdr = header(h.step, h.t_sim_ns, h.t_origin_mono_ns, h.flags & FLAG_LAST);
             out.publish(g.to_msg(hdr)).map_err(|e| ctx.port(e))?;

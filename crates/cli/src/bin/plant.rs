@@ -243,6 +243,10 @@ impl Applied {
     }
 }
 
+/// Control periods without a command after which the realtime plant
+/// applies zero torque.
+const WATCHDOG_PERIODS: u64 = 3;
+
 /// Realtime: the command subscriber lives in a thread of its own that wakes
 /// on every command and stamps its arrival; the tick loop takes the latest.
 struct CommandThread {
@@ -264,6 +268,8 @@ impl CommandThread {
                 .map_err(|e| e.to_string())?;
             let mut input = Input::<Ipc, Command>::open(&node, ctl, Check::Sparse)
                 .map_err(|e| e.to_string())?;
+            // a restarted controller starts its sequence again
+            input.tolerate_gaps();
             let listener = Input::<Ipc, Command>::listener(&node).map_err(|e| e.to_string())?;
             let ws = WaitSetBuilder::new()
                 .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -313,7 +319,10 @@ impl CommandThread {
 
 /// Realtime: tick k at `t0 + k·δt/pace` on CLOCK_MONOTONIC: publish truth
 /// k, take the latest command (zero-order hold), integrate to k+1. Never
-/// waits for anyone; ticks more than a period late are counted.
+/// waits for anyone; ticks more than a period late are counted. A command
+/// older than [`WATCHDOG_PERIODS`] control periods (its controller, or the
+/// estimator before it, is down) is replaced by zero torque until a fresh
+/// one comes.
 fn realtime_loop(
     ctx: &Ctx,
     mut plant: PlantModel,
@@ -325,6 +334,8 @@ fn realtime_loop(
     let mut held = [0.0; 3];
     let mut applied = Applied::default();
     let (mut late, mut max_late) = (0u64, 0u64);
+    let watchdog_steps = WATCHDOG_PERIODS * ctx.sc.ctl_steps();
+    let (mut stale, mut stale_ticks) = (false, 0u64);
     let t0 = monotonic_ns() + 2 * period.max(1_000_000);
     for k in 0..=n {
         let target = t0 + k * period;
@@ -358,6 +369,23 @@ fn realtime_loop(
             }
             applied = Applied::of(&c, recv);
         }
+        let old = applied.step != u64::MAX && k > applied.step + watchdog_steps;
+        if old != stale {
+            stale = old;
+            if stale {
+                tracing::warn!(
+                    step = k,
+                    last_command_step = applied.step,
+                    "command watchdog: no command for {WATCHDOG_PERIODS} control periods, applying zero torque"
+                );
+            } else {
+                tracing::info!(step = k, "command watchdog: commands again");
+            }
+        }
+        if stale {
+            stale_ticks += 1;
+            held = [0.0; 3];
+        }
         plant.step(&held);
     }
     cmds.finish()?;
@@ -366,6 +394,7 @@ fn realtime_loop(
         period_us = period as f64 / 1e3,
         late_ticks = late,
         max_lateness_us = max_late as f64 / 1e3,
+        watchdog_ticks = stale_ticks,
         "realtime ticks"
     );
     Ok(plant)

@@ -1,0 +1,290 @@
+//! Recovery in realtime: killed roles restarted by the launcher rejoin the
+//! running loop; a delayed topic shows in the latency report and changes
+//! nothing in lockstep. The realtime runs take the machine's two cores, so
+//! the tests of this file run one at a time. Figures: docs/reliability.md.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+use atitude_model::types::Truth;
+use common::{json, nothing_left, run_ok, scratch};
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// `atitude export` of a run folder's log, into `export/`.
+fn export(run: &Path) {
+    let x = Command::new(env!("CARGO_BIN_EXE_atitude"))
+        .arg("export")
+        .arg(run.join("record.log"))
+        .output()
+        .expect("export");
+    assert!(x.status.success(), "{}", String::from_utf8_lossy(&x.stderr));
+}
+
+/// Column `name` of an exported CSV, by step.
+fn column(csv: &Path, name: &str) -> Vec<(u64, f64)> {
+    let text = std::fs::read_to_string(csv).expect("csv");
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let step = head.iter().position(|c| *c == "header_step").expect("step");
+    let col = head.iter().position(|c| *c == name).expect("column");
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (
+                f[step].parse().expect("step"),
+                f[col].parse().expect("number"),
+            )
+        })
+        .collect()
+}
+
+/// Every restartable role is SIGKILLed in turn during a realtime run with
+/// `on_failure = "restart"`: each is started again and rejoins without the
+/// others restarting, the run ends normally and meets the requirements over
+/// its steady state (after the last restart), the restarted gyro's drift
+/// walk is the seed's at every step (it advanced over what it missed), and
+/// nothing is left behind.
+#[test]
+fn killed_roles_are_restarted_and_rejoin_the_realtime_loop() {
+    let _one = serial();
+    let dir = scratch("restart");
+    let out = dir.join("run");
+    let sc = common::root().join("launch/faults/restart-roles.toml");
+    let (text, pid) = run_ok(&sc, &out);
+    let events = std::fs::read_to_string(out.join("events.log")).expect("events.log");
+    for role in ["gyro", "horizon", "estimator", "sun", "controller"] {
+        assert!(
+            events.contains(&format!("restarting `{role}` (restart 1 of 3")),
+            "{role} not restarted:\n{events}"
+        );
+        // the role's log holds both lives; the plant's only one
+        let log = std::fs::read_to_string(out.join(format!("logs/{role}.log"))).expect("log");
+        assert_eq!(log.matches("INFO started").count(), 2, "{role}:\n{log}");
+    }
+    for role in ["plant", "recorder"] {
+        let log = std::fs::read_to_string(out.join(format!("logs/{role}.log"))).expect("log");
+        assert_eq!(log.matches("INFO started").count(), 1, "{role}");
+    }
+    // the estimator saw the gyro start again, the plant the controller
+    let est = std::fs::read_to_string(out.join("logs/estimator.log")).expect("log");
+    assert!(est.contains("publisher restarted") && est.contains("atitude/gyro"));
+    let plant = std::fs::read_to_string(out.join("logs/plant.log")).expect("log");
+    assert!(plant.contains("publisher restarted") && plant.contains("atitude/command"));
+    // a restart costs a few wall milliseconds: at most 1.5 % of the 7001
+    // steps lack a message in the log
+    let left_out: u64 = events
+        .lines()
+        .find_map(|l| {
+            l.split(" of 7001 steps lack")
+                .next()
+                .filter(|_| l.contains("steps lack"))
+        })
+        .map_or(0, |n| n.trim().parse().expect("count"));
+    assert!(left_out <= 105, "{left_out} steps incomplete");
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["requirements_met"], true, "{text}");
+    for i in 0..3 {
+        let w3 = s["within_3sigma_fraction"][i].as_f64().expect("fraction");
+        assert!(w3 >= 0.99, "axis {i}: ±3σ {w3}");
+    }
+    // the restarted gyro's true drift equals the seed's drift walk, bit for
+    // bit, before and after its restart at 150 s
+    export(&out);
+    let logged = column(&out.join("export/gyro_truth.csv"), "drift_b_rps_1");
+    let scen = atitude_sim::Scenario::load(&sc).expect("scenario");
+    let p = scen.params();
+    let mut gyro = atitude_sim::harness::gyro(&p, scen.seed);
+    let step = p.base_step_ns();
+    let mut compared = (0, 0);
+    let mut k = 0;
+    for (kl, b) in logged {
+        let mut drift = f64::NAN;
+        while k <= kl {
+            drift = gyro
+                .sample(&Truth {
+                    k,
+                    t_ns: k * step,
+                    ..Truth::default()
+                })
+                .1
+                .drift_b_rps[1];
+            k += 1;
+        }
+        assert_eq!(
+            b.to_bits(),
+            drift.to_bits(),
+            "step {kl}: drift {b:e} vs {drift:e}"
+        );
+        if kl < 1500 {
+            compared.0 += 1;
+        } else {
+            compared.1 += 1;
+        }
+    }
+    assert!(compared.0 > 1400 && compared.1 > 5400, "{compared:?}");
+    nothing_left(pid, &out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A controller that takes 0.4 s of wall time to come up (a slow-booting
+/// flight computer: a wrapper script) is killed and restarted in a realtime
+/// run ×25: while no command comes for more than 3 control periods, the
+/// plant's command watchdog applies zero torque, says so when it starts and
+/// ends, and the commands of the restarted controller take over again.
+#[test]
+fn the_plant_watchdog_zeroes_the_torque_while_no_command_comes() {
+    let _one = serial();
+    let dir = scratch("watchdog");
+    let exe = Path::new(env!("CARGO_BIN_EXE_atitude"))
+        .parent()
+        .expect("bin dir")
+        .join("atitude-controller");
+    let wrapper = dir.join("slow-controller");
+    std::fs::write(
+        &wrapper,
+        format!("#!/bin/sh\nsleep 0.4\nexec {} \"$@\"\n", exe.display()),
+    )
+    .expect("wrapper");
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&wrapper, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+    let sc = dir.join("watchdog.toml");
+    std::fs::write(
+        &sc,
+        format!(
+            "name = \"watchdog\"\nseed = 101\nduration_s = 300.0\nclock = \"realtime\"\n[runtime]\npace = 25.0\n[summary]\nsteady_state_start_s = 250.0\n[roles.controller]\nexec = \"{}\"\non_failure = \"restart\"\n[[faults]]\nkind = \"kill\"\nrole = \"controller\"\nat_s = 150.0\n",
+            wrapper.display()
+        ),
+    )
+    .expect("scenario");
+    let out = dir.join("run");
+    let (_, pid) = run_ok(&sc, &out);
+    let plant = std::fs::read_to_string(out.join("logs/plant.log")).expect("log");
+    let step_of = |needle: &str| -> u64 {
+        let line = plant
+            .lines()
+            .find(|l| l.contains(needle))
+            .unwrap_or_else(|| panic!("no `{needle}` in the plant log:\n{plant}"));
+        line.split("step=")
+            .nth(1)
+            .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+            .and_then(|n| n.parse().ok())
+            .expect("step")
+    };
+    let (from, to) = (
+        step_of("command watchdog: no command"),
+        step_of("command watchdog: commands again"),
+    );
+    // the kill at 150 s; the last command before it at most a period earlier;
+    // 0.4 s of wall time is 10 s simulated
+    assert!((1510..=1545).contains(&from), "watchdog from step {from}");
+    assert!(to > from + 20, "watchdog until step {to}");
+    // the torque the plant applied over the watchdog's span was zero
+    export(&out);
+    for axis in 0..3 {
+        let u = column(
+            &out.join("export/truth.csv"),
+            &format!("torque_applied_b_nm_{axis}"),
+        );
+        // the truth of step k carries the torque applied over [k−1, k]
+        let zero = u.iter().filter(|(k, _)| (from + 1..=to).contains(k));
+        assert!(zero.clone().count() as u64 == to - from, "axis {axis}");
+        for (k, v) in zero {
+            assert_eq!(*v, 0.0, "axis {axis} step {k}");
+        }
+        assert!(
+            u.iter().any(|(k, v)| *k > to + 10 && *v != 0.0),
+            "axis {axis}: no torque after"
+        );
+    }
+    nothing_left(pid, &out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Commands delayed by 5 ms of wall time (0.2 s simulated) for 150 s of a
+/// realtime run ×40:
+/// the latency report shows the delay on the estimate → controller hop
+/// (the controller's output is late) for the delayed share of commands and
+/// counts them as controller deadline misses; the loop meets its
+/// requirements through it.
+#[test]
+fn a_delayed_topic_shows_in_the_latency_report() {
+    let _one = serial();
+    let dir = scratch("delay-rt");
+    let out = dir.join("run");
+    let sc = common::root().join("launch/faults/delay-command.toml");
+    let (text, pid) = run_ok(&sc, &out);
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["requirements_met"], true, "{text}");
+    let hops = s["latency"]["hops"].as_array().expect("hops");
+    let hop = hops
+        .iter()
+        .find(|h| h["name"] == "estimate → controller")
+        .expect("hop");
+    // 150 of 601 commands are delayed: the median is not (below one
+    // 2.5 ms tick), the 90th percentile is, by the 5 ms and at most 10 ms
+    // more
+    let p50 = hop["p50_us"].as_f64().expect("p50");
+    let p90 = hop["p90_us"].as_f64().expect("p90");
+    assert!(p50 < 2_500.0, "p50 {p50} µs");
+    assert!((5_000.0..15_000.0).contains(&p90), "p90 {p90} µs");
+    let misses = s["latency"]["deadline_misses"].to_string();
+    assert!(misses.contains("controller"), "{misses}");
+    nothing_left(pid, &out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The same kind of fault in lockstep only slows the run: a gyro delayed
+/// 2 ms per message for 10 s leaves the trajectory that of `atitude sim`,
+/// byte for byte, and the truth → gyro hop shows the delay.
+#[test]
+fn a_delayed_topic_changes_nothing_in_lockstep() {
+    let _one = serial();
+    let dir = scratch("delay-ls");
+    let sc = dir.join("delay-gyro.toml");
+    std::fs::write(
+        &sc,
+        "name = \"delay-gyro\"\nseed = 7\nduration_s = 200.0\n[[faults]]\nkind = \"delay\"\ntopic = \"gyro\"\ndelay_ms = 2.0\nstart_s = 100.0\nend_s = 110.0\n",
+    )
+    .expect("scenario");
+    let mut pid = 0;
+    for cmd in ["run", "sim"] {
+        let (o, p) = common::atitude_cmd(&[
+            cmd,
+            sc.to_str().expect("utf-8"),
+            "--out",
+            dir.join(cmd).to_str().expect("utf-8"),
+        ]);
+        assert!(
+            o.status.success(),
+            "{cmd}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        if cmd == "run" {
+            pid = p;
+        }
+    }
+    let a = std::fs::read(dir.join("run/trajectory.csv")).expect("run");
+    let b = std::fs::read(dir.join("sim/trajectory.csv")).expect("sim");
+    assert!(
+        a == b,
+        "the delayed lockstep run differs from the in-process one"
+    );
+    let s = json(&dir.join("run/summary.json"));
+    let hop = s["latency"]["hops"]
+        .as_array()
+        .expect("hops")
+        .iter()
+        .find(|h| h["name"] == "truth → gyro")
+        .cloned()
+        .expect("hop");
+    let max = hop["max_us"].as_f64().expect("max");
+    assert!(max >= 2_000.0, "truth → gyro max {max} µs");
+    nothing_left(pid, &dir.join("run"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
