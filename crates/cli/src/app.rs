@@ -272,7 +272,7 @@ pub fn relay_role<I: Message, O: Message>(
 fn placeholder_truth(k: u64, step_ns: u64) -> TruthV {
     TruthV {
         k,
-        t_ns: k * step_ns,
+        t_ns: k.saturating_mul(step_ns),
         ..TruthV::default()
     }
 }
@@ -295,12 +295,14 @@ pub fn sensor_role<V: Wire>(
 ) -> Result<(), Fail> {
     let mut next = 0u64;
     let step_ns = ctx.sc.params().base_step_ns();
+    let n_steps = ctx.n_steps;
     relay_role::<Truth, V::Msg>(ctx, move |m, last| {
         let h = m.header;
-        for j in next..h.step {
+        // bounded by the run's length, whatever the message says
+        for j in next..h.step.min(n_steps) {
             sample(&placeholder_truth(j, step_ns));
         }
-        next = h.step + 1;
+        next = h.step.saturating_add(1);
         Some(match sample(&TruthV::from_msg(m)) {
             Some(s) => s.to_msg(header(
                 h.step,

@@ -66,9 +66,8 @@ pub struct EstimatorModel {
     initialised: bool,
     trapezoidal: bool,
     last_gyro: Option<[f64; 3]>,
-    /// Time of the last gyro sample, ns.
-    last_t_ns: Option<u64>,
-    step_ns: u64,
+    /// Step of the last gyro sample.
+    last_k: Option<u64>,
     nis_gate: f64,
     stale_after_ns: u64,
     last_horizon_ns: u64,
@@ -104,8 +103,7 @@ impl EstimatorModel {
             initialised: false,
             trapezoidal: e.trapezoidal,
             last_gyro: None,
-            last_t_ns: None,
-            step_ns: p.base_step_ns(),
+            last_k: None,
             nis_gate: e.nis_gate,
             stale_after_ns: (e.stale_after_s * 1e9).round() as u64,
             last_horizon_ns: 0,
@@ -143,11 +141,11 @@ impl EstimatorModel {
         };
         // base steps whose gyro sample never came (realtime, the gyro was
         // down): coast on the last good rate, or start again after too long
-        let missed = match self.last_t_ns {
-            Some(t0) if gyro.t_ns > t0 => ((gyro.t_ns - t0) / self.step_ns).saturating_sub(1),
+        let missed = match self.last_k {
+            Some(k0) if gyro.k > k0 => gyro.k - k0 - 1,
             _ => 0,
         };
-        self.last_t_ns = Some(gyro.t_ns);
+        self.last_k = Some(gyro.k);
         if missed > MAX_COAST_STEPS && self.initialised {
             self.initialised = false;
             self.rejected.restarted += 1;

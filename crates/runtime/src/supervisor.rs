@@ -168,17 +168,26 @@ fn spawn(spec: &Spec, append: bool) -> Result<Child, SuperviseError> {
     })
 }
 
-/// A thread that reaps `child` and reports its status as child `i`.
+/// A thread that reaps `child` and reports its status as child `i` (`None`
+/// if waiting for it failed, so that every child is reported exactly once).
 fn reaper(
     i: usize,
     mut child: Child,
-    tx: mpsc::Sender<(usize, ExitStatus)>,
+    tx: mpsc::Sender<(usize, Option<ExitStatus>)>,
 ) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
-        if let Ok(s) = child.wait() {
-            let _ = tx.send((i, s));
-        }
+        let _ = tx.send((i, child.wait().ok()));
     })
+}
+
+/// The wait before restart `n` (1, 2, …) of a role: none for the first, then
+/// 100 ms doubling, so that a role that fails as it starts does not use up
+/// its restarts at once.
+fn backoff(n: u32) -> Duration {
+    match n {
+        0 | 1 => Duration::ZERO,
+        n => Duration::from_millis(100 << (n - 2).min(6)),
+    }
 }
 
 /// Start every spec and supervise until all have exited. `deadline` bounds
@@ -191,7 +200,7 @@ pub fn run(
     mut poll: impl FnMut() -> Poll,
     mut event: impl FnMut(Event<'_>),
 ) -> Result<Report, SuperviseError> {
-    let (tx, rx) = mpsc::channel::<(usize, ExitStatus)>();
+    let (tx, rx) = mpsc::channel::<(usize, Option<ExitStatus>)>();
     let mut pids = Vec::new();
     let mut threads = Vec::new();
     for (i, spec) in specs.iter().enumerate() {
@@ -215,6 +224,8 @@ pub fn run(
     }
     let mut restarted = vec![0u32; specs.len()];
     let mut restarts = Vec::new();
+    // failed roles waiting for their restart: index, when, how they ended
+    let mut due: Vec<(usize, Instant, Exit)> = Vec::new();
     let mut any_finished = false;
     let n = specs.len();
     let mut exits: Vec<Option<Exit>> = vec![None; n];
@@ -225,9 +236,15 @@ pub fn run(
     let mut timed_out = false;
     let t0 = Instant::now();
     while exits.iter().any(Option::is_none) {
-        match rx.recv_timeout(Duration::from_millis(50)) {
+        let wait = due
+            .iter()
+            .map(|d| d.1.saturating_duration_since(Instant::now()))
+            .min()
+            .unwrap_or(Duration::from_millis(50))
+            .min(Duration::from_millis(50));
+        match rx.recv_timeout(wait) {
             Ok((i, status)) => {
-                let mut e = Exit::of(status);
+                let mut e = status.map_or(Exit::Code(-1), Exit::of);
                 if stopping.is_some()
                     && !e.ok()
                     && first_failure
@@ -246,31 +263,54 @@ pub fn run(
                     && !any_finished
                     && restarted[i] < spec.max_restarts
                 {
-                    match spawn(spec, true) {
-                        Ok(c) => {
-                            restarted[i] += 1;
-                            pids[i] = c.id();
-                            event(Event::Restarted {
-                                role: &spec.role,
-                                pid: c.id(),
-                                n: restarted[i],
-                                max: spec.max_restarts,
-                            });
-                            threads.push(reaper(i, c, tx.clone()));
-                            restarts.push((spec.role.clone(), e));
-                            continue;
-                        }
-                        Err(err) => tracing::error!("{err}"),
+                    due.push((i, Instant::now() + backoff(restarted[i] + 1), e));
+                } else {
+                    any_finished |= e.ok();
+                    if !e.ok() && first_failure.is_none() && stopping.is_none() {
+                        first_failure = Some((specs[i].role.clone(), e.clone()));
                     }
+                    exits[i] = Some(e);
                 }
-                any_finished |= e.ok();
-                if !e.ok() && first_failure.is_none() && stopping.is_none() {
-                    first_failure = Some((specs[i].role.clone(), e.clone()));
-                }
-                exits[i] = Some(e);
             }
             Err(mpsc::RecvTimeoutError::Timeout) => {}
             Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        }
+        // restarts that are due, while the run goes on; a run that is ending
+        // takes the failure as final
+        let now = Instant::now();
+        let mut k = 0;
+        while k < due.len() {
+            let (i, at, _) = &due[k];
+            let i = *i;
+            let ending = stopping.is_some() || any_finished;
+            if !ending && *at > now {
+                k += 1;
+                continue;
+            }
+            let (_, _, e) = due.swap_remove(k);
+            let spec = &specs[i];
+            if !ending {
+                match spawn(spec, true) {
+                    Ok(c) => {
+                        restarted[i] += 1;
+                        pids[i] = c.id();
+                        event(Event::Restarted {
+                            role: &spec.role,
+                            pid: c.id(),
+                            n: restarted[i],
+                            max: spec.max_restarts,
+                        });
+                        threads.push(reaper(i, c, tx.clone()));
+                        restarts.push((spec.role.clone(), e));
+                        continue;
+                    }
+                    Err(err) => tracing::error!("{err}"),
+                }
+            }
+            if first_failure.is_none() && stopping.is_none() {
+                first_failure = Some((spec.role.clone(), e.clone()));
+            }
+            exits[i] = Some(e);
         }
         if stopping.is_none() {
             match poll() {
@@ -279,6 +319,7 @@ pub fn run(
                 Poll::Kill(role) => {
                     if let Some(i) = specs.iter().position(|s| s.role == role)
                         && exits[i].is_none()
+                        && !due.iter().any(|d| d.0 == i)
                     {
                         tracing::info!(role, "injected fault: SIGKILL");
                         kill(pids[i], libc::SIGKILL);
@@ -289,12 +330,12 @@ pub fn run(
         if stopping.is_none() && deadline.is_some_and(|d| t0.elapsed() > d) {
             timed_out = true;
         }
+        // a role waiting for its restart has no process to signal
+        let running = |i: usize| exits[i].is_none() && !due.iter().any(|d| d.0 == i);
         if stopping.is_none() && (first_failure.is_some() || was_interrupted || timed_out) {
             stopping = Some(Instant::now());
-            for (i, e) in exits.iter().enumerate() {
-                if e.is_none() {
-                    kill(pids[i], libc::SIGTERM);
-                }
+            for i in (0..n).filter(|&i| running(i)) {
+                kill(pids[i], libc::SIGTERM);
             }
         }
         if let Some(s) = stopping
@@ -302,10 +343,8 @@ pub fn run(
             && s.elapsed() > grace
         {
             killed = true;
-            for (i, e) in exits.iter().enumerate() {
-                if e.is_none() {
-                    kill(pids[i], libc::SIGKILL);
-                }
+            for i in (0..n).filter(|&i| running(i)) {
+                kill(pids[i], libc::SIGKILL);
             }
         }
     }
@@ -323,4 +362,68 @@ pub fn run(
         timed_out,
         restarts,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(
+        role: &str,
+        exe: &str,
+        args: &[&str],
+        max_restarts: u32,
+        dir: &std::path::Path,
+    ) -> Spec {
+        Spec {
+            role: role.into(),
+            exe: exe.into(),
+            args: args.iter().map(|s| s.to_string()).collect(),
+            env: Vec::new(),
+            log: dir.join(format!("{role}.log")),
+            max_restarts,
+        }
+    }
+
+    #[test]
+    fn a_failing_role_is_restarted_until_its_restarts_are_used_up() {
+        let dir = std::env::temp_dir().join(format!("atitude-sup-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("scratch");
+        let specs = [
+            spec("bad", "/bin/sh", &["-c", "echo life; exit 3"], 2, &dir),
+            spec("long", "/bin/sleep", &["30"], 0, &dir),
+        ];
+        let mut exited = Vec::new();
+        let mut restarted = Vec::new();
+        let r = run(
+            &specs,
+            Some(Duration::from_secs(20)),
+            Duration::from_secs(2),
+            || Poll::Continue,
+            |ev| match ev {
+                Event::Exited { role, exit } => exited.push((role.to_string(), exit.clone())),
+                Event::Restarted { role, n, max, .. } => restarted.push((role.to_string(), n, max)),
+            },
+        )
+        .expect("runs");
+        // three lives of `bad`, the log appended to; then the run stops
+        assert_eq!(restarted, [("bad".into(), 1, 2), ("bad".into(), 2, 2)]);
+        assert_eq!(r.restarts.len(), 2);
+        assert_eq!(r.first_failure, Some(("bad".into(), Exit::Code(3))));
+        assert!(!r.timed_out);
+        assert_eq!(exited.iter().filter(|(r, _)| r == "bad").count(), 3);
+        let log = std::fs::read_to_string(dir.join("bad.log")).expect("log");
+        assert_eq!(log.matches("life").count(), 3);
+        // the other role was stopped by the launcher, not left running
+        assert!(matches!(r.exits[1].1, Exit::Stopped(_)), "{:?}", r.exits[1]);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn backoff_grows_after_the_first_restart() {
+        assert_eq!(backoff(1), Duration::ZERO);
+        assert_eq!(backoff(2), Duration::from_millis(100));
+        assert_eq!(backoff(3), Duration::from_millis(200));
+        assert_eq!(backoff(100), Duration::from_millis(6400));
+    }
 }

@@ -317,6 +317,18 @@ impl Scenario {
                     &format!("not a role of the loop ({})", ROLES.join(", ")),
                 ));
             }
+            if let atitude_model::faults::Fault::Delay { delay_ms, .. } = f
+                && *delay_ms >= 1e3 * self.runtime.timeout_s
+            {
+                return Err(bad(
+                    &format!("faults[{i}].delay_ms"),
+                    format!("{delay_ms}"),
+                    &format!(
+                        "must be shorter than runtime.timeout_s ({} s), or the role waiting for the topic times out",
+                        self.runtime.timeout_s
+                    ),
+                ));
+            }
         }
         if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 1e7) {
             return Err(bad(

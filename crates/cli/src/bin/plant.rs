@@ -369,7 +369,7 @@ fn realtime_loop(
             }
             applied = Applied::of(&c, recv);
         }
-        let old = applied.step != u64::MAX && k > applied.step + watchdog_steps;
+        let old = applied.step != u64::MAX && k > applied.step.saturating_add(watchdog_steps);
         if old != stale {
             stale = old;
             if stale {
