@@ -288,3 +288,41 @@ fn a_delayed_topic_changes_nothing_in_lockstep() {
     nothing_left(pid, &dir.join("run"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A role that hangs (SIGSTOP: alive, silent) in lockstep: the roles that
+/// wait for it time out after `runtime.timeout_s`, the run stops with a
+/// failure, and the launcher names the hung role from the recorder's log
+/// (the topic that stopped first); the hung process is stopped too and
+/// nothing is left behind.
+#[test]
+fn a_hung_role_is_named_when_the_loop_stalls() {
+    let _one = serial();
+    let dir = scratch("hang");
+    let sc = dir.join("hang-gyro.toml");
+    std::fs::write(
+        &sc,
+        "name = \"hang-gyro\"\nseed = 101\nduration_s = 1000.0\n[runtime]\ntimeout_s = 1.0\n[[faults]]\nkind = \"hang\"\nrole = \"gyro\"\nat_s = 300.0\n",
+    )
+    .expect("scenario");
+    let out = dir.join("run");
+    let (o, pid) = common::atitude_cmd(&[
+        "run",
+        sc.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    let code = o.status.code().expect("an exit code");
+    assert!((3..=9).contains(&code), "exit {code}: {err}");
+    assert!(
+        err.contains("the loop stalled at `gyro`") && err.contains("`atitude/gyro`"),
+        "{err}"
+    );
+    let events = std::fs::read_to_string(out.join("events.log")).expect("events.log");
+    assert!(
+        events.contains("injected fault: SIGSTOP to `gyro`"),
+        "{events}"
+    );
+    nothing_left(pid, &out);
+    let _ = std::fs::remove_dir_all(&dir);
+}

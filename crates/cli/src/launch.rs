@@ -207,11 +207,13 @@ pub fn run_observed(
     }
     let t0 = Instant::now();
     let deadline = sc.runtime.run_timeout_s.map(Duration::from_secs_f64);
-    let mut kills: Vec<(String, f64)> = sc
+    // injected kills and hangs: role, time, SIGSTOP rather than SIGKILL
+    let mut kills: Vec<(String, f64, bool)> = sc
         .faults
         .iter()
         .filter_map(|f| match f {
-            atitude_model::faults::Fault::Kill { role, at_s } => Some((role.clone(), *at_s)),
+            atitude_model::faults::Fault::Kill { role, at_s } => Some((role.clone(), *at_s, false)),
+            atitude_model::faults::Fault::Hang { role, at_s } => Some((role.clone(), *at_s, true)),
             _ => None,
         })
         .collect();
@@ -244,16 +246,19 @@ pub fn run_observed(
             if polls.is_multiple_of(20) {
                 report_dead_nodes(&dom, &mut **events.borrow_mut());
             }
-            // injected kills whose time the recorder has logged
+            // injected kills and hangs whose time the recorder has logged
             if let Some(i) = kills
                 .iter()
-                .position(|(_, at)| logged_step as f64 * step_s >= *at)
+                .position(|(_, at, _)| logged_step as f64 * step_s >= *at)
             {
-                let (role, at) = kills.remove(i);
-                (events.borrow_mut())(&format!(
-                    "injected fault: SIGKILL to `{role}` at t ≥ {at} s"
-                ));
-                return Poll::Kill(role);
+                let (role, at, hang) = kills.remove(i);
+                let sig = if hang { "SIGSTOP" } else { "SIGKILL" };
+                (events.borrow_mut())(&format!("injected fault: {sig} to `{role}` at t ≥ {at} s"));
+                return if hang {
+                    Poll::Hang(role)
+                } else {
+                    Poll::Kill(role)
+                };
             }
             Poll::Continue
         },
@@ -288,6 +293,9 @@ pub fn run_observed(
         let mut message = format!("role `{role}` failed: {e}");
         if !detail.is_empty() {
             message += &format!("\n  {detail}");
+        }
+        if let Some(stall) = stalled(&rd, &report.exits, role) {
+            message += &format!("\n  {stall}");
         }
         message += &format!("\n  process logs: {}", rd.dir.join("logs").display());
         return Ok(Outcome::Failed {
@@ -344,6 +352,51 @@ pub fn run_observed(
         sc.duration_s / wall
     ));
     Ok(Outcome::Ok(Box::new((summary, latency))))
+}
+
+/// The stream topics in the order of the loop, with their publishers.
+const PIPELINE: [(&str, &str); 6] = [
+    ("atitude/truth", "plant"),
+    ("atitude/gyro", "gyro"),
+    ("atitude/horizon", "horizon"),
+    ("atitude/sun", "sun"),
+    ("atitude/estimate", "estimator"),
+    ("atitude/command", "controller"),
+];
+
+/// Where the loop stalled, from the recorder's log: the topic whose last
+/// logged step is the earliest (the most upstream one on a tie), if its
+/// publisher was still running when the run was stopped and is not the role
+/// that failed. That publisher had stopped answering.
+fn stalled(rd: &RunDir, exits: &[(String, Exit)], failed: &str) -> Option<String> {
+    let contents = atitude_runtime::log::read(&rd.log()).ok()?;
+    let mut last: [Option<u64>; 6] = [None; 6];
+    for r in &contents.records {
+        let i = match r {
+            atitude_runtime::log::Record::Truth(_) => 0,
+            atitude_runtime::log::Record::Gyro(_) => 1,
+            atitude_runtime::log::Record::Horizon(_) => 2,
+            atitude_runtime::log::Record::Sun(_) => 3,
+            atitude_runtime::log::Record::Estimate(_) => 4,
+            atitude_runtime::log::Record::Command(_) => 5,
+            atitude_runtime::log::Record::GyroTruth(_) => continue,
+        };
+        let k = r.header().step;
+        last[i] = Some(last[i].map_or(k, |l: u64| l.max(k)));
+    }
+    // commands come once per control period: compare the streams only
+    let (i, k) = (0..5)
+        .filter_map(|i| last[i].map(|k| (i, k)))
+        .min_by_key(|&(i, k)| (k, i))?;
+    let (topic, role) = PIPELINE[i];
+    let alive = exits
+        .iter()
+        .any(|(r, e)| r == role && matches!(e, Exit::Stopped(_)));
+    (alive && role != failed && last.iter().take(5).flatten().any(|&l| l > k)).then(|| {
+        format!(
+            "the loop stalled at `{role}`: it was still running but published nothing on `{topic}` after step {k} (it had stopped answering)"
+        )
+    })
 }
 
 /// iceoryx2's dead-node detection over the run's domain: remove the nodes

@@ -74,6 +74,10 @@ pub enum Fault {
     /// `atitude run` only: the launcher sends SIGKILL to `role` once the
     /// recorder has logged `at_s` (it looks every 50 ms of wall time).
     Kill { role: String, at_s: f64 },
+    /// `atitude run` only: the launcher sends SIGSTOP to `role` once the
+    /// recorder has logged `at_s`: the process stays alive but stops
+    /// answering (a hung component).
+    Hang { role: String, at_s: f64 },
     /// `atitude run` only: the messages of `topic` whose simulated time is
     /// in the window are published `delay_ms` of wall time late (by the
     /// shipped components' output port; order is kept).
@@ -136,7 +140,7 @@ impl Fault {
             | Fault::Outliers { sensor, .. }
             | Fault::Nan { sensor, .. } => Some(*sensor),
             Fault::GyroBias { .. } | Fault::GyroFreeze { .. } => Some(Sensor::Gyro),
-            Fault::Kill { .. } | Fault::Delay { .. } => None,
+            Fault::Kill { .. } | Fault::Hang { .. } | Fault::Delay { .. } => None,
         }
     }
 
@@ -222,7 +226,7 @@ impl Fault {
                 }
             }
             Fault::GyroFreeze { start_s, end_s, .. } => window(*start_s, *end_s),
-            Fault::Kill { at_s, .. } => time("at_s", *at_s),
+            Fault::Kill { at_s, .. } | Fault::Hang { at_s, .. } => time("at_s", *at_s),
             Fault::Delay {
                 topic,
                 delay_ms,
@@ -310,6 +314,7 @@ impl Injector {
                 Fault::GyroBias { .. }
                 | Fault::GyroFreeze { .. }
                 | Fault::Kill { .. }
+                | Fault::Hang { .. }
                 | Fault::Delay { .. } => {}
             }
         }
@@ -365,6 +370,7 @@ impl Injector {
                 | Fault::Outliers { .. }
                 | Fault::GyroBias { .. }
                 | Fault::Kill { .. }
+                | Fault::Hang { .. }
                 | Fault::Delay { .. } => {}
             }
         }

@@ -55,6 +55,7 @@ fn signal_name(s: i32) -> &'static str {
         libc::SIGSEGV => "SIGSEGV",
         libc::SIGABRT => "SIGABRT",
         libc::SIGBUS => "SIGBUS",
+        libc::SIGSTOP => "SIGSTOP",
         _ => "signal",
     }
 }
@@ -122,6 +123,8 @@ pub enum Poll {
     Interrupt,
     /// Send SIGKILL to this role now (an injected fault).
     Kill(String),
+    /// Send SIGSTOP to this role now: it hangs (an injected fault).
+    Hang(String),
 }
 
 /// What the supervisor tells the launcher as the run goes.
@@ -313,16 +316,21 @@ pub fn run(
             exits[i] = Some(e);
         }
         if stopping.is_none() {
-            match poll() {
+            match &poll() {
                 Poll::Continue => {}
                 Poll::Interrupt => was_interrupted = true,
-                Poll::Kill(role) => {
-                    if let Some(i) = specs.iter().position(|s| s.role == role)
+                p @ (Poll::Kill(role) | Poll::Hang(role)) => {
+                    let sig = if matches!(p, Poll::Kill(_)) {
+                        libc::SIGKILL
+                    } else {
+                        libc::SIGSTOP
+                    };
+                    if let Some(i) = specs.iter().position(|s| s.role == *role)
                         && exits[i].is_none()
                         && !due.iter().any(|d| d.0 == i)
                     {
-                        tracing::info!(role, "injected fault: SIGKILL");
-                        kill(pids[i], libc::SIGKILL);
+                        tracing::info!(role, sig = signal_name(sig), "injected fault");
+                        kill(pids[i], sig);
                     }
                 }
             }

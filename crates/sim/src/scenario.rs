@@ -308,7 +308,8 @@ impl Scenario {
             reason: reason.into(),
         };
         for (i, f) in self.faults.iter().enumerate() {
-            if let atitude_model::faults::Fault::Kill { role, .. } = f
+            if let atitude_model::faults::Fault::Kill { role, .. }
+            | atitude_model::faults::Fault::Hang { role, .. } = f
                 && !ROLES.contains(&role.as_str())
             {
                 return Err(bad(
