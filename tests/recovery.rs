@@ -298,12 +298,7 @@ fn a_delayed_topic_changes_nothing_in_lockstep() {
 fn a_hung_role_is_named_when_the_loop_stalls() {
     let _one = serial();
     let dir = scratch("hang");
-    let sc = dir.join("hang-gyro.toml");
-    std::fs::write(
-        &sc,
-        "name = \"hang-gyro\"\nseed = 101\nduration_s = 1000.0\n[runtime]\ntimeout_s = 1.0\n[[faults]]\nkind = \"hang\"\nrole = \"gyro\"\nat_s = 300.0\n",
-    )
-    .expect("scenario");
+    let sc = common::root().join("launch/faults/hang-gyro.toml");
     let out = dir.join("run");
     let (o, pid) = common::atitude_cmd(&[
         "run",
