@@ -308,7 +308,11 @@ fn a_hung_role_is_named_when_the_loop_stalls() {
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     let code = o.status.code().expect("an exit code");
-    assert!((3..=9).contains(&code), "exit {code}: {err}");
+    assert!(
+        (3..=9).contains(&code),
+        "exit {code}: {err}\n{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     assert!(
         err.contains("the loop stalled at `gyro`") && err.contains("`atitude/gyro`"),
         "{err}"
