@@ -268,6 +268,15 @@ pub fn relay_role<I: Message, O: Message>(
     Ok(())
 }
 
+/// The steps before `step` not seen since `*next` (a restart, or realtime
+/// losses), bounded by the run's last step whatever the message says; moves
+/// `*next` past `step`.
+pub fn missed_steps(next: &mut u64, step: u64, n_steps: u64) -> std::ops::Range<u64> {
+    let missed = *next..step.min(n_steps);
+    *next = step.saturating_add(1);
+    missed
+}
+
 /// A truth sample standing for step `k` (base step `step_ns`).
 fn placeholder_truth(k: u64, step_ns: u64) -> TruthV {
     TruthV {
@@ -298,11 +307,9 @@ pub fn sensor_role<V: Wire>(
     let n_steps = ctx.n_steps;
     relay_role::<Truth, V::Msg>(ctx, move |m, last| {
         let h = m.header;
-        // bounded by the run's length, whatever the message says
-        for j in next..h.step.min(n_steps) {
+        for j in missed_steps(&mut next, h.step, n_steps) {
             sample(&placeholder_truth(j, step_ns));
         }
-        next = h.step.saturating_add(1);
         Some(match sample(&TruthV::from_msg(m)) {
             Some(s) => s.to_msg(header(
                 h.step,

@@ -9,7 +9,6 @@ use atitude_msgs::{Estimate, FLAG_LAST, Gyro, Horizon, Sun};
 use atitude_runtime::convert::{Wire, header};
 use atitude_runtime::cycle::{Flow, RunError, cycle};
 use atitude_runtime::port::Input;
-use atitude_sim::scenario::Clock;
 use clap::Parser;
 
 /// The estimator: propagates on the gyro, updates on horizon and Sun
@@ -48,7 +47,7 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
             + sun_in.drain().map_err(|e| ctx.port(e))?;
         Ok(n > 0)
     })?;
-    let realtime = ctx.sc.clock == Clock::Realtime;
+    let realtime = ctx.realtime();
     let mut k = 0u64;
     let mut late = 0u64;
     cycle(&ctx.cfg, &ls_all, || {

@@ -40,11 +40,9 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
         let mut progressed = truth_in.drain().map_err(|e| ctx.port(e))? > 0;
         while let Some(m) = truth_in.pop() {
             let h = m.header;
-            // bounded by the run's length, whatever the message says
-            for j in next..h.step.min(ctx.n_steps) {
+            for j in atitude::app::missed_steps(&mut next, h.step, ctx.n_steps) {
                 gyro.sample(&ctx.placeholder_truth(j));
             }
-            next = h.step.saturating_add(1);
             let (g, gt) = gyro.sample(&TruthV::from_msg(&m));
             let hdr = header(h.step, h.t_sim_ns, h.t_origin_mono_ns, h.flags & FLAG_LAST);
             out.publish(g.to_msg(hdr)).map_err(|e| ctx.port(e))?;
