@@ -125,8 +125,16 @@ pub fn setup(role: &'static str, a: &CommonArgs) -> Result<Ctx, Fail> {
         spin: Duration::from_micros(sc.spin_us()),
         tick: delayed.then(|| Duration::from_millis(1)),
     };
+    // the plant judges whether every role came up within startup_timeout_s
+    // and names the missing ones; the others wait a loop timeout longer for
+    // their first input, so that the plant's message is the one a user sees
+    let first_input_s = if role == "plant" {
+        rt.startup_timeout_s
+    } else {
+        rt.startup_timeout_s + rt.timeout_s
+    };
     let startup = CycleCfg {
-        timeout: Duration::from_secs_f64(rt.startup_timeout_s),
+        timeout: Duration::from_secs_f64(first_input_s),
         spin: Duration::ZERO,
         tick: Some(Duration::from_millis(20)),
         ..cfg.clone()

@@ -18,9 +18,14 @@ use atitude_sim::summary::Summary;
 
 use crate::latency::LatencyReport;
 
-/// Exit code when role `i` of [`ROLES`] failed: 3 + i.
+/// Exit code when role `i` of [`ROLES`] failed: 3 + i; 10 when the bridge
+/// of a multi-host run failed.
 pub fn role_exit_code(role: &str) -> u8 {
-    3 + ROLES.iter().position(|r| *r == role).unwrap_or(0) as u8
+    match ROLES.iter().position(|r| *r == role) {
+        Some(i) => 3 + i as u8,
+        None if role == "bridge" => 10,
+        None => 1,
+    }
 }
 
 /// How a run ended.
@@ -33,6 +38,13 @@ pub enum Outcome {
     Interrupted,
     /// The run deadline passed.
     TimedOut,
+    /// This host of a multi-host run did its part; the log and the summary
+    /// are on the plant's host.
+    Served {
+        host: String,
+        processes: usize,
+        wall_s: f64,
+    },
 }
 
 /// The folder of a run and its files.
@@ -122,8 +134,39 @@ fn last_error(path: &Path) -> Option<String> {
 }
 
 /// Run the loop of `sc` into `dir`; `say` receives one line per event.
-pub fn run(sc: &Scenario, dir: &Path, say: impl FnMut(&str)) -> anyhow::Result<Outcome> {
-    run_observed(sc, dir, true, &mut (), say)
+/// In a multi-host scenario `host` names the host this is: only its roles
+/// and its bridge run here.
+pub fn run(
+    sc: &Scenario,
+    dir: &Path,
+    host: Option<&str>,
+    say: impl FnMut(&str),
+) -> anyhow::Result<Outcome> {
+    run_observed(sc, dir, host, true, &mut (), say)
+}
+
+/// The roles `host` runs (every role on one host), or why `host` is wrong.
+pub fn roles_here(sc: &Scenario, host: Option<&str>) -> Result<Vec<&'static str>, String> {
+    let names = || sc.hosts.keys().cloned().collect::<Vec<_>>().join(", ");
+    match host {
+        None if sc.hosts.is_empty() => Ok(ROLES.to_vec()),
+        None => Err(format!(
+            "the scenario spans hosts ({}): on each machine run `atitude run SCENARIO --host NAME` (docs/multihost.md)",
+            names()
+        )),
+        Some(h) if sc.hosts.is_empty() => Err(format!(
+            "--host {h}: the scenario has no [hosts] section, it runs on one host"
+        )),
+        Some(h) if !sc.hosts.contains_key(h) => Err(format!(
+            "--host {h}: the scenario has no [hosts.{h}] (hosts: {})",
+            names()
+        )),
+        Some(h) => Ok(ROLES
+            .iter()
+            .copied()
+            .filter(|r| sc.host_of(r) == Some(h))
+            .collect()),
+    }
 }
 
 /// [`run`], with or without the progress bar, and with one more observer
@@ -131,6 +174,7 @@ pub fn run(sc: &Scenario, dir: &Path, say: impl FnMut(&str)) -> anyhow::Result<O
 pub fn run_observed(
     sc: &Scenario,
     dir: &Path,
+    host: Option<&str>,
     progress: bool,
     extra: &mut dyn Observer,
     mut say_out: impl FnMut(&str),
@@ -156,10 +200,12 @@ pub fn run_observed(
             d.name()
         ));
     }
+    let here = roles_here(sc, host).map_err(|e| anyhow::anyhow!(e))?;
+    let primary = here.contains(&"plant");
     let dom = Domain::unique();
     let scenario_arg = rd.scenario().to_string_lossy().into_owned();
     let mut specs = Vec::new();
-    for role in ROLES {
+    for role in here.iter().copied() {
         let exe = executable(sc, role)?;
         let mut args: Vec<String> = sc
             .roles
@@ -189,6 +235,43 @@ pub fn run_observed(
             max_restarts,
         });
     }
+    if let Some(h) = host {
+        let c = sc.crossing(h);
+        let list = |v: &[&str]| {
+            v.iter()
+                .map(|t| t.trim_start_matches("atitude/"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        say(&format!(
+            "host `{h}` runs {}; its bridge (Zenoh key `{}`) carries out: {}; in: {}",
+            here.join(", "),
+            sc.bridge_key(),
+            list(&c.outbound),
+            list(&c.inbound)
+        ));
+        specs.push(Spec {
+            role: "bridge".into(),
+            exe: executable(sc, "bridge")?,
+            args: vec![
+                "--scenario".into(),
+                scenario_arg.clone(),
+                "--domain".into(),
+                dom.name().into(),
+                "--host".into(),
+                h.into(),
+                "--stats".into(),
+                rd.dir
+                    .join("logs")
+                    .join("bridge-latency.json")
+                    .to_string_lossy()
+                    .into_owned(),
+            ],
+            env: vec![(DOMAIN_ENV.into(), dom.name().into())],
+            log: rd.process_log("bridge"),
+            max_restarts: 0,
+        });
+    }
     // install the signal handler before anything starts
     let _ = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
     // follow the recorder's progress for the progress bar
@@ -202,7 +285,7 @@ pub fn run_observed(
         .ok()
     });
     let bar = crate::progress::Bar::new(sc.n_steps(), sc.duration_s);
-    if !progress {
+    if !progress || !primary {
         bar.hide();
     }
     let t0 = Instant::now();
@@ -216,6 +299,7 @@ pub fn run_observed(
             atitude_model::faults::Fault::Hang { role, at_s } => Some((role.clone(), *at_s, true)),
             _ => None,
         })
+        .filter(|(role, _, _)| here.contains(&role.as_str()))
         .collect();
     let mut logged_step = 0u64;
     let mut polls = 0u64;
@@ -305,6 +389,13 @@ pub fn run_observed(
     }
     if report.timed_out {
         return Ok(Outcome::TimedOut);
+    }
+    if !primary {
+        return Ok(Outcome::Served {
+            host: host.unwrap_or_default().to_string(),
+            processes: specs.len(),
+            wall_s: wall,
+        });
     }
     let contents = atitude_runtime::log::read(&rd.log())?;
     if let Some((at, why)) = &contents.tail {

@@ -98,9 +98,14 @@ struct SimArgs {
 struct RunArgs {
     #[command(flatten)]
     common: Common,
-    /// Run folder [default: runs/<scenario name>].
+    /// Run folder [default: runs/<scenario name>, on a host other than the
+    /// plant's runs/<scenario name>-<host>].
     #[arg(long)]
     out: Option<PathBuf>,
+    /// In a scenario with [hosts]: the host this machine is. Only its roles
+    /// and its Zenoh bridge run here (docs/multihost.md).
+    #[arg(long)]
+    host: Option<String>,
 }
 
 #[derive(clap::Args)]
@@ -271,17 +276,30 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
         Ok(s) => s,
         Err(e) => return Ok(e),
     };
-    let dir = a
-        .out
-        .clone()
-        .unwrap_or_else(|| Path::new("runs").join(&sc.name));
+    let here = match launch::roles_here(&sc, a.host.as_deref()) {
+        Ok(r) => r,
+        Err(e) => return Ok(End::Config(e)),
+    };
+    let primary = here.contains(&"plant");
+    let dir = a.out.clone().unwrap_or_else(|| match &a.host {
+        Some(h) if !primary => Path::new("runs").join(format!("{}-{h}", sc.name)),
+        _ => Path::new("runs").join(&sc.name),
+    });
+    let what = match &a.host {
+        None => "seven processes".to_string(),
+        Some(h) => format!(
+            "host `{h}` of {}: {} processes and the bridge",
+            sc.hosts.len(),
+            here.len()
+        ),
+    };
     println!(
-        "{} — seven processes, {:?} clock, run folder {}",
+        "{} — {what}, {:?} clock, run folder {}",
         runlog::header(&sc),
         sc.clock,
         dir.display()
     );
-    let outcome = launch::run(&sc, &dir, |line| println!("  {line}"))?;
+    let outcome = launch::run(&sc, &dir, a.host.as_deref(), |line| println!("  {line}"))?;
     match outcome {
         Outcome::Ok(out) => {
             let (summary, latency) = *out;
@@ -309,6 +327,18 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
         Outcome::TimedOut => {
             eprintln!("error: the run exceeded runtime.run_timeout_s; every process stopped");
             Ok(End::Code(1))
+        }
+        Outcome::Served {
+            host,
+            processes,
+            wall_s,
+        } => {
+            println!(
+                "host `{host}`: done, {processes} processes, {wall_s:.2} s wall; the log, summary and plots are on host `{}`. Process logs: {}",
+                sc.primary_host().unwrap_or_default(),
+                dir.join("logs").display()
+            );
+            Ok(End::Ok)
         }
     }
 }

@@ -35,7 +35,7 @@ impl RunOne for MultiProcess {
             return Err("not started: the campaign was interrupted".into());
         }
         let dir = self.dir.join(format!("run-{index:04}"));
-        match launch::run_observed(sc, &dir, false, obs, |_| {}) {
+        match launch::run_observed(sc, &dir, None, false, obs, |_| {}) {
             Ok(Outcome::Ok(_)) => Ok(()),
             Ok(Outcome::Failed { message, .. }) => Err(message.replace('\n', " ")),
             Ok(Outcome::Interrupted) => {
@@ -43,6 +43,9 @@ impl RunOne for MultiProcess {
                 Err("interrupted".into())
             }
             Ok(Outcome::TimedOut) => Err("the run exceeded runtime.run_timeout_s".into()),
+            Ok(Outcome::Served { .. }) => {
+                Err("a multi-host scenario is not a campaign member".into())
+            }
             Err(e) => Err(format!("{e:#}")),
         }
     }

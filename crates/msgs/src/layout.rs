@@ -140,4 +140,15 @@ pub trait Layout: Sized {
             )
         }
     }
+    /// A message from its raw bytes (native endian), if there are exactly
+    /// `size_of::<Self>()` of them: what [`Layout::as_bytes`] gave on a
+    /// host of the same endianness (the Zenoh bridge).
+    fn from_bytes(bytes: &[u8]) -> Option<Self> {
+        (bytes.len() == core::mem::size_of::<Self>()).then(|| {
+            // SAFETY: the length is checked, and every message is plain
+            // numbers, so any bit pattern is a valid value; the read is
+            // unaligned because `bytes` has no alignment guarantee.
+            unsafe { core::ptr::read_unaligned(bytes.as_ptr().cast::<Self>()) }
+        })
+    }
 }

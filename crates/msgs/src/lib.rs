@@ -319,6 +319,36 @@ pub fn layouts() -> Vec<TypeLayout> {
     ]
 }
 
+/// A fingerprint of every message layout (type names with their version,
+/// sizes, alignments, field names and kinds) and of the byte order: two
+/// hosts whose bridges carry raw payloads must agree on it.
+pub fn layout_fingerprint() -> u64 {
+    // FNV-1a, 64 bit: stable across builds and platforms, unlike std's hasher
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for b in bytes {
+            h ^= u64::from(*b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    };
+    eat(if cfg!(target_endian = "little") {
+        b"le"
+    } else {
+        b"be"
+    });
+    for l in layouts() {
+        eat(l.type_name.as_bytes());
+        eat(&(l.size as u64).to_le_bytes());
+        eat(&(l.align as u64).to_le_bytes());
+        for f in &l.fields {
+            eat(f.name.as_bytes());
+            eat(f.kind.rust().as_bytes());
+            eat(&(f.count as u64).to_le_bytes());
+        }
+    }
+    h
+}
+
 /// The generated part of `docs/icd.md`: the topic table and one table per
 /// message (name, offset, type, size, unit, meaning).
 pub fn icd_markdown() -> String {

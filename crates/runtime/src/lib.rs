@@ -57,8 +57,14 @@ pub fn sleep_until(t_ns: u64) -> bool {
 /// Install the tracing subscriber of a process (binaries only): to stderr,
 /// filtered by `ATITUDE_LOG` (default `info`).
 pub fn init_tracing(role: &str) {
+    init_tracing_with(role, "info");
+}
+
+/// [`init_tracing`] with another default filter (`ATITUDE_LOG` still
+/// overrides it): the bridge keeps Zenoh's own log to warnings.
+pub fn init_tracing_with(role: &str, default_filter: &str) {
     let filter = tracing_subscriber::EnvFilter::try_from_env("ATITUDE_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)

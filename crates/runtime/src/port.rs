@@ -239,7 +239,20 @@ impl<S: Service, T: Message> Output<S, T> {
         let h = msg.header_mut();
         h.seq = self.seq;
         h.t_pub_mono_ns = monotonic_ns();
-        let step = h.step;
+        self.put(msg)
+    }
+
+    /// Publish a message that another host's publisher stamped, header
+    /// untouched (its sequence, its publish time): the bridge's inbound
+    /// side, so that readers check the original publisher's sequence and
+    /// the latency of a hop includes the way across. [`Output::flush`]
+    /// wakes the readers.
+    pub fn forward(&mut self, msg: T) -> Result<(), PortError> {
+        self.put(msg)
+    }
+
+    fn put(&mut self, msg: T) -> Result<(), PortError> {
+        let step = msg.header().step;
         let err = |reason: String| PortError::Send {
             topic: T::TOPIC.name,
             step,

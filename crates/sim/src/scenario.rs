@@ -132,6 +132,57 @@ impl Default for Role {
 /// the truth) and not the recorder (it owns the log).
 pub const RESTARTABLE: [&str; 5] = ["gyro", "horizon", "sun", "estimator", "controller"];
 
+/// One host of a loop that spans hosts (`[hosts.<name>]`): the roles it
+/// runs and how its bridge reaches the others over Zenoh.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Host {
+    /// Roles this host runs (every role on exactly one host).
+    pub roles: Vec<String>,
+    /// Zenoh endpoints its bridge listens on, e.g. `tcp/0.0.0.0:7447`.
+    pub listen: Vec<String>,
+    /// Zenoh endpoints its bridge connects to, e.g. `tcp/sim-host:7447`.
+    pub connect: Vec<String>,
+}
+
+/// Settings of the Zenoh bridge (`[bridge]`, docs/multihost.md).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BridgeCfg {
+    /// Zenoh key prefix of the run: two runs on one Zenoh network need
+    /// different keys. Default `atitude/<scenario name>`.
+    pub key: Option<String>,
+    /// Zenoh multicast scouting (finds peers on the LAN without `connect`).
+    pub multicast_scouting: bool,
+}
+
+/// Who publishes each topic and who reads it: what decides which topics
+/// cross between hosts. `*` = every role but the plant.
+pub const FLOWS: [(&str, &str, &[&str]); 9] = [
+    (
+        "atitude/truth",
+        "plant",
+        &["gyro", "horizon", "sun", "recorder"],
+    ),
+    ("atitude/gyro", "gyro", &["estimator", "recorder"]),
+    ("atitude/gyro_truth", "gyro", &["recorder"]),
+    ("atitude/horizon", "horizon", &["estimator", "recorder"]),
+    ("atitude/sun", "sun", &["estimator", "recorder"]),
+    ("atitude/estimate", "estimator", &["controller", "recorder"]),
+    ("atitude/command", "controller", &["plant", "recorder"]),
+    ("atitude/ready", "*", &["plant"]),
+    ("atitude/progress", "recorder", &["plant"]),
+];
+
+/// The topics a host's bridge carries.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Crossing {
+    /// Published here, read on another host.
+    pub outbound: Vec<&'static str>,
+    /// Published on another host, read here.
+    pub inbound: Vec<&'static str>,
+}
+
 /// A scenario file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -163,6 +214,10 @@ pub struct Scenario {
     pub roles: BTreeMap<String, Role>,
     /// Injected faults (`[[faults]]`, docs/reliability.md).
     pub faults: Vec<atitude_model::faults::Fault>,
+    /// Hosts of a loop that spans machines (empty: one host).
+    pub hosts: BTreeMap<String, Host>,
+    /// The Zenoh bridge between hosts.
+    pub bridge: BridgeCfg,
     /// Directory of the scenario file (for relative paths); not a key.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -192,6 +247,8 @@ impl Default for Scenario {
             runtime: RuntimeCfg::default(),
             roles: BTreeMap::new(),
             faults: Vec::new(),
+            hosts: BTreeMap::new(),
+            bridge: BridgeCfg::default(),
             base_dir: PathBuf::from("."),
         }
     }
@@ -418,6 +475,168 @@ impl Scenario {
                         "must be between 1 and 100",
                     ));
                 }
+            }
+        }
+        self.validate_hosts()
+    }
+
+    /// The host that runs `role` (multi-host scenarios).
+    pub fn host_of(&self, role: &str) -> Option<&str> {
+        self.hosts
+            .iter()
+            .find(|(_, h)| h.roles.iter().any(|r| r == role))
+            .map(|(n, _)| n.as_str())
+    }
+
+    /// The host of the plant and the recorder: it writes the run folder.
+    pub fn primary_host(&self) -> Option<&str> {
+        self.host_of("plant")
+    }
+
+    /// The Zenoh key prefix of the run.
+    pub fn bridge_key(&self) -> String {
+        self.bridge.key.clone().unwrap_or_else(|| {
+            let name: String = self
+                .name
+                .chars()
+                .map(|c| {
+                    if c.is_ascii_alphanumeric() || c == '-' {
+                        c
+                    } else {
+                        '_'
+                    }
+                })
+                .collect();
+            format!("atitude/{name}")
+        })
+    }
+
+    /// The topics the bridge of `host` carries out and in.
+    pub fn crossing(&self, host: &str) -> Crossing {
+        let here = |role: &str| self.host_of(role) == Some(host);
+        let publishers = |p: &'static str| -> Vec<&'static str> {
+            if p == "*" {
+                ROLES.iter().copied().filter(|r| *r != "plant").collect()
+            } else {
+                vec![p]
+            }
+        };
+        let mut c = Crossing::default();
+        for (topic, publisher, readers) in FLOWS {
+            let pubs = publishers(publisher);
+            let out = pubs.iter().any(|p| here(p)) && readers.iter().any(|r| !here(r));
+            let inb = pubs.iter().any(|p| !here(p)) && readers.iter().any(|r| here(r));
+            if out {
+                c.outbound.push(topic);
+            }
+            if inb {
+                c.inbound.push(topic);
+            }
+        }
+        c
+    }
+
+    fn validate_hosts(&self) -> Result<(), ParamError> {
+        if self.hosts.is_empty() {
+            return Ok(());
+        }
+        let bad = |key: &str, v: String, reason: &str| ParamError {
+            key: key.into(),
+            value: v,
+            reason: reason.into(),
+        };
+        let name_ok = |n: &str| {
+            !n.is_empty()
+                && n.len() <= 32
+                && n.bytes()
+                    .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+        };
+        for (name, h) in &self.hosts {
+            if !name_ok(name) {
+                return Err(bad(
+                    &format!("hosts.{name}"),
+                    name.clone(),
+                    "a host name is 1 to 32 characters of [A-Za-z0-9_-]",
+                ));
+            }
+            for r in &h.roles {
+                if !ROLES.contains(&r.as_str()) {
+                    return Err(bad(
+                        &format!("hosts.{name}.roles"),
+                        r.clone(),
+                        &format!("not a role of the loop ({})", ROLES.join(", ")),
+                    ));
+                }
+                let on: Vec<&str> = self
+                    .hosts
+                    .iter()
+                    .filter(|(_, o)| o.roles.contains(r))
+                    .map(|(n, _)| n.as_str())
+                    .collect();
+                if on.len() > 1 || h.roles.iter().filter(|x| *x == r).count() > 1 {
+                    return Err(bad(
+                        &format!("hosts.{name}.roles"),
+                        r.clone(),
+                        &format!("role `{r}` is on more than one host ({})", on.join(", ")),
+                    ));
+                }
+            }
+            for e in h.listen.iter().chain(&h.connect) {
+                if !e.contains('/') {
+                    return Err(bad(
+                        &format!("hosts.{name}.listen"),
+                        e.clone(),
+                        "a Zenoh endpoint looks like `tcp/192.168.1.10:7447`",
+                    ));
+                }
+            }
+        }
+        if let Some(r) = ROLES.iter().find(|r| self.host_of(r).is_none()) {
+            return Err(bad(
+                "hosts",
+                r.to_string(),
+                &format!("role `{r}` is on no host: list every role under one [hosts.<name>]"),
+            ));
+        }
+        if self.host_of("recorder") != self.primary_host() {
+            return Err(bad(
+                "hosts",
+                "recorder".into(),
+                "the recorder must run on the plant's host (the plant waits for its progress, and that host writes the run folder)",
+            ));
+        }
+        if self.hosts.values().all(|h| h.listen.is_empty()) && !self.bridge.multicast_scouting {
+            return Err(bad(
+                "hosts",
+                String::new(),
+                "no host listens: give one host `listen = [\"tcp/0.0.0.0:7447\"]` and the others `connect`",
+            ));
+        }
+        if let Some(k) = &self.bridge.key
+            && (k.is_empty()
+                || k.starts_with('/')
+                || k.ends_with('/')
+                || k.contains(['*', '$', '#', '?', ' ']))
+        {
+            return Err(bad(
+                "bridge.key",
+                k.clone(),
+                "a Zenoh key like `lab/atitude/run1`, without wildcards",
+            ));
+        }
+        let primary = self.primary_host().unwrap_or_default();
+        for (i, f) in self.faults.iter().enumerate() {
+            if let atitude_model::faults::Fault::Kill { role, .. }
+            | atitude_model::faults::Fault::Hang { role, .. } = f
+                && self.host_of(role) != Some(primary)
+            {
+                return Err(bad(
+                    &format!("faults[{i}].role"),
+                    role.clone(),
+                    &format!(
+                        "kill and hang faults need the role on the plant's host `{primary}` (its launcher follows the recorder)"
+                    ),
+                ));
             }
         }
         Ok(())

@@ -87,8 +87,26 @@ fn run(ctx: Ctx) -> Result<(), Fail> {
                 .copied()
                 .filter(|r| !seen.contains(*r))
                 .collect();
+            // roles of another host come through the bridge: say which host
+            let here = ctx.sc.primary_host();
+            let mut remote: Vec<&str> = missing
+                .iter()
+                .filter_map(|r| ctx.sc.host_of(r))
+                .filter(|h| Some(*h) != here)
+                .collect();
+            remote.sort_unstable();
+            remote.dedup();
+            let hint = if remote.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    " (they run on host {}: is `atitude run SCENARIO --host {}` running there, and can the two bridges reach each other?)",
+                    remote.join(", "),
+                    remote[0]
+                )
+            };
             Fail::Other(format!(
-                "plant: roles {} did not come up within {} s",
+                "plant: roles {} did not come up within {} s{hint}",
                 missing.join(", "),
                 ctx.sc.runtime.startup_timeout_s
             ))

@@ -1,0 +1,719 @@
+//! atitude-bridge: carries the topics that cross between this host and the
+//! others, between this host's iceoryx2 domain and Zenoh, both ways, with
+//! the same fixed-layout payloads (raw bytes of the `#[repr(C)]` message).
+//!
+//! - outbound (this thread): a subscriber per topic published here and read
+//!   elsewhere; every message goes out as one Zenoh put on
+//!   `<key>/t/<topic>`, reliable and blocking when congested (lockstep
+//!   loses nothing, and nothing is reordered);
+//! - inbound (a thread of its own, with its own node): one Zenoh subscriber
+//!   on `<key>/**`; every message is published here with its header
+//!   untouched (the original sequence and publish time), then the readers
+//!   are woken;
+//! - hosts: each bridge holds a Zenoh liveliness token
+//!   `<key>/host/<name>/<layout fingerprint>`. A peer whose layouts differ is
+//!   refused; a peer whose token goes away before it said it was done is
+//!   gone, and the bridge fails naming it, so the launcher stops the run;
+//! - the end: once every stream topic it carries (both ways) has passed its
+//!   last-of-run message, a bridge puts `<key>/done/<name>` and waits for
+//!   the other hosts' `done`, so no host closes while its data is in flight.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use atitude::app::{CommonArgs, Ctx, Fail, Ipc, main_with};
+use atitude_msgs::{
+    Command, Estimate, FLAG_LAST, Gyro, GyroTruth, Horizon, Message, Progress, Ready, Sun, Truth,
+};
+use atitude_runtime::cycle::{CycleCfg, Flow, RunError, cycle};
+use atitude_runtime::domain::Domain;
+use atitude_runtime::monotonic_ns;
+use atitude_runtime::port::{Check, Input, Output};
+use clap::Parser;
+use hdrhistogram::Histogram;
+use iceoryx2::port::listener::Listener;
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+
+/// The Zenoh bridge of one host of a multi-host scenario (`[hosts.<name>]`,
+/// docs/multihost.md). `atitude run --host NAME` starts it; by hand:
+/// `atitude-bridge --scenario S --domain D --host NAME`.
+#[derive(Parser)]
+#[command(version)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// The host this bridge serves (a key of the scenario's [hosts]).
+    #[arg(long)]
+    host: String,
+    /// Write the latency of every inbound topic (receive − publish time,
+    /// meaningful when both hosts share one clock) here as JSON at the end.
+    #[arg(long)]
+    stats: Option<PathBuf>,
+}
+
+fn main() -> std::process::ExitCode {
+    let args = Args::parse();
+    // Zenoh's own log is kept to warnings
+    atitude_runtime::init_tracing_with("bridge", "warn,atitude=info,atitude_bridge=info");
+    main_with("bridge", || {
+        let ctx = atitude::app::setup("bridge", &args.common)?;
+        run(ctx, &args.host, args.stats.as_deref())
+    })
+}
+
+fn other(reason: impl Into<String>) -> Fail {
+    Fail::Run(RunError::Component {
+        role: "bridge".into(),
+        reason: reason.into(),
+    })
+}
+
+fn zerr(what: &str, e: impl std::fmt::Display) -> Fail {
+    other(format!("zenoh: {what}: {e}"))
+}
+
+/// `atitude/gyro` → `gyro`.
+fn short(topic: &str) -> &str {
+    topic.strip_prefix("atitude/").unwrap_or(topic)
+}
+
+/// Topics that end with a last-of-run message (all but the announcements).
+fn ends(topic: &str) -> bool {
+    topic != Ready::TOPIC.name && topic != Progress::TOPIC.name
+}
+
+/// The Zenoh configuration of `host`: peer mode, its endpoints, no
+/// multicast scouting unless the scenario asks for it.
+fn zenoh_config(ctx: &Ctx, host: &atitude_sim::scenario::Host) -> Result<zenoh::Config, Fail> {
+    let mut c = zenoh::Config::default();
+    let list = |v: &[String]| {
+        let quoted: Vec<String> = v.iter().map(|e| format!("\"{e}\"")).collect();
+        format!("[{}]", quoted.join(","))
+    };
+    let set = |c: &mut zenoh::Config, k: &str, v: &str| {
+        c.insert_json5(k, v)
+            .map_err(|e| zerr(&format!("config `{k}` = {v}"), e))
+    };
+    set(&mut c, "mode", "\"peer\"")?;
+    set(&mut c, "listen/endpoints", &list(&host.listen))?;
+    set(&mut c, "connect/endpoints", &list(&host.connect))?;
+    let mc = if ctx.sc.bridge.multicast_scouting {
+        "true"
+    } else {
+        "false"
+    };
+    set(&mut c, "scouting/multicast/enabled", mc)?;
+    // keep retrying a peer that is not up yet, for as long as roles wait
+    set(&mut c, "connect/timeout_ms", "-1")?;
+    set(&mut c, "connect/exit_on_failure", "false")?;
+    set(&mut c, "listen/exit_on_failure", "true")?;
+    Ok(c)
+}
+
+fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail> {
+    let sc = &ctx.sc;
+    let Some(h) = sc.hosts.get(host) else {
+        let known: Vec<&str> = sc.hosts.keys().map(String::as_str).collect();
+        return Err(Fail::Config(format!(
+            "--host {host}: the scenario has no [hosts.{host}] (hosts: {})",
+            if known.is_empty() {
+                "none: it runs on one host".to_string()
+            } else {
+                known.join(", ")
+            }
+        )));
+    };
+    let crossing = sc.crossing(host);
+    let key = sc.bridge_key();
+    let peers: BTreeSet<String> = sc.hosts.keys().filter(|n| *n != host).cloned().collect();
+    tracing::info!(
+        host,
+        key,
+        out = ?crossing.outbound,
+        r#in = ?crossing.inbound,
+        "bridge starting"
+    );
+    let session = zenoh::open(zenoh_config(&ctx, h)?)
+        .wait()
+        .map_err(|e| zerr("opening the session", e))?;
+    let fingerprint = format!("{:016x}", atitude_msgs::layout_fingerprint());
+    let token = session
+        .liveliness()
+        .declare_token(format!("{key}/host/{host}/{fingerprint}"))
+        .wait()
+        .map_err(|e| zerr("declaring the liveliness token", e))?;
+
+    // inbound first: its subscriber and publishers exist before anything
+    // leaves this host, so an answer can never come back to nobody
+    let outbound_done = Arc::new(AtomicBool::new(false));
+    let failed = Arc::new(AtomicBool::new(false));
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), String>>();
+    let inbound = {
+        let session = session.clone();
+        let domain = ctx.domain.clone();
+        let sc = ctx.sc.clone();
+        let key = key.clone();
+        let host = host.to_string();
+        let topics = crossing.inbound.clone();
+        let outbound_done = outbound_done.clone();
+        let failed = failed.clone();
+        let ctl = ctx.ctl_steps;
+        let fingerprint = fingerprint.clone();
+        std::thread::Builder::new()
+            .name("inbound".into())
+            .spawn(move || {
+                let r = Inbound::new(
+                    &session,
+                    &domain,
+                    &sc,
+                    &key,
+                    &host,
+                    &topics,
+                    peers,
+                    ctl,
+                    fingerprint,
+                )
+                .and_then(|mut ib| {
+                    let _ = ready_tx.send(Ok(()));
+                    ib.run(&outbound_done).map(|()| ib.latency())
+                });
+                if let Err(e) = &r {
+                    failed.store(true, Ordering::SeqCst);
+                    let _ = ready_tx.send(Err(e.clone()));
+                }
+                r
+            })
+            .map_err(|e| other(format!("starting the inbound thread: {e}")))?
+    };
+    match ready_rx.recv() {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => return Err(other(e)),
+        Err(_) => return Err(other("the inbound thread ended before it was ready")),
+    }
+
+    let mut outs: Vec<Box<dyn Outbound>> = Vec::new();
+    let mut listeners: Vec<Listener<Ipc>> = Vec::new();
+    for t in &crossing.outbound {
+        let (o, l) = open_outbound(&ctx, &session, &key, t)?;
+        outs.push(o);
+        listeners.push(l);
+    }
+    let lrefs: Vec<&Listener<Ipc>> = listeners.iter().collect();
+    let mut started = false;
+    let mut stopped_by_inbound = false;
+    // the bridge waits as long as the roles do: the start-up timeout until
+    // the first message, then the loop's; it looks at the inbound side on a
+    // short tick
+    let mut cfg = CycleCfg {
+        tick: Some(Duration::from_millis(50)),
+        ..ctx.startup.clone()
+    };
+    cfg.timeout = ctx.startup.timeout + ctx.cfg.timeout;
+    let res = cycle(&cfg, &lrefs, || {
+        if failed.load(Ordering::SeqCst) {
+            stopped_by_inbound = true;
+            return Ok(Flow::Done);
+        }
+        let mut n = 0;
+        for o in outs.iter_mut() {
+            n += o.pump()?;
+        }
+        started |= n > 0;
+        if outs.iter().all(|o| o.done()) && (started || outs.is_empty()) {
+            return Ok(Flow::Done);
+        }
+        let waiting = outs.iter().find(|o| !o.done()).map_or("", |o| o.topic());
+        Ok(Flow::Wait {
+            topic: waiting,
+            step: 0,
+            progressed: n > 0,
+        })
+    });
+    outbound_done.store(true, Ordering::SeqCst);
+    if let Err(e) = res {
+        failed.store(true, Ordering::SeqCst);
+        let _ = inbound.join();
+        return Err(Fail::Run(e));
+    }
+    let sent: Vec<String> = outs
+        .iter()
+        .map(|o| format!("{} {}", short(o.topic()), o.count()))
+        .collect();
+    tracing::info!(sent = sent.join(", "), "outbound side finished");
+    drop(outs);
+    let latency = match inbound.join() {
+        Ok(Ok(l)) => l,
+        Ok(Err(e)) => return Err(other(e)),
+        Err(_) => return Err(other("the inbound thread panicked")),
+    };
+    if stopped_by_inbound {
+        return Err(other("the inbound side failed"));
+    }
+    print_latency(host, &latency);
+    if let Some(p) = stats {
+        let json = serde_json::to_string_pretty(&latency).unwrap_or_default();
+        std::fs::write(p, json + "\n")
+            .map_err(|e| other(format!("writing {}: {e}", p.display())))?;
+    }
+    drop(token);
+    let _ = session.close().wait();
+    Ok(())
+}
+
+/// One outbound topic: a local subscriber and its Zenoh publisher.
+trait Outbound {
+    fn topic(&self) -> &'static str;
+    /// Forward everything that has arrived; how many.
+    fn pump(&mut self) -> Result<usize, RunError>;
+    /// The last-of-run message has gone out (never, for announcements).
+    fn done(&self) -> bool;
+    fn count(&self) -> u64;
+}
+
+struct Out<T: Message> {
+    input: Input<Ipc, T>,
+    zpub: zenoh::pubsub::Publisher<'static>,
+    last_sent: bool,
+    sent: u64,
+}
+
+impl<T: Message> Outbound for Out<T> {
+    fn topic(&self) -> &'static str {
+        T::TOPIC.name
+    }
+
+    fn pump(&mut self) -> Result<usize, RunError> {
+        let n = self
+            .input
+            .drain()
+            .map_err(|e| RunError::port("bridge", e))?;
+        while let Some(m) = self.input.pop() {
+            self.zpub
+                .put(m.as_bytes())
+                .wait()
+                .map_err(|e| RunError::Component {
+                    role: "bridge".into(),
+                    reason: format!("zenoh: put on `{}`: {e}", self.zpub.key_expr()),
+                })?;
+            self.sent += 1;
+            if m.header().flags & FLAG_LAST != 0 {
+                self.last_sent = true;
+            }
+        }
+        Ok(n)
+    }
+
+    fn done(&self) -> bool {
+        self.last_sent || !ends(T::TOPIC.name)
+    }
+
+    fn count(&self) -> u64 {
+        self.sent
+    }
+}
+
+fn out_of<T: Message>(
+    ctx: &Ctx,
+    session: &zenoh::Session,
+    key: &str,
+) -> Result<(Box<dyn Outbound>, Listener<Ipc>), Fail> {
+    let input = ctx.input::<T>(Check::Any)?;
+    let listener = ctx.listener::<T>()?;
+    let zkey = format!("{key}/t/{}", short(T::TOPIC.name));
+    let zpub = session
+        .declare_publisher(zkey.clone())
+        .congestion_control(CongestionControl::Block)
+        .express(true)
+        .wait()
+        .map_err(|e| zerr(&format!("declaring the publisher of `{zkey}`"), e))?;
+    Ok((
+        Box::new(Out::<T> {
+            input,
+            zpub,
+            last_sent: false,
+            sent: 0,
+        }),
+        listener,
+    ))
+}
+
+fn open_outbound(
+    ctx: &Ctx,
+    session: &zenoh::Session,
+    key: &str,
+    topic: &str,
+) -> Result<(Box<dyn Outbound>, Listener<Ipc>), Fail> {
+    match topic {
+        t if t == Truth::TOPIC.name => out_of::<Truth>(ctx, session, key),
+        t if t == Gyro::TOPIC.name => out_of::<Gyro>(ctx, session, key),
+        t if t == GyroTruth::TOPIC.name => out_of::<GyroTruth>(ctx, session, key),
+        t if t == Horizon::TOPIC.name => out_of::<Horizon>(ctx, session, key),
+        t if t == Sun::TOPIC.name => out_of::<Sun>(ctx, session, key),
+        t if t == Estimate::TOPIC.name => out_of::<Estimate>(ctx, session, key),
+        t if t == Command::TOPIC.name => out_of::<Command>(ctx, session, key),
+        t if t == Ready::TOPIC.name => out_of::<Ready>(ctx, session, key),
+        t if t == Progress::TOPIC.name => out_of::<Progress>(ctx, session, key),
+        t => Err(other(format!("no topic `{t}`"))),
+    }
+}
+
+/// One inbound topic: its local publisher.
+trait Deliver {
+    fn topic(&self) -> &'static str;
+    /// Publish one message received from Zenoh; the receive time (ns) goes
+    /// into the latency histogram.
+    fn deliver(&mut self, bytes: &[u8], now_ns: u64) -> Result<(), String>;
+    fn flush(&mut self) -> Result<(), String>;
+    fn done(&self) -> bool;
+    fn latency(&self) -> TopicLatency;
+}
+
+struct In<T: Message> {
+    out: Output<Ipc, T>,
+    last_seen: bool,
+    received: u64,
+    hist: Histogram<u64>,
+}
+
+impl<T: Message> Deliver for In<T> {
+    fn topic(&self) -> &'static str {
+        T::TOPIC.name
+    }
+
+    fn deliver(&mut self, bytes: &[u8], now_ns: u64) -> Result<(), String> {
+        let Some(m) = T::from_bytes(bytes) else {
+            return Err(format!(
+                "topic `{}`: a message of {} bytes came over Zenoh, the layout `{}` has {} (is the other host built from the same atitude-msgs?)",
+                T::TOPIC.name,
+                bytes.len(),
+                T::TYPE_NAME,
+                T::size()
+            ));
+        };
+        let h = m.header();
+        let _ = self
+            .hist
+            .record(now_ns.saturating_sub(h.t_pub_mono_ns).max(1));
+        if h.flags & FLAG_LAST != 0 {
+            self.last_seen = true;
+        }
+        self.received += 1;
+        self.out.forward(m).map_err(|e| e.to_string())
+    }
+
+    fn flush(&mut self) -> Result<(), String> {
+        self.out.flush().map_err(|e| e.to_string())
+    }
+
+    fn done(&self) -> bool {
+        self.last_seen || !ends(T::TOPIC.name)
+    }
+
+    fn latency(&self) -> TopicLatency {
+        let h = &self.hist;
+        let us = |q: f64| h.value_at_quantile(q) as f64 / 1e3;
+        TopicLatency {
+            topic: T::TOPIC.name.to_string(),
+            count: self.received,
+            min_us: h.min() as f64 / 1e3,
+            p50_us: us(0.5),
+            p90_us: us(0.9),
+            p99_us: us(0.99),
+            p999_us: us(0.999),
+            max_us: h.max() as f64 / 1e3,
+        }
+    }
+}
+
+fn in_of<T: Message>(
+    node: &iceoryx2::prelude::Node<Ipc>,
+    ctl: usize,
+) -> Result<Box<dyn Deliver>, String> {
+    let out = Output::<Ipc, T>::open(node, ctl).map_err(|e| e.to_string())?;
+    let hist = Histogram::new_with_bounds(1, 60_000_000_000, 3).map_err(|e| e.to_string())?;
+    Ok(Box::new(In::<T> {
+        out,
+        last_seen: false,
+        received: 0,
+        hist,
+    }))
+}
+
+fn open_inbound(
+    node: &iceoryx2::prelude::Node<Ipc>,
+    topic: &str,
+    ctl: usize,
+) -> Result<Box<dyn Deliver>, String> {
+    match topic {
+        t if t == Truth::TOPIC.name => in_of::<Truth>(node, ctl),
+        t if t == Gyro::TOPIC.name => in_of::<Gyro>(node, ctl),
+        t if t == GyroTruth::TOPIC.name => in_of::<GyroTruth>(node, ctl),
+        t if t == Horizon::TOPIC.name => in_of::<Horizon>(node, ctl),
+        t if t == Sun::TOPIC.name => in_of::<Sun>(node, ctl),
+        t if t == Estimate::TOPIC.name => in_of::<Estimate>(node, ctl),
+        t if t == Command::TOPIC.name => in_of::<Command>(node, ctl),
+        t if t == Ready::TOPIC.name => in_of::<Ready>(node, ctl),
+        t if t == Progress::TOPIC.name => in_of::<Progress>(node, ctl),
+        t => Err(format!("no topic `{t}`")),
+    }
+}
+
+/// Latency of one inbound topic across the bridge, µs: the local receive
+/// time minus the remote publish time (CLOCK_MONOTONIC of both: meaningful
+/// when the two hosts are one machine).
+#[derive(Debug, Clone, serde::Serialize)]
+struct TopicLatency {
+    topic: String,
+    count: u64,
+    min_us: f64,
+    p50_us: f64,
+    p90_us: f64,
+    p99_us: f64,
+    p999_us: f64,
+    max_us: f64,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+struct BridgeLatency {
+    host: String,
+    inbound: Vec<TopicLatency>,
+}
+
+fn print_latency(host: &str, l: &BridgeLatency) {
+    if l.inbound.is_empty() {
+        return;
+    }
+    let mut s = format!(
+        "bridge `{host}`: latency across Zenoh, µs (receive here − publish there; one clock only if both hosts are one machine)\n  {:<20} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
+        "topic", "count", "min", "p50", "p90", "p99", "max"
+    );
+    for t in &l.inbound {
+        s += &format!(
+            "  {:<20} {:>8} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}\n",
+            t.topic, t.count, t.min_us, t.p50_us, t.p90_us, t.p99_us, t.max_us
+        );
+    }
+    eprint!("{s}");
+}
+
+/// The inbound side: Zenoh → this host's domain, and the watch over the
+/// other hosts.
+struct Inbound {
+    _node: iceoryx2::prelude::Node<Ipc>,
+    host: String,
+    key: String,
+    delivers: BTreeMap<String, Box<dyn Deliver>>,
+    data: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    alive: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    session: zenoh::Session,
+    /// Peers not yet seen, seen and not done, done.
+    peers: BTreeSet<String>,
+    seen: BTreeSet<String>,
+    done: BTreeSet<String>,
+    fingerprint: String,
+    timeout: Duration,
+    startup_timeout: Duration,
+}
+
+impl Inbound {
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        session: &zenoh::Session,
+        domain: &Domain,
+        sc: &atitude_sim::Scenario,
+        key: &str,
+        host: &str,
+        topics: &[&'static str],
+        peers: BTreeSet<String>,
+        ctl: usize,
+        fingerprint: String,
+    ) -> Result<Self, String> {
+        let node = domain.node::<Ipc>("bridge-in").map_err(|e| e.to_string())?;
+        let mut delivers = BTreeMap::new();
+        for t in topics {
+            delivers.insert(short(t).to_string(), open_inbound(&node, t, ctl)?);
+        }
+        let data = session
+            .declare_subscriber(format!("{key}/**"))
+            .with(zenoh::handlers::FifoChannel::new(4096))
+            .wait()
+            .map_err(|e| format!("zenoh: declaring the subscriber of `{key}/**`: {e}"))?;
+        let alive = session
+            .liveliness()
+            .declare_subscriber(format!("{key}/host/**"))
+            .history(true)
+            .with(zenoh::handlers::FifoChannel::new(64))
+            .wait()
+            .map_err(|e| format!("zenoh: declaring the liveliness subscriber: {e}"))?;
+        Ok(Self {
+            _node: node,
+            host: host.to_string(),
+            key: key.to_string(),
+            delivers,
+            data,
+            alive,
+            session: session.clone(),
+            peers,
+            seen: BTreeSet::new(),
+            done: BTreeSet::new(),
+            fingerprint,
+            timeout: Duration::from_secs_f64(sc.runtime.timeout_s),
+            startup_timeout: Duration::from_secs_f64(sc.runtime.startup_timeout_s),
+        })
+    }
+
+    /// Peers coming and going.
+    fn watch(&mut self) -> Result<(), String> {
+        while let Ok(Some(s)) = self.alive.try_recv() {
+            let rest = s
+                .key_expr()
+                .as_str()
+                .strip_prefix(&format!("{}/host/", self.key))
+                .unwrap_or("")
+                .to_string();
+            let (name, fp) = rest.split_once('/').unwrap_or((rest.as_str(), ""));
+            if name == self.host {
+                if s.kind() == SampleKind::Put && fp != self.fingerprint {
+                    return Err(format!(
+                        "another bridge already serves host `{name}` under key `{}`",
+                        self.key
+                    ));
+                }
+                continue;
+            }
+            match s.kind() {
+                SampleKind::Put => {
+                    if fp != self.fingerprint {
+                        return Err(format!(
+                            "host `{name}` carries other message layouts (fingerprint {fp}, here {}): build every host from the same atitude-msgs (docs/icd.md)",
+                            self.fingerprint
+                        ));
+                    }
+                    if self.seen.insert(name.to_string()) {
+                        tracing::info!(peer = name, "host joined");
+                    }
+                }
+                SampleKind::Delete => {
+                    if !self.done.contains(name) {
+                        return Err(format!(
+                            "host `{name}` is gone: its bridge's Zenoh session closed before the run ended (its launcher stopped, it crashed, or the network between the hosts failed)"
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn run(&mut self, outbound_done: &AtomicBool) -> Result<(), String> {
+        let t0 = Instant::now();
+        let mut last_data = Instant::now();
+        let mut any = false;
+        let mut said_done = false;
+        loop {
+            self.watch()?;
+            let mine_done = self.delivers.values().all(|d| d.done());
+            if mine_done && outbound_done.load(Ordering::SeqCst) && !said_done {
+                self.session
+                    .put(format!("{}/done/{}", self.key, self.host), "done")
+                    .congestion_control(CongestionControl::Block)
+                    .wait()
+                    .map_err(|e| format!("zenoh: put done: {e}"))?;
+                said_done = true;
+            }
+            if said_done && self.peers.iter().all(|p| self.done.contains(p)) {
+                return Ok(());
+            }
+            let waited = last_data.elapsed();
+            let limit = if any {
+                self.timeout
+            } else {
+                self.startup_timeout + self.timeout
+            };
+            if waited >= limit {
+                let missing: Vec<&str> = self
+                    .peers
+                    .iter()
+                    .filter(|p| !self.seen.contains(*p))
+                    .map(String::as_str)
+                    .collect();
+                return Err(if !missing.is_empty() {
+                    format!(
+                        "host(s) {} never joined within {:.1} s: is `atitude run --host …` running there, and can the bridges reach each other (hosts.*.listen / connect)?",
+                        missing.join(", "),
+                        t0.elapsed().as_secs_f64()
+                    )
+                } else {
+                    let waiting: Vec<&str> = self
+                        .delivers
+                        .values()
+                        .filter(|d| !d.done())
+                        .map(|d| d.topic())
+                        .collect();
+                    format!(
+                        "nothing came over Zenoh for {:.1} s (waiting for {}; the other host may be stalled)",
+                        waited.as_secs_f64(),
+                        if waiting.is_empty() {
+                            "the other hosts to finish".to_string()
+                        } else {
+                            waiting.join(", ")
+                        }
+                    )
+                });
+            }
+            let first = match self
+                .data
+                .recv_timeout(Duration::from_millis(50))
+                .map_err(|e| format!("zenoh: receive: {e}"))?
+            {
+                Some(s) => s,
+                None => continue,
+            };
+            // take what has queued up, then wake the readers once
+            let mut batch = vec![first];
+            while batch.len() < 256
+                && let Ok(Some(s)) = self.data.try_recv()
+            {
+                batch.push(s);
+            }
+            let now = monotonic_ns();
+            for s in batch {
+                let k = s.key_expr().as_str();
+                let Some(rest) = k.strip_prefix(&self.key).and_then(|r| r.strip_prefix('/')) else {
+                    continue;
+                };
+                if let Some(t) = rest.strip_prefix("t/") {
+                    // topics other hosts carry for a third host are not ours
+                    if let Some(d) = self.delivers.get_mut(t) {
+                        d.deliver(&s.payload().to_bytes(), now)?;
+                        any = true;
+                        last_data = Instant::now();
+                    }
+                } else if let Some(h) = rest.strip_prefix("done/") {
+                    self.done.insert(h.to_string());
+                    last_data = Instant::now();
+                }
+            }
+            for d in self.delivers.values_mut() {
+                d.flush()?;
+            }
+        }
+    }
+
+    fn latency(&self) -> BridgeLatency {
+        BridgeLatency {
+            host: self.host.clone(),
+            inbound: self
+                .delivers
+                .values()
+                .filter(|d| ends(d.topic()))
+                .map(|d| d.latency())
+                .collect(),
+        }
+    }
+}

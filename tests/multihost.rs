@@ -1,0 +1,257 @@
+//! The loop across two hosts, on one machine: two launchers, each with its
+//! own iceoryx2 domain (standing for a host), joined only by their Zenoh
+//! bridges over TCP loopback. Lockstep is bit for bit the in-process run; a
+//! host that goes away stops the other with an error naming it; nothing is
+//! left behind.
+
+mod common;
+
+use std::net::TcpListener;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{json, nothing_left, root, scratch};
+
+/// One multi-host loop at a time: each one is six to eight processes on
+/// two cores.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A TCP port nobody listens on now.
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port()
+}
+
+/// The shipped two-host scenario with this test's own port and Zenoh key
+/// (so parallel test runs never meet), written to `dir`.
+fn two_hosts(dir: &Path, name: &str, extra: &str) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("launch/multihost/two-hosts.toml"))
+        .expect("two-hosts.toml")
+        .replace("17447", &free_port().to_string());
+    let text = format!(
+        "{extra}\n{text}\n[bridge]\nkey = \"atitude-test/{}/{name}\"\n",
+        std::process::id()
+    );
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, text).expect("scenario written");
+    p
+}
+
+/// `atitude run SCENARIO --host HOST --out OUT ARGS`, in a process group
+/// of its own (so a test can kill a whole host).
+fn host(scenario: &Path, host: &str, out: &Path, args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_atitude"))
+        .arg("run")
+        .arg(scenario)
+        .args(["--host", host, "--out"])
+        .arg(out)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .process_group(0)
+        .spawn()
+        .expect("atitude run starts")
+}
+
+fn output(child: Child) -> (u32, bool, String) {
+    let pid = child.id();
+    let o = child.wait_with_output().expect("atitude run ends");
+    let text = format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    (pid, o.status.success(), text)
+}
+
+/// The domain a process log says its role ran in.
+fn domain_in(log: &Path) -> String {
+    let text = std::fs::read_to_string(log).expect("process log");
+    let at = text.find("domain=\"").expect("a domain in the log") + 8;
+    text[at..].split('"').next().unwrap_or_default().to_string()
+}
+
+/// Acceptance (issue 8): plant and sensors on host `sim`, estimator and
+/// controller on host `fsw`, 1000 s of lockstep joined only by Zenoh on
+/// loopback: the trajectory equals the in-process run byte for byte, every
+/// topic crossed whole both ways, and nothing is left behind.
+#[test]
+fn lockstep_across_two_hosts_equals_the_in_process_run() {
+    let _one = serial();
+    let dir = scratch("mh-lockstep");
+    let sc = two_hosts(&dir, "lockstep", "");
+    let (sim_out, fsw_out) = (dir.join("sim"), dir.join("fsw"));
+    // the flight-software host first: its bridge waits for the other
+    let fsw = host(&sc, "fsw", &fsw_out, &["--duration", "1000"]);
+    let sim = host(&sc, "sim", &sim_out, &["--duration", "1000"]);
+    let (sim_pid, sim_ok, sim_text) = output(sim);
+    let (fsw_pid, fsw_ok, fsw_text) = output(fsw);
+    assert!(sim_ok, "host sim failed:\n{sim_text}");
+    assert!(fsw_ok, "host fsw failed:\n{fsw_text}");
+    assert!(
+        sim_text.contains("carries out: gyro, horizon, sun; in: estimate, command, ready"),
+        "{sim_text}"
+    );
+    assert!(
+        fsw_text.contains("carries out: estimate, command, ready; in: gyro, horizon, sun"),
+        "{fsw_text}"
+    );
+    // two domains: the only way between them is Zenoh
+    let (da, db) = (
+        domain_in(&sim_out.join("logs/bridge.log")),
+        domain_in(&fsw_out.join("logs/bridge.log")),
+    );
+    assert_ne!(da, db, "both hosts ran in one iceoryx2 domain");
+
+    let (o, _) = common::atitude_cmd(&[
+        "sim",
+        sc.to_str().expect("utf-8"),
+        "--duration",
+        "1000",
+        "--out",
+        dir.join("ref").to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "atitude sim failed");
+    let multi = std::fs::read(sim_out.join("trajectory.csv")).expect("trajectory.csv");
+    let single = std::fs::read(dir.join("ref/trajectory.csv")).expect("reference trajectory");
+    assert_eq!(multi.len(), single.len(), "trajectory sizes differ");
+    assert!(
+        multi == single,
+        "the two-host trajectory differs from the in-process one"
+    );
+    assert_eq!(
+        json(&sim_out.join("summary.json"))["requirements_met"],
+        true
+    );
+
+    // every message of every crossing topic arrived, once: 10 001 steps,
+    // 1001 commands (one per 1 s control period)
+    let count = |out: &Path, topic: &str| -> u64 {
+        let j = json(&out.join("logs/bridge-latency.json"));
+        j["inbound"]
+            .as_array()
+            .expect("inbound")
+            .iter()
+            .find(|t| t["topic"] == topic)
+            .and_then(|t| t["count"].as_u64())
+            .unwrap_or_else(|| panic!("no latency of {topic}: {j}"))
+    };
+    for t in ["atitude/gyro", "atitude/horizon", "atitude/sun"] {
+        assert_eq!(count(&fsw_out, t), 10_001, "{t} into fsw");
+    }
+    assert_eq!(count(&sim_out, "atitude/estimate"), 10_001);
+    assert_eq!(count(&sim_out, "atitude/command"), 1_001);
+
+    nothing_left(sim_pid, &sim_out);
+    nothing_left(fsw_pid, &fsw_out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The flight-software host is killed (launcher and processes, SIGKILL)
+/// while the loop runs: the plant's host stops within seconds with an error
+/// that names the host that went away, its log stays readable, and
+/// `atitude clean` removes what the killed host left.
+#[test]
+fn a_host_that_goes_away_stops_the_other_naming_it() {
+    let _one = serial();
+    let dir = scratch("mh-gone");
+    let sc = two_hosts(&dir, "gone", "");
+    let (sim_out, fsw_out) = (dir.join("sim"), dir.join("fsw"));
+    let fsw = host(&sc, "fsw", &fsw_out, &["--duration", "100000"]);
+    let sim = host(&sc, "sim", &sim_out, &["--duration", "100000"]);
+    // wait until the loop runs: the recorder has logged a few hundred kB
+    let log = sim_out.join("record.log");
+    let t0 = Instant::now();
+    while std::fs::metadata(&log).map_or(0, |m| m.len()) < 500_000 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the two-host loop did not start"
+        );
+        // look again in a while: the condition, not the pause, is the sync
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let fsw_pid = fsw.id();
+    // SAFETY: kill(2) on the process group the test created for this host.
+    unsafe { libc::kill(-(fsw_pid as i32), libc::SIGKILL) };
+    let (_, _, _) = output(fsw);
+    let stopped = Instant::now();
+    let (sim_pid, sim_ok, sim_text) = output(sim);
+    assert!(
+        !sim_ok,
+        "the sim host ended well without its peer:\n{sim_text}"
+    );
+    assert!(
+        stopped.elapsed() < Duration::from_secs(15),
+        "the sim host took {:?} to stop",
+        stopped.elapsed()
+    );
+    assert!(
+        sim_text.contains("role `bridge` failed") && sim_text.contains("host `fsw` is gone"),
+        "{sim_text}"
+    );
+    let (o, _) = common::atitude_cmd(&["export", log.to_str().expect("utf-8")]);
+    assert!(
+        o.status.success(),
+        "the log of the stopped run is unreadable"
+    );
+    nothing_left(sim_pid, &sim_out);
+    // the killed host left its domain behind: clean finds it (its launcher is dead)
+    let (o, _) = common::atitude_cmd(&["clean"]);
+    assert!(o.status.success());
+    nothing_left(fsw_pid, &fsw_out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A host that never comes up: the plant names the missing roles and the
+/// host they run on.
+#[test]
+fn a_host_that_never_comes_up_is_named() {
+    let _one = serial();
+    let dir = scratch("mh-absent");
+    let sc = two_hosts(&dir, "absent", "");
+    let text = std::fs::read_to_string(&sc).expect("scenario");
+    std::fs::write(&sc, format!("{text}\n[runtime]\nstartup_timeout_s = 2.0\n"))
+        .expect("scenario written");
+    let out = dir.join("sim");
+    let (pid, ok, text) = output(host(&sc, "sim", &out, &[]));
+    assert!(!ok, "{text}");
+    assert!(
+        text.contains("roles controller, estimator did not come up within 2 s")
+            && text.contains("they run on host fsw"),
+        "{text}"
+    );
+    nothing_left(pid, &out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A multi-host scenario without --host, and a --host the scenario lacks,
+/// are refused before anything starts (exit code 2).
+#[test]
+fn host_arguments_are_checked() {
+    let dir = scratch("mh-args");
+    let sc = two_hosts(&dir, "args", "");
+    let s = sc.to_str().expect("utf-8");
+    let (o, _) = common::atitude_cmd(&["run", s]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--host NAME"), "{err}");
+    let (o, _) = common::atitude_cmd(&["run", s, "--host", "gse"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("no [hosts.gse] (hosts: fsw, sim)"), "{err}");
+    let (o, _) = common::atitude_cmd(&[
+        "run",
+        root().join("launch/nominal.toml").to_str().expect("utf-8"),
+        "--host",
+        "sim",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let _ = std::fs::remove_dir_all(&dir);
+}
