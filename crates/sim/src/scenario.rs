@@ -693,6 +693,88 @@ mod tests {
         Scenario::parse(t, Path::new("test.toml"))
     }
 
+    const TWO_HOSTS: &str = "[hosts.sim]\nroles = [\"recorder\", \"plant\", \"gyro\", \"horizon\", \"sun\"]\nlisten = [\"tcp/127.0.0.1:7447\"]\n[hosts.fsw]\nroles = [\"estimator\", \"controller\"]\nconnect = [\"tcp/127.0.0.1:7447\"]\n";
+
+    #[test]
+    fn the_topics_that_cross_follow_the_roles() {
+        let s = parse(TWO_HOSTS).unwrap();
+        let sim = s.crossing("sim");
+        assert_eq!(
+            sim.outbound,
+            ["atitude/gyro", "atitude/horizon", "atitude/sun"]
+        );
+        assert_eq!(
+            sim.inbound,
+            ["atitude/estimate", "atitude/command", "atitude/ready"]
+        );
+        let fsw = s.crossing("fsw");
+        assert_eq!(fsw.outbound, sim.inbound);
+        assert_eq!(fsw.inbound, sim.outbound);
+        assert_eq!(s.primary_host(), Some("sim"));
+        assert_eq!(s.bridge_key(), "atitude/test");
+        // the gyro on the flight computer: truth crosses, the gyro does not
+        let t = TWO_HOSTS
+            .replace("\"gyro\", \"horizon\"", "\"horizon\"")
+            .replace("[\"estimator\"", "[\"gyro\", \"estimator\"");
+        let s = parse(&t).unwrap();
+        assert_eq!(
+            s.crossing("sim").outbound,
+            ["atitude/truth", "atitude/horizon", "atitude/sun"]
+        );
+        assert_eq!(
+            s.crossing("sim").inbound,
+            [
+                "atitude/gyro",
+                "atitude/gyro_truth",
+                "atitude/estimate",
+                "atitude/command",
+                "atitude/ready"
+            ]
+        );
+    }
+
+    #[test]
+    fn a_bad_host_split_is_refused_naming_the_key() {
+        let cases = [
+            (
+                TWO_HOSTS.replace("[\"estimator\"", "[\"sun\", \"estimator\""),
+                "hosts.fsw.roles = sun: role `sun` is on more than one host (fsw, sim)",
+            ),
+            (
+                TWO_HOSTS.replace(", \"controller\"", ""),
+                "role `controller` is on no host",
+            ),
+            (
+                TWO_HOSTS
+                    .replace("[\"recorder\", ", "[")
+                    .replace("[\"estimator\"", "[\"recorder\", \"estimator\""),
+                "the recorder must run on the plant's host",
+            ),
+            (
+                TWO_HOSTS.replace("listen", "connect = []\n#"),
+                "no host listens",
+            ),
+            (
+                TWO_HOSTS.replace("tcp/127.0.0.1:7447\"]\n[hosts.fsw]", "7447\"]\n[hosts.fsw]"),
+                "hosts.sim.listen = 7447: a Zenoh endpoint looks like",
+            ),
+            (
+                format!("{TWO_HOSTS}[bridge]\nkey = \"lab/*\"\n"),
+                "bridge.key = lab/*",
+            ),
+            (
+                format!(
+                    "{TWO_HOSTS}[[faults]]\nkind = \"kill\"\nrole = \"estimator\"\nat_s = 10.0\n"
+                ),
+                "kill and hang faults need the role on the plant's host `sim`",
+            ),
+        ];
+        for (text, want) in cases {
+            let e = parse(&text).unwrap_err().to_string();
+            assert!(e.contains(want), "want `{want}` in: {e}\n{text}");
+        }
+    }
+
     #[test]
     fn empty_file_is_the_baseline() {
         let s = parse("").unwrap();
