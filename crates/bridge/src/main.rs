@@ -144,7 +144,7 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
     let fingerprint = format!("{:016x}", atitude_msgs::layout_fingerprint());
     let token = session
         .liveliness()
-        .declare_token(format!("{key}/host/{host}/{fingerprint}"))
+        .declare_token(format!("{key}/host/{host}/{fingerprint}/{}", session.zid()))
         .wait()
         .map_err(|e| zerr("declaring the liveliness token", e))?;
 
@@ -180,7 +180,7 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
                 )
                 .and_then(|mut ib| {
                     let _ = ready_tx.send(Ok(()));
-                    ib.run(&outbound_done).map(|()| ib.latency())
+                    ib.run(&outbound_done, &failed).map(|()| ib.latency())
                 });
                 if let Err(e) = &r {
                     failed.store(true, Ordering::SeqCst);
@@ -516,6 +516,8 @@ struct Inbound {
     seen: BTreeSet<String>,
     done: BTreeSet<String>,
     fingerprint: String,
+    /// This session's Zenoh id: a second bridge for the same host has another.
+    instance: String,
     timeout: Duration,
     startup_timeout: Duration,
 }
@@ -562,13 +564,15 @@ impl Inbound {
             seen: BTreeSet::new(),
             done: BTreeSet::new(),
             fingerprint,
+            instance: session.zid().to_string(),
             timeout: Duration::from_secs_f64(sc.runtime.timeout_s),
             startup_timeout: Duration::from_secs_f64(sc.runtime.startup_timeout_s),
         })
     }
 
-    /// Peers coming and going.
-    fn watch(&mut self) -> Result<(), String> {
+    /// Peers coming and going: the peers whose token went away.
+    fn watch(&mut self) -> Result<Vec<String>, String> {
+        let mut gone = Vec::new();
         while let Ok(Some(s)) = self.alive.try_recv() {
             let rest = s
                 .key_expr()
@@ -576,11 +580,17 @@ impl Inbound {
                 .strip_prefix(&format!("{}/host/", self.key))
                 .unwrap_or("")
                 .to_string();
-            let (name, fp) = rest.split_once('/').unwrap_or((rest.as_str(), ""));
+            // <name>/<fingerprint>/<zenoh id of the session>
+            let mut parts = rest.splitn(3, '/');
+            let (name, fp, id) = (
+                parts.next().unwrap_or(""),
+                parts.next().unwrap_or(""),
+                parts.next().unwrap_or(""),
+            );
             if name == self.host {
-                if s.kind() == SampleKind::Put && fp != self.fingerprint {
+                if s.kind() == SampleKind::Put && id != self.instance {
                     return Err(format!(
-                        "another bridge already serves host `{name}` under key `{}`",
+                        "another bridge already serves host `{name}` under key `{}` (two `atitude run --host {name}` on one Zenoh network?)",
                         self.key
                     ));
                 }
@@ -598,25 +608,70 @@ impl Inbound {
                         tracing::info!(peer = name, "host joined");
                     }
                 }
-                SampleKind::Delete => {
-                    if !self.done.contains(name) {
-                        return Err(format!(
-                            "host `{name}` is gone: its bridge's Zenoh session closed before the run ended (its launcher stopped, it crashed, or the network between the hosts failed)"
-                        ));
-                    }
-                }
+                SampleKind::Delete => gone.push(name.to_string()),
             }
         }
-        Ok(())
+        Ok(gone)
     }
 
-    fn run(&mut self, outbound_done: &AtomicBool) -> Result<(), String> {
+    /// Deliver a batch of samples (topics and `done` markers), then wake
+    /// the readers once. Returns whether any topic message was among them.
+    fn take(&mut self, batch: Vec<zenoh::sample::Sample>) -> Result<bool, String> {
+        let now = monotonic_ns();
+        let mut data = false;
+        for s in batch {
+            let k = s.key_expr().as_str();
+            let Some(rest) = k.strip_prefix(&self.key).and_then(|r| r.strip_prefix('/')) else {
+                continue;
+            };
+            if let Some(t) = rest.strip_prefix("t/") {
+                // topics other hosts carry for a third host are not ours
+                if let Some(d) = self.delivers.get_mut(t) {
+                    d.deliver(&s.payload().to_bytes(), now)?;
+                    data = true;
+                }
+            } else if let Some(h) = rest.strip_prefix("done/") {
+                self.done.insert(h.to_string());
+            }
+        }
+        for d in self.delivers.values_mut() {
+            d.flush()?;
+        }
+        Ok(data)
+    }
+
+    /// Everything queued now.
+    fn queued(&self, limit: usize) -> Vec<zenoh::sample::Sample> {
+        let mut batch = Vec::new();
+        while batch.len() < limit
+            && let Ok(Some(s)) = self.data.try_recv()
+        {
+            batch.push(s);
+        }
+        batch
+    }
+
+    fn run(&mut self, outbound_done: &AtomicBool, stop: &AtomicBool) -> Result<(), String> {
         let t0 = Instant::now();
         let mut last_data = Instant::now();
         let mut any = false;
         let mut said_done = false;
         loop {
-            self.watch()?;
+            if stop.load(Ordering::SeqCst) {
+                return Err("stopped: the outbound side failed".into());
+            }
+            let gone = self.watch()?;
+            if !gone.is_empty() {
+                // a peer that said `done` and closed: its `done` may still be
+                // queued behind its last data, which is all there now
+                let rest = self.queued(usize::MAX);
+                self.take(rest)?;
+                if let Some(g) = gone.iter().find(|g| !self.done.contains(*g)) {
+                    return Err(format!(
+                        "host `{g}` is gone: its bridge's Zenoh session closed before the run ended (its launcher stopped, it crashed, or the network between the hosts failed)"
+                    ));
+                }
+            }
             let mine_done = self.delivers.values().all(|d| d.done());
             if mine_done && outbound_done.load(Ordering::SeqCst) && !said_done {
                 self.session
@@ -676,31 +731,13 @@ impl Inbound {
             };
             // take what has queued up, then wake the readers once
             let mut batch = vec![first];
-            while batch.len() < 256
-                && let Ok(Some(s)) = self.data.try_recv()
-            {
-                batch.push(s);
-            }
-            let now = monotonic_ns();
-            for s in batch {
-                let k = s.key_expr().as_str();
-                let Some(rest) = k.strip_prefix(&self.key).and_then(|r| r.strip_prefix('/')) else {
-                    continue;
-                };
-                if let Some(t) = rest.strip_prefix("t/") {
-                    // topics other hosts carry for a third host are not ours
-                    if let Some(d) = self.delivers.get_mut(t) {
-                        d.deliver(&s.payload().to_bytes(), now)?;
-                        any = true;
-                        last_data = Instant::now();
-                    }
-                } else if let Some(h) = rest.strip_prefix("done/") {
-                    self.done.insert(h.to_string());
-                    last_data = Instant::now();
-                }
-            }
-            for d in self.delivers.values_mut() {
-                d.flush()?;
+            batch.extend(self.queued(255));
+            let done_before = self.done.len();
+            if self.take(batch)? {
+                any = true;
+                last_data = Instant::now();
+            } else if self.done.len() > done_before {
+                last_data = Instant::now();
             }
         }
     }

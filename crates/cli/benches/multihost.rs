@@ -135,7 +135,9 @@ fn cell(r: Option<&Value>) -> String {
 fn side_by_side(one: &Value, two: &Value, key: &str) {
     for r in rows(one, key) {
         let name = r["name"].as_str().unwrap_or_default().to_string();
-        let other = rows(two, key).into_iter().find(|x| x["name"] == name.as_str());
+        let other = rows(two, key)
+            .into_iter()
+            .find(|x| x["name"] == name.as_str());
         println!("  {name:<42} {}   {}", cell(Some(&r)), cell(other.as_ref()));
     }
 }
@@ -145,7 +147,9 @@ fn main() {
         .with_file_name("atitude-bridge")
         .exists()
     {
-        eprintln!("atitude-bridge is not built: run `cargo build --release --workspace --bins` first");
+        eprintln!(
+            "atitude-bridge is not built: run `cargo build --release --workspace --bins` first"
+        );
         std::process::exit(2);
     }
     let dir = std::env::temp_dir().join(format!("atitude-bench-mh-{}", std::process::id()));
@@ -163,7 +167,10 @@ fn main() {
         }
     }
     let (one, two) = (median(rates[0].clone()), median(rates[1].clone()));
-    println!("  {:<42} {:>12} {:>18}", "", "one host", "two hosts (Zenoh)");
+    println!(
+        "  {:<42} {:>12} {:>18}",
+        "", "one host", "two hosts (Zenoh)"
+    );
     println!(
         "  {:<42} {one:>12.0} {two:>18.0}   ({:.1}× slower)",
         "simulated s per wall s",
@@ -209,8 +216,14 @@ fn main() {
     println!("  deadline misses, one host:  {}", misses(&one));
     println!("  deadline misses, two hosts: {}", misses(&two));
     println!("\n  the bridge hops alone (receive on one host − publish on the other), µs:");
-    println!("  {:<42} {:>8} {:>8} {:>8} {:>8}", "", "p50", "p90", "p99", "max");
-    for (host, run) in [("fsw", two_dir.with_file_name("fsw")), ("sim", two_dir.clone())] {
+    println!(
+        "  {:<42} {:>8} {:>8} {:>8} {:>8}",
+        "", "p50", "p90", "p99", "max"
+    );
+    for (host, run) in [
+        ("fsw", two_dir.with_file_name("fsw")),
+        ("sim", two_dir.clone()),
+    ] {
         let j: Value = serde_json::from_str(
             &std::fs::read_to_string(run.join("logs/bridge-latency.json")).expect("bridge stats"),
         )

@@ -581,10 +581,10 @@ impl Scenario {
                     ));
                 }
             }
-            for e in h.listen.iter().chain(&h.connect) {
-                if !e.contains('/') {
+            for (what, list) in [("listen", &h.listen), ("connect", &h.connect)] {
+                if let Some(e) = list.iter().find(|e| !e.contains('/')) {
                     return Err(bad(
-                        &format!("hosts.{name}.listen"),
+                        &format!("hosts.{name}.{what}"),
                         e.clone(),
                         "a Zenoh endpoint looks like `tcp/192.168.1.10:7447`",
                     ));
