@@ -154,6 +154,72 @@ fn lockstep_across_two_hosts_equals_the_in_process_run() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Realtime across the bridge (pace 50: a 2 ms base period, a 20 ms
+/// control period of wall time): the requirements hold after settling,
+/// every hop has latency statistics (the ones that cross include the way
+/// over Zenoh), the end-to-end p99 is below the control period, and the
+/// deadline-miss counts are reported (not assumed zero: 2 cores, 9
+/// processes).
+#[test]
+fn realtime_across_two_hosts_meets_requirements_with_hop_latencies() {
+    let _one = serial();
+    let dir = scratch("mh-realtime");
+    let sc = two_hosts(&dir, "realtime", "clock = \"realtime\"");
+    let text = std::fs::read_to_string(&sc).expect("scenario");
+    std::fs::write(&sc, format!("{text}\n[runtime]\npace = 50.0\n")).expect("scenario written");
+    let (sim_out, fsw_out) = (dir.join("sim"), dir.join("fsw"));
+    let fsw = host(&sc, "fsw", &fsw_out, &["--duration", "700"]);
+    let sim = host(&sc, "sim", &sim_out, &["--duration", "700"]);
+    let (sim_pid, sim_ok, sim_text) = output(sim);
+    let (fsw_pid, fsw_ok, fsw_text) = output(fsw);
+    assert!(sim_ok, "host sim failed:\n{sim_text}");
+    assert!(fsw_ok, "host fsw failed:\n{fsw_text}");
+    assert_eq!(
+        json(&sim_out.join("summary.json"))["requirements_met"],
+        true,
+        "{sim_text}"
+    );
+    let (o, _) = common::atitude_cmd(&["latency", sim_out.to_str().expect("utf-8"), "--json"]);
+    assert!(o.status.success());
+    let l: serde_json::Value = serde_json::from_slice(&o.stdout).expect("latency json");
+    let hops = l["hops"].as_array().expect("hops");
+    assert_eq!(hops.len(), 8, "{l}");
+    for h in hops {
+        // each hop saw most of its 7001 steps (1 Hz commands: 701)
+        assert!(h["count"].as_u64().unwrap_or(0) >= 600, "{h}");
+        assert!(h["p99_us"].as_f64().unwrap_or(f64::NAN) > 0.0, "{h}");
+    }
+    let e2e = &l["end_to_end"][0];
+    assert_eq!(e2e["name"], "truth → command received by the plant");
+    let control_period_us = 1e6 * 1.0 / 50.0;
+    assert!(
+        e2e["p99_us"].as_f64().unwrap_or(f64::INFINITY) < control_period_us,
+        "end-to-end p99 {} µs is not below the control period {control_period_us} µs",
+        e2e["p99_us"]
+    );
+    let misses = l["deadline_misses"].as_array().expect("deadline misses");
+    assert_eq!(misses.len(), 6, "{l}");
+    // the bridges measured their own hops: every crossing topic, both ways
+    for (out, topic) in [
+        (&fsw_out, "atitude/gyro"),
+        (&fsw_out, "atitude/horizon"),
+        (&fsw_out, "atitude/sun"),
+        (&sim_out, "atitude/estimate"),
+        (&sim_out, "atitude/command"),
+    ] {
+        let j = json(&out.join("logs/bridge-latency.json"));
+        let t = j["inbound"]
+            .as_array()
+            .and_then(|v| v.iter().find(|t| t["topic"] == topic).cloned())
+            .unwrap_or_else(|| panic!("no latency of {topic}: {j}"));
+        assert!(t["count"].as_u64().unwrap_or(0) >= 600, "{t}");
+        assert!(t["p50_us"].as_f64().unwrap_or(0.0) > 0.0, "{t}");
+    }
+    nothing_left(sim_pid, &sim_out);
+    nothing_left(fsw_pid, &fsw_out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The flight-software host is killed (launcher and processes, SIGKILL)
 /// while the loop runs: the plant's host stops within seconds with an error
 /// that names the host that went away, its log stays readable, and
