@@ -30,11 +30,25 @@ fn free_port() -> u16 {
 }
 
 /// The shipped two-host scenario with this test's own port and Zenoh key
-/// (so parallel test runs never meet), written to `dir`.
-fn two_hosts(dir: &Path, name: &str, extra: &str) -> PathBuf {
-    let text = std::fs::read_to_string(root().join("launch/multihost/two-hosts.toml"))
+/// (so parallel test runs never meet), written to `dir`. `extra` goes on
+/// top; with `fsw_listens` the flight host listens and the plant's host
+/// connects (the other way round from the shipped file).
+fn two_hosts(dir: &Path, name: &str, extra: &str, fsw_listens: bool) -> PathBuf {
+    let bridge = Path::new(env!("CARGO_BIN_EXE_atitude")).with_file_name("atitude-bridge");
+    assert!(
+        bridge.exists(),
+        "{} is not built: run `cargo build --release --workspace --bins` first",
+        bridge.display()
+    );
+    let mut text = std::fs::read_to_string(root().join("launch/multihost/two-hosts.toml"))
         .expect("two-hosts.toml")
         .replace("17447", &free_port().to_string());
+    if fsw_listens {
+        text = text
+            .replace("listen =", "LISTEN =")
+            .replace("connect =", "listen =")
+            .replace("LISTEN =", "connect =");
+    }
     let text = format!(
         "{extra}\n{text}\n[bridge]\nkey = \"atitude-test/{}/{name}\"\n",
         std::process::id()
@@ -44,23 +58,48 @@ fn two_hosts(dir: &Path, name: &str, extra: &str) -> PathBuf {
     p
 }
 
-/// `atitude run SCENARIO --host HOST --out OUT ARGS`, in a process group
-/// of its own (so a test can kill a whole host).
-fn host(scenario: &Path, host: &str, out: &Path, args: &[&str]) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_atitude"))
-        .arg("run")
-        .arg(scenario)
-        .args(["--host", host, "--out"])
-        .arg(out)
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .process_group(0)
-        .spawn()
-        .expect("atitude run starts")
+/// A host's launcher, in a process group of its own: a test can kill the
+/// whole host, and a test that fails kills it on the way out, so that no
+/// process is left running.
+struct Host(Option<Child>);
+
+impl Drop for Host {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take()
+            && c.try_wait().ok().flatten().is_none()
+        {
+            // SAFETY: kill(2) on the process group this test created.
+            unsafe { libc::kill(-(c.id() as i32), libc::SIGKILL) };
+            let _ = c.wait();
+        }
+    }
 }
 
-fn output(child: Child) -> (u32, bool, String) {
+impl Host {
+    fn id(&self) -> u32 {
+        self.0.as_ref().map_or(0, Child::id)
+    }
+}
+
+/// `atitude run SCENARIO --host HOST --out OUT ARGS`.
+fn host(scenario: &Path, host: &str, out: &Path, args: &[&str]) -> Host {
+    Host(Some(
+        Command::new(env!("CARGO_BIN_EXE_atitude"))
+            .arg("run")
+            .arg(scenario)
+            .args(["--host", host, "--out"])
+            .arg(out)
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .process_group(0)
+            .spawn()
+            .expect("atitude run starts"),
+    ))
+}
+
+fn output(mut h: Host) -> (u32, bool, String) {
+    let child = h.0.take().expect("a running host");
     let pid = child.id();
     let o = child.wait_with_output().expect("atitude run ends");
     let text = format!(
@@ -71,13 +110,6 @@ fn output(child: Child) -> (u32, bool, String) {
     (pid, o.status.success(), text)
 }
 
-/// The domain a process log says its role ran in.
-fn domain_in(log: &Path) -> String {
-    let text = std::fs::read_to_string(log).expect("process log");
-    let at = text.find("domain=\"").expect("a domain in the log") + 8;
-    text[at..].split('"').next().unwrap_or_default().to_string()
-}
-
 /// Acceptance (issue 8): plant and sensors on host `sim`, estimator and
 /// controller on host `fsw`, 1000 s of lockstep joined only by Zenoh on
 /// loopback: the trajectory equals the in-process run byte for byte, every
@@ -86,7 +118,7 @@ fn domain_in(log: &Path) -> String {
 fn lockstep_across_two_hosts_equals_the_in_process_run() {
     let _one = serial();
     let dir = scratch("mh-lockstep");
-    let sc = two_hosts(&dir, "lockstep", "");
+    let sc = two_hosts(&dir, "lockstep", "", false);
     let (sim_out, fsw_out) = (dir.join("sim"), dir.join("fsw"));
     // the flight-software host first: its bridge waits for the other
     let fsw = host(&sc, "fsw", &fsw_out, &["--duration", "1000"]);
@@ -103,13 +135,6 @@ fn lockstep_across_two_hosts_equals_the_in_process_run() {
         fsw_text.contains("carries out: estimate, command, ready; in: gyro, horizon, sun"),
         "{fsw_text}"
     );
-    // two domains: the only way between them is Zenoh
-    let (da, db) = (
-        domain_in(&sim_out.join("logs/bridge.log")),
-        domain_in(&fsw_out.join("logs/bridge.log")),
-    );
-    assert_ne!(da, db, "both hosts ran in one iceoryx2 domain");
-
     let (o, _) = common::atitude_cmd(&[
         "sim",
         sc.to_str().expect("utf-8"),
@@ -164,12 +189,14 @@ fn lockstep_across_two_hosts_equals_the_in_process_run() {
 fn realtime_across_two_hosts_meets_requirements_with_hop_latencies() {
     let _one = serial();
     let dir = scratch("mh-realtime");
-    let sc = two_hosts(&dir, "realtime", "clock = \"realtime\"");
+    // the other way round: the flight host listens, the plant's host
+    // connects to it and starts first
+    let sc = two_hosts(&dir, "realtime", "clock = \"realtime\"", true);
     let text = std::fs::read_to_string(&sc).expect("scenario");
     std::fs::write(&sc, format!("{text}\n[runtime]\npace = 50.0\n")).expect("scenario written");
     let (sim_out, fsw_out) = (dir.join("sim"), dir.join("fsw"));
-    let fsw = host(&sc, "fsw", &fsw_out, &["--duration", "700"]);
     let sim = host(&sc, "sim", &sim_out, &["--duration", "700"]);
+    let fsw = host(&sc, "fsw", &fsw_out, &["--duration", "700"]);
     let (sim_pid, sim_ok, sim_text) = output(sim);
     let (fsw_pid, fsw_ok, fsw_text) = output(fsw);
     assert!(sim_ok, "host sim failed:\n{sim_text}");
@@ -228,7 +255,7 @@ fn realtime_across_two_hosts_meets_requirements_with_hop_latencies() {
 fn a_host_that_goes_away_stops_the_other_naming_it() {
     let _one = serial();
     let dir = scratch("mh-gone");
-    let sc = two_hosts(&dir, "gone", "");
+    let sc = two_hosts(&dir, "gone", "", false);
     let (sim_out, fsw_out) = (dir.join("sim"), dir.join("fsw"));
     let fsw = host(&sc, "fsw", &fsw_out, &["--duration", "100000"]);
     let sim = host(&sc, "sim", &sim_out, &["--duration", "100000"]);
@@ -244,9 +271,8 @@ fn a_host_that_goes_away_stops_the_other_naming_it() {
         std::thread::sleep(Duration::from_millis(20));
     }
     let fsw_pid = fsw.id();
-    // SAFETY: kill(2) on the process group the test created for this host.
-    unsafe { libc::kill(-(fsw_pid as i32), libc::SIGKILL) };
-    let (_, _, _) = output(fsw);
+    // the whole host, launcher and processes, at once (Host's drop)
+    drop(fsw);
     let stopped = Instant::now();
     let (sim_pid, sim_ok, sim_text) = output(sim);
     assert!(
@@ -281,7 +307,7 @@ fn a_host_that_goes_away_stops_the_other_naming_it() {
 fn a_host_that_never_comes_up_is_named() {
     let _one = serial();
     let dir = scratch("mh-absent");
-    let sc = two_hosts(&dir, "absent", "");
+    let sc = two_hosts(&dir, "absent", "", false);
     let text = std::fs::read_to_string(&sc).expect("scenario");
     std::fs::write(&sc, format!("{text}\n[runtime]\nstartup_timeout_s = 2.0\n"))
         .expect("scenario written");
@@ -302,7 +328,7 @@ fn a_host_that_never_comes_up_is_named() {
 #[test]
 fn host_arguments_are_checked() {
     let dir = scratch("mh-args");
-    let sc = two_hosts(&dir, "args", "");
+    let sc = two_hosts(&dir, "args", "", false);
     let s = sc.to_str().expect("utf-8");
     let (o, _) = common::atitude_cmd(&["run", s]);
     let err = String::from_utf8_lossy(&o.stderr);

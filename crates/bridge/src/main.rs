@@ -77,6 +77,9 @@ fn zerr(what: &str, e: impl std::fmt::Display) -> Fail {
     other(format!("zenoh: {what}: {e}"))
 }
 
+/// How long a peer whose Zenoh token went away has to deliver its `done`.
+const GONE_GRACE: Duration = Duration::from_secs(1);
+
 /// `atitude/gyro` → `gyro`.
 fn short(topic: &str) -> &str {
     topic.strip_prefix("atitude/").unwrap_or(topic)
@@ -148,8 +151,18 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
         .wait()
         .map_err(|e| zerr("declaring the liveliness token", e))?;
 
-    // inbound first: its subscriber and publishers exist before anything
-    // leaves this host, so an answer can never come back to nobody
+    // both sides' ports exist before anything crosses: the outbound
+    // subscribers before the inbound side can let the other hosts'
+    // announcements reach the plant (which then starts: stream topics keep
+    // no history), and the inbound publishers and Zenoh subscriber before
+    // anything leaves this host (so no answer comes back to nobody)
+    let mut outs: Vec<Box<dyn Outbound>> = Vec::new();
+    let mut listeners: Vec<Listener<Ipc>> = Vec::new();
+    for t in &crossing.outbound {
+        let (o, l) = open_outbound(&ctx, &session, &key, t)?;
+        outs.push(o);
+        listeners.push(l);
+    }
     let outbound_done = Arc::new(AtomicBool::new(false));
     let failed = Arc::new(AtomicBool::new(false));
     let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), String>>();
@@ -196,13 +209,6 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
         Err(_) => return Err(other("the inbound thread ended before it was ready")),
     }
 
-    let mut outs: Vec<Box<dyn Outbound>> = Vec::new();
-    let mut listeners: Vec<Listener<Ipc>> = Vec::new();
-    for t in &crossing.outbound {
-        let (o, l) = open_outbound(&ctx, &session, &key, t)?;
-        outs.push(o);
-        listeners.push(l);
-    }
     let lrefs: Vec<&Listener<Ipc>> = listeners.iter().collect();
     let mut started = false;
     let mut stopped_by_inbound = false;
@@ -542,6 +548,8 @@ impl Inbound {
         }
         let data = session
             .declare_subscriber(format!("{key}/**"))
+            // not this bridge's own puts
+            .allowed_origin(zenoh::sample::Locality::Remote)
             .with(zenoh::handlers::FifoChannel::new(4096))
             .wait()
             .map_err(|e| format!("zenoh: declaring the subscriber of `{key}/**`: {e}"))?;
@@ -656,27 +664,33 @@ impl Inbound {
         let mut last_data = Instant::now();
         let mut any = false;
         let mut said_done = false;
+        // peers whose token went away, since when: Zenoh sends the token's
+        // removal on its control lane, ahead of data still in flight (the
+        // peer's last messages and its `done`), so a peer is judged gone
+        // only if its `done` has not come within a grace period
+        let mut gone_since: BTreeMap<String, Instant> = BTreeMap::new();
         loop {
             if stop.load(Ordering::SeqCst) {
                 return Err("stopped: the outbound side failed".into());
             }
-            let gone = self.watch()?;
-            if !gone.is_empty() {
-                // a peer that said `done` and closed: its `done` may still be
-                // queued behind its last data, which is all there now
-                let rest = self.queued(usize::MAX);
-                self.take(rest)?;
-                if let Some(g) = gone.iter().find(|g| !self.done.contains(*g)) {
-                    return Err(format!(
-                        "host `{g}` is gone: its bridge's Zenoh session closed before the run ended (its launcher stopped, it crashed, or the network between the hosts failed)"
-                    ));
-                }
+            if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+                return Err("stopped by a termination request (SIGINT/SIGTERM)".into());
+            }
+            for g in self.watch()? {
+                gone_since.entry(g).or_insert_with(Instant::now);
+            }
+            gone_since.retain(|g, _| !self.done.contains(g));
+            if let Some((g, _)) = gone_since.iter().find(|(_, t)| t.elapsed() >= GONE_GRACE) {
+                return Err(format!(
+                    "host `{g}` is gone: its bridge's Zenoh session closed before the run ended (its launcher stopped, it crashed, or the network between the hosts failed)"
+                ));
             }
             let mine_done = self.delivers.values().all(|d| d.done());
             if mine_done && outbound_done.load(Ordering::SeqCst) && !said_done {
                 self.session
                     .put(format!("{}/done/{}", self.key, self.host), "done")
                     .congestion_control(CongestionControl::Block)
+                    .express(true)
                     .wait()
                     .map_err(|e| format!("zenoh: put done: {e}"))?;
                 said_done = true;

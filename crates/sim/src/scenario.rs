@@ -152,7 +152,8 @@ pub struct BridgeCfg {
     /// Zenoh key prefix of the run: two runs on one Zenoh network need
     /// different keys. Default `atitude/<scenario name>`.
     pub key: Option<String>,
-    /// Zenoh multicast scouting (finds peers on the LAN without `connect`).
+    /// Zenoh multicast scouting (finds peers on the LAN without `connect`;
+    /// a host still needs a `listen` endpoint to be reachable).
     pub multicast_scouting: bool,
 }
 
@@ -559,7 +560,21 @@ impl Scenario {
                     "a host name is 1 to 32 characters of [A-Za-z0-9_-]",
                 ));
             }
+            if h.roles.is_empty() {
+                return Err(bad(
+                    &format!("hosts.{name}.roles"),
+                    "[]".into(),
+                    "a host runs at least one role (the others would wait for its bridge at the end)",
+                ));
+            }
             for r in &h.roles {
+                if h.roles.iter().filter(|x| *x == r).count() > 1 {
+                    return Err(bad(
+                        &format!("hosts.{name}.roles"),
+                        r.clone(),
+                        &format!("role `{r}` is listed twice"),
+                    ));
+                }
                 if !ROLES.contains(&r.as_str()) {
                     return Err(bad(
                         &format!("hosts.{name}.roles"),
@@ -573,7 +588,7 @@ impl Scenario {
                     .filter(|(_, o)| o.roles.contains(r))
                     .map(|(n, _)| n.as_str())
                     .collect();
-                if on.len() > 1 || h.roles.iter().filter(|x| *x == r).count() > 1 {
+                if on.len() > 1 {
                     return Err(bad(
                         &format!("hosts.{name}.roles"),
                         r.clone(),
@@ -605,7 +620,7 @@ impl Scenario {
                 "the recorder must run on the plant's host (the plant waits for its progress, and that host writes the run folder)",
             ));
         }
-        if self.hosts.values().all(|h| h.listen.is_empty()) && !self.bridge.multicast_scouting {
+        if self.hosts.values().all(|h| h.listen.is_empty()) {
             return Err(bad(
                 "hosts",
                 String::new(),
@@ -743,6 +758,14 @@ mod tests {
             (
                 TWO_HOSTS.replace(", \"controller\"", ""),
                 "role `controller` is on no host",
+            ),
+            (
+                TWO_HOSTS.replace("[\"estimator\"", "[\"estimator\", \"estimator\""),
+                "hosts.fsw.roles = estimator: role `estimator` is listed twice",
+            ),
+            (
+                format!("{TWO_HOSTS}[hosts.gse]\nroles = []\n"),
+                "hosts.gse.roles = []: a host runs at least one role",
             ),
             (
                 TWO_HOSTS
