@@ -314,10 +314,12 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
         }
         Outcome::Failed { role, message } => {
             eprintln!("error: {message}");
-            eprintln!(
-                "  the recorder's log up to the failure: atitude export {}",
-                dir.join("record.log").display()
-            );
+            if primary {
+                eprintln!(
+                    "  the recorder's log up to the failure: atitude export {}",
+                    dir.join("record.log").display()
+                );
+            }
             Ok(End::Code(launch::role_exit_code(&role)))
         }
         Outcome::Interrupted => {

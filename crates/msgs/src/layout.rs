@@ -116,7 +116,14 @@ impl Field {
 }
 
 /// A message whose layout is described field by field.
-pub trait Layout: Sized {
+///
+/// # Safety
+///
+/// An implementer is `#[repr(C)]`, made only of plain numbers (integers,
+/// floats, arrays of them) with every padding byte an explicit field: then
+/// all its bytes are initialised ([`Layout::as_bytes`]) and any bit pattern
+/// of the right length is a valid value ([`Layout::from_bytes`]).
+pub unsafe trait Layout: Sized {
     /// The versioned iceoryx2 type name.
     const TYPE_NAME: &'static str;
     /// Every field, in order, header first.
@@ -131,8 +138,9 @@ pub trait Layout: Sized {
     }
     /// The raw bytes of a message (native endian).
     fn as_bytes(&self) -> &[u8] {
-        // SAFETY: every message is #[repr(C)] plain numbers with explicit
-        // padding fields, so all size_of::<Self>() bytes are initialised.
+        // SAFETY: the trait's contract: #[repr(C)] plain numbers with
+        // explicit padding fields, so all size_of::<Self>() bytes are
+        // initialised.
         unsafe {
             core::slice::from_raw_parts(
                 (self as *const Self).cast::<u8>(),
@@ -145,9 +153,9 @@ pub trait Layout: Sized {
     /// host of the same endianness (the Zenoh bridge).
     fn from_bytes(bytes: &[u8]) -> Option<Self> {
         (bytes.len() == core::mem::size_of::<Self>()).then(|| {
-            // SAFETY: the length is checked, and every message is plain
-            // numbers, so any bit pattern is a valid value; the read is
-            // unaligned because `bytes` has no alignment guarantee.
+            // SAFETY: the length is checked, and by the trait's contract any
+            // bit pattern is a valid value; the read is unaligned because
+            // `bytes` has no alignment guarantee.
             unsafe { core::ptr::read_unaligned(bytes.as_ptr().cast::<Self>()) }
         })
     }

@@ -73,7 +73,10 @@ macro_rules! messages {
             }
         }
 
-        impl Layout for $name {
+        // SAFETY: #[repr(C)], every field a `Scalar` (plain numbers and
+        // arrays of them), the header's padding explicit; the test
+        // `layouts_are_packed_and_aligned` checks that the fields cover every byte.
+        unsafe impl Layout for $name {
             const TYPE_NAME: &'static str = $tname;
             fn fields() -> Vec<Field> {
                 let mut v = Header::fields_at(core::mem::offset_of!($name, header));
@@ -431,6 +434,25 @@ mod tests {
             assert_eq!(next, l.size, "{}: trailing padding", l.rust_name);
             assert_eq!(l.size % 8, 0);
         }
+    }
+
+    /// The bridge's wire form: raw bytes back to the same message, and a
+    /// payload of another size refused.
+    #[test]
+    fn raw_bytes_round_trip_and_a_wrong_size_is_refused() {
+        let mut e = Estimate::zeroed();
+        e.header.step = 42;
+        e.header.flags = FLAG_LAST;
+        e.angles_rad = [1e-3, -2e-3, f64::MIN_POSITIVE];
+        let bytes = e.as_bytes().to_vec();
+        assert_eq!(bytes.len(), Estimate::size());
+        assert_eq!(Estimate::from_bytes(&bytes), Some(e));
+        // unaligned input is fine
+        let mut shifted = vec![0u8];
+        shifted.extend_from_slice(&bytes);
+        assert_eq!(Estimate::from_bytes(&shifted[1..]), Some(e));
+        assert_eq!(Estimate::from_bytes(&bytes[1..]), None);
+        assert_eq!(Gyro::from_bytes(&bytes), None);
     }
 
     #[test]

@@ -526,7 +526,8 @@ mod tests {
         angles_rad: [f64; 3],
     }
 
-    impl Layout for EstimateV0 {
+    // SAFETY: #[repr(C)], a header and plain f64s.
+    unsafe impl Layout for EstimateV0 {
         const TYPE_NAME: &'static str = "atitude::Estimate.v0";
         fn fields() -> Vec<atitude_msgs::Field> {
             Vec::new()
