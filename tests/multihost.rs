@@ -110,6 +110,16 @@ fn output(mut h: Host) -> (u32, bool, String) {
     (pid, o.status.success(), text)
 }
 
+/// What the bridge of the host whose run folder is `out` measured of the
+/// inbound `topic` (`logs/bridge-latency.json`).
+fn bridge_hop(out: &Path, topic: &str) -> serde_json::Value {
+    let j = json(&out.join("logs/bridge-latency.json"));
+    j["inbound"]
+        .as_array()
+        .and_then(|v| v.iter().find(|t| t["topic"] == topic).cloned())
+        .unwrap_or_else(|| panic!("no latency of {topic}: {j}"))
+}
+
 /// Acceptance (issue 8): plant and sensors on host `sim`, estimator and
 /// controller on host `fsw`, 1000 s of lockstep joined only by Zenoh on
 /// loopback: the trajectory equals the in-process run byte for byte, every
@@ -158,21 +168,12 @@ fn lockstep_across_two_hosts_equals_the_in_process_run() {
 
     // every message of every crossing topic arrived, once: 10 001 steps,
     // 1001 commands (one per 1 s control period)
-    let count = |out: &Path, topic: &str| -> u64 {
-        let j = json(&out.join("logs/bridge-latency.json"));
-        j["inbound"]
-            .as_array()
-            .expect("inbound")
-            .iter()
-            .find(|t| t["topic"] == topic)
-            .and_then(|t| t["count"].as_u64())
-            .unwrap_or_else(|| panic!("no latency of {topic}: {j}"))
-    };
+    let count = |out: &Path, topic: &str| bridge_hop(out, topic)["count"].as_u64();
     for t in ["atitude/gyro", "atitude/horizon", "atitude/sun"] {
-        assert_eq!(count(&fsw_out, t), 10_001, "{t} into fsw");
+        assert_eq!(count(&fsw_out, t), Some(10_001), "{t} into fsw");
     }
-    assert_eq!(count(&sim_out, "atitude/estimate"), 10_001);
-    assert_eq!(count(&sim_out, "atitude/command"), 1_001);
+    assert_eq!(count(&sim_out, "atitude/estimate"), Some(10_001));
+    assert_eq!(count(&sim_out, "atitude/command"), Some(1_001));
 
     nothing_left(sim_pid, &sim_out);
     nothing_left(fsw_pid, &fsw_out);
@@ -234,11 +235,7 @@ fn realtime_across_two_hosts_meets_requirements_with_hop_latencies() {
         (&sim_out, "atitude/estimate"),
         (&sim_out, "atitude/command"),
     ] {
-        let j = json(&out.join("logs/bridge-latency.json"));
-        let t = j["inbound"]
-            .as_array()
-            .and_then(|v| v.iter().find(|t| t["topic"] == topic).cloned())
-            .unwrap_or_else(|| panic!("no latency of {topic}: {j}"));
+        let t = bridge_hop(out, topic);
         assert!(t["count"].as_u64().unwrap_or(0) >= 600, "{t}");
         assert!(t["p50_us"].as_f64().unwrap_or(0.0) > 0.0, "{t}");
     }

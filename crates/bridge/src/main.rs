@@ -80,11 +80,6 @@ fn zerr(what: &str, e: impl std::fmt::Display) -> Fail {
 /// How long a peer whose Zenoh token went away has to deliver its `done`.
 const GONE_GRACE: Duration = Duration::from_secs(1);
 
-/// `atitude/gyro` → `gyro`.
-fn short(topic: &str) -> &str {
-    topic.strip_prefix("atitude/").unwrap_or(topic)
-}
-
 /// Topics that end with a last-of-run message (all but the announcements).
 fn ends(topic: &str) -> bool {
     topic != Ready::TOPIC.name && topic != Progress::TOPIC.name
@@ -211,10 +206,9 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
 
     let lrefs: Vec<&Listener<Ipc>> = listeners.iter().collect();
     let mut started = false;
-    let mut stopped_by_inbound = false;
-    // the bridge waits as long as the roles do: the start-up timeout until
-    // the first message, then the loop's; it looks at the inbound side on a
-    // short tick
+    // the bridge gives up no sooner than a role would (the start-up timeout
+    // plus the loop's, over the whole run: the roles' own timeouts are the
+    // sharper check); it looks at the inbound side on a short tick
     let mut cfg = CycleCfg {
         tick: Some(Duration::from_millis(50)),
         ..ctx.startup.clone()
@@ -222,7 +216,6 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
     cfg.timeout = ctx.startup.timeout + ctx.cfg.timeout;
     let res = cycle(&cfg, &lrefs, || {
         if failed.load(Ordering::SeqCst) {
-            stopped_by_inbound = true;
             return Ok(Flow::Done);
         }
         let mut n = 0;
@@ -248,7 +241,7 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
     }
     let sent: Vec<String> = outs
         .iter()
-        .map(|o| format!("{} {}", short(o.topic()), o.count()))
+        .map(|o| format!("{} {}", atitude::app::short_topic(o.topic()), o.count()))
         .collect();
     tracing::info!(sent = sent.join(", "), "outbound side finished");
     drop(outs);
@@ -257,9 +250,6 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
         Ok(Err(e)) => return Err(other(e)),
         Err(_) => return Err(other("the inbound thread panicked")),
     };
-    if stopped_by_inbound {
-        return Err(other("the inbound side failed"));
-    }
     print_latency(host, &latency);
     if let Some(p) = stats {
         let json = serde_json::to_string_pretty(&latency).unwrap_or_default();
@@ -330,7 +320,7 @@ fn out_of<T: Message>(
 ) -> Result<(Box<dyn Outbound>, Listener<Ipc>), Fail> {
     let input = ctx.input::<T>(Check::Any)?;
     let listener = ctx.listener::<T>()?;
-    let zkey = format!("{key}/t/{}", short(T::TOPIC.name));
+    let zkey = format!("{key}/t/{}", atitude::app::short_topic(T::TOPIC.name));
     let zpub = session
         .declare_publisher(zkey.clone())
         .congestion_control(CongestionControl::Block)
@@ -544,7 +534,10 @@ impl Inbound {
         let node = domain.node::<Ipc>("bridge-in").map_err(|e| e.to_string())?;
         let mut delivers = BTreeMap::new();
         for t in topics {
-            delivers.insert(short(t).to_string(), open_inbound(&node, t, ctl)?);
+            delivers.insert(
+                atitude::app::short_topic(t).to_string(),
+                open_inbound(&node, t, ctl)?,
+            );
         }
         let data = session
             .declare_subscriber(format!("{key}/**"))

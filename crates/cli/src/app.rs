@@ -36,7 +36,7 @@ const ROLE_TOPIC: [(&str, &str); 5] = [
 ];
 
 /// `atitude/gyro` → `gyro`.
-fn short_topic(name: &str) -> &str {
+pub fn short_topic(name: &str) -> &str {
     name.strip_prefix("atitude/").unwrap_or(name)
 }
 

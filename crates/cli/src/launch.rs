@@ -239,7 +239,7 @@ pub fn run_observed(
         let c = sc.crossing(h);
         let list = |v: &[&str]| {
             v.iter()
-                .map(|t| t.trim_start_matches("atitude/"))
+                .map(|t| crate::app::short_topic(t))
                 .collect::<Vec<_>>()
                 .join(", ")
         };
