@@ -343,3 +343,103 @@ fn realtime_loop_meets_requirements_with_latency_statistics_and_report() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `runtime.realtime_priority = 20`: the loop's roles run at SCHED_FIFO,
+/// downstream above upstream (plant 20, controller 19, estimator 18,
+/// sensors 17), the recorder keeps the default policy, and the latency
+/// report says so. Where SCHED_FIFO is not permitted, the run is refused
+/// naming the key and the limit to raise.
+#[test]
+fn realtime_priority_runs_the_roles_at_sched_fifo() {
+    let _one_at_a_time = serial();
+    let dir = scratch("fifo");
+    let sc = dir.join("fifo.toml");
+    std::fs::write(
+        &sc,
+        "name = \"fifo\"\nseed = 101\nduration_s = 200.0\nclock = \"realtime\"\n[runtime]\npace = 50.0\nrealtime_priority = 20\n",
+    )
+    .expect("scenario");
+    let out = dir.join("run");
+    let (pid, o) = finish(start_run(sc.to_str().expect("utf-8"), &out, &[]));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let permitted = std::thread::spawn(|| atitude_runtime::sched::fifo(20).is_ok())
+        .join()
+        .expect("probe thread");
+    if !permitted {
+        assert!(!o.status.success(), "{stdout}");
+        assert!(
+            stderr.contains("runtime.realtime_priority") && stderr.contains("ulimit -r"),
+            "{stderr}"
+        );
+        assert_clean(pid, &out);
+        return;
+    }
+    assert!(o.status.success(), "{stdout}\n{stderr}");
+    for (role, want) in [
+        ("plant", "policy=\"SCHED_FIFO\" priority=20"),
+        ("controller", "policy=\"SCHED_FIFO\" priority=19"),
+        ("estimator", "policy=\"SCHED_FIFO\" priority=18"),
+        ("gyro", "policy=\"SCHED_FIFO\" priority=17"),
+        ("horizon", "policy=\"SCHED_FIFO\" priority=17"),
+        ("sun", "policy=\"SCHED_FIFO\" priority=17"),
+        ("recorder", "policy=\"SCHED_OTHER\" priority=0"),
+    ] {
+        let log = std::fs::read_to_string(out.join("logs").join(format!("{role}.log")))
+            .unwrap_or_else(|e| panic!("{role}.log: {e}"));
+        let started = log
+            .lines()
+            .find(|l| l.contains(" started "))
+            .unwrap_or_else(|| panic!("no start line in {role}.log:\n{log}"));
+        assert!(started.contains(want), "{role}: want {want} in {started}");
+    }
+    assert_eq!(summary(&out)["latency"]["realtime_priority"], 20);
+    assert!(
+        stdout.contains("SCHED_FIFO (plant at priority 20)"),
+        "{stdout}"
+    );
+    assert_clean(pid, &out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The same scenario without the right to SCHED_FIFO (CAP_SYS_NICE dropped
+/// with util-linux `setpriv`, rtprio limit 0): `atitude run` refuses before
+/// starting anything, exit 2, naming the file, the key and the limit.
+#[test]
+fn a_refused_realtime_priority_is_one_error_before_anything_starts() {
+    let dir = scratch("fifo-refused");
+    let sc = dir.join("fifo.toml");
+    std::fs::write(
+        &sc,
+        "name = \"fifo\"\nduration_s = 20.0\nclock = \"realtime\"\n[runtime]\nrealtime_priority = 20\n",
+    )
+    .expect("scenario");
+    let out = dir.join("run");
+    let o = Command::new("setpriv")
+        .args([
+            "--bounding-set=-sys_nice",
+            "--inh-caps=-sys_nice",
+            "sh",
+            "-c",
+        ])
+        .arg("ulimit -r 0 && exec \"$0\" run \"$1\" --out \"$2\"")
+        .arg(env!("CARGO_BIN_EXE_atitude"))
+        .arg(&sc)
+        .arg(&out)
+        .output()
+        .expect("setpriv (util-linux) runs");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    for want in [
+        "fifo.toml: runtime.realtime_priority = 20: cannot run at SCHED_FIFO priority 20",
+        "ulimit -r",
+    ] {
+        assert!(stderr.contains(want), "want `{want}` in: {stderr}");
+    }
+    assert!(
+        !out.exists(),
+        "nothing should have started: {}",
+        out.display()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

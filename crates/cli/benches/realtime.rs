@@ -1,16 +1,22 @@
 //! `cargo bench -p atitude --bench realtime`: the realtime loop at 100 Hz
 //! and at 1 kHz for 30 s each, side by side with a raw iceoryx2 chain of the
-//! same number of hops and a raw timer wake-up measured in the same run.
+//! same number of hops and a raw timer wake-up measured in the same run
+//! (half just before the loop, half just after).
 //! Per-hop and end-to-end latency percentiles, period jitter, deadline misses.
+//! Each rate runs twice: at the default policy, and (where permitted) at
+//! `SCHED_FIFO` (`runtime.realtime_priority`), the baselines alike.
 
+use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
 use atitude_runtime::domain::Domain;
-use atitude_runtime::pingpong::{RingMember, timer_jitter};
+use atitude_runtime::pingpong::{RingMember, TimerRun, timer_jitter};
+use atitude_runtime::sched;
 
-const SECONDS: f64 = 30.0;
 const HOPS: usize = 4;
+/// The plant's priority in the SCHED_FIFO runs.
+const PRIORITY: i32 = 80;
 
 fn pct(v: &[u64], q: f64) -> f64 {
     let mut s = v.to_vec();
@@ -19,16 +25,18 @@ fn pct(v: &[u64], q: f64) -> f64 {
 }
 
 /// A raw ring of HOPS processes paced at `period`, `n` traversals: latencies, ns.
-fn raw_chain(period: Duration, n: usize) -> Vec<u64> {
+fn raw_chain(period: Duration, n: usize, prio: Prio) -> Vec<u64> {
     let domain = Domain::unique();
     let driver = RingMember::new(&domain, 0, HOPS).expect("ring driver");
     let exe = std::env::current_exe().expect("bench exe");
     let kids: Vec<_> = (1..HOPS)
         .map(|i| {
-            Command::new(&exe)
-                .args(["--ring-member", domain.name(), &i.to_string()])
-                .spawn()
-                .expect("ring member")
+            let mut c = Command::new(&exe);
+            c.args(["--ring-member", domain.name(), &i.to_string()]);
+            if let Some(p) = prio {
+                c.arg((p - 4 + i as i32).to_string());
+            }
+            c.spawn().expect("ring member")
         })
         .collect();
     let lat = driver.drive(n, period).expect("ring");
@@ -40,11 +48,200 @@ fn raw_chain(period: Duration, n: usize) -> Vec<u64> {
     lat
 }
 
+/// Scheduling of one bench configuration: `None` = the default policy,
+/// `Some(P)` = `runtime.realtime_priority = P` for the loop and the same
+/// priorities for the baselines (the driver and the timer at P, like the
+/// plant; ring member i at P − 4 + i, like sensor, estimator, controller).
+type Prio = Option<i32>;
+
+fn label(prio: Prio) -> String {
+    match prio {
+        None => "default scheduling (SCHED_OTHER)".into(),
+        Some(p) => format!("SCHED_FIFO, runtime.realtime_priority = {p}, memory locked"),
+    }
+}
+
+/// The raw timer and the raw chain under `prio`, with the loop's processes
+/// gone: half of each baseline is taken before the loop and half after, so
+/// that a machine whose speed drifts shows it.
+fn baselines(period: Duration, n_timer: usize, n_chain: usize, prio: Prio) -> (TimerRun, Vec<u64>) {
+    if let Some(p) = prio {
+        sched::fifo(p).expect("SCHED_FIFO for the baselines");
+    }
+    let timer = timer_jitter(period, n_timer);
+    let chain = raw_chain(period, n_chain, prio);
+    if prio.is_some() {
+        sched::other().expect("back to SCHED_OTHER");
+    }
+    (timer, chain)
+}
+
+/// The realtime bench: the loop at each rate, under each scheduling, with
+/// its baselines.
+#[derive(clap::Parser)]
+struct Args {
+    /// Wall seconds of loop per rate and scheduling (the issue's figure is
+    /// 30; at 100 Hz that gives 300 end-to-end samples, so p99 is the third
+    /// largest).
+    #[arg(long, default_value_t = 30.0)]
+    seconds: f64,
+    /// Base rates, Hz.
+    #[arg(long, value_delimiter = ',', default_values_t = [100.0, 1000.0])]
+    rates: Vec<f64>,
+    /// Which scheduling to run: `other` (default policy), `fifo`
+    /// (`SCHED_FIFO`, where permitted) or `both`.
+    #[arg(long, default_value = "both", value_parser = ["other", "fifo", "both"])]
+    scheduling: String,
+    /// Passed by `cargo bench`.
+    #[arg(long, hide = true)]
+    bench: bool,
+    /// Internal: run as member of the raw ring (domain, index[, priority]).
+    #[arg(long, hide = true, num_args = 2..=3)]
+    ring_member: Option<Vec<String>>,
+}
+
+/// One rate under one scheduling: the loop for `seconds`, then the raw
+/// timer and the raw chain with the loop's processes gone; prints the table.
+fn measure(dir: &Path, seconds: f64, rate: f64, prio: Prio) {
+    let period = Duration::from_secs_f64(1.0 / rate);
+    let tag = format!(
+        "rt{rate}-{}",
+        prio.map_or("other".into(), |p| format!("fifo{p}"))
+    );
+    let sc = dir.join(format!("{tag}.toml"));
+    let prio_line = prio.map_or(String::new(), |p| format!("realtime_priority = {p}\n"));
+    std::fs::write(
+        &sc,
+        format!(
+            "name = \"{tag}\"\nseed = 101\nduration_s = {seconds}\nclock = \"realtime\"\n\
+             [plant]\nrate_hz = {rate}\n[controller]\nperiod_s = {}\n[summary]\nsteady_state_start_s = 0.0\n\
+             [runtime]\n{prio_line}",
+            10.0 / rate
+        ),
+    )
+    .expect("scenario");
+    let ticks = (seconds * rate) as usize;
+    let (n_timer, n_chain) = (ticks.min(10_000), (ticks / 10).max(300));
+    let before = baselines(period, n_timer / 2, n_chain / 2, prio);
+    let out = dir.join(&tag);
+    let o = Command::new(env!("CARGO_BIN_EXE_atitude"))
+        .arg("run")
+        .arg(&sc)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("atitude run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary"))
+            .expect("json");
+    let lat = &s["latency"];
+    let after = baselines(period, n_timer - n_timer / 2, n_chain - n_chain / 2, prio);
+    let drift = format!(
+        "baselines before / after the loop, p99 µs: raw chain {:.1} / {:.1}, raw timer {:.1} / {:.1}",
+        pct(&before.1, 0.99),
+        pct(&after.1, 0.99),
+        pct(&before.0.jitter_ns, 0.99),
+        pct(&after.0.jitter_ns, 0.99)
+    );
+    let chain: Vec<u64> = before.1.iter().chain(&after.1).copied().collect();
+    let timer = TimerRun {
+        jitter_ns: before
+            .0
+            .jitter_ns
+            .iter()
+            .chain(&after.0.jitter_ns)
+            .copied()
+            .collect(),
+        late: before.0.late + after.0.late,
+        ticks: before.0.ticks + after.0.ticks,
+    };
+    println!(
+        "\n=== {rate} Hz base rate (tick {:.0} µs), {} ===",
+        1e6 / rate,
+        label(prio)
+    );
+    println!(
+        "{:<46}{:>8}{:>9}{:>9}{:>9}{:>9}{:>9}",
+        "[µs]", "count", "p50", "p90", "p99", "p99.9", "max"
+    );
+    let row = |v: &serde_json::Value| {
+        println!(
+            "{:<46}{:>8}{:>9.1}{:>9.1}{:>9.1}{:>9.1}{:>9.1}",
+            v["name"].as_str().unwrap_or(""),
+            v["count"],
+            v["p50_us"].as_f64().unwrap_or(f64::NAN),
+            v["p90_us"].as_f64().unwrap_or(f64::NAN),
+            v["p99_us"].as_f64().unwrap_or(f64::NAN),
+            v["p999_us"].as_f64().unwrap_or(f64::NAN),
+            v["max_us"].as_f64().unwrap_or(f64::NAN)
+        )
+    };
+    for h in lat["hops"].as_array().into_iter().flatten() {
+        row(h);
+    }
+    for h in lat["end_to_end"].as_array().into_iter().flatten() {
+        row(h);
+    }
+    let raw = |name: &str, v: &[u64]| {
+        println!(
+            "{name:<46}{:>8}{:>9.1}{:>9.1}{:>9.1}{:>9.1}{:>9.1}",
+            v.len(),
+            pct(v, 0.5),
+            pct(v, 0.9),
+            pct(v, 0.99),
+            pct(v, 0.999),
+            pct(v, 1.0)
+        )
+    };
+    raw(
+        &format!("raw iceoryx2 chain, {HOPS} hops, blocking"),
+        &chain,
+    );
+    for j in lat["jitter"].as_array().into_iter().flatten() {
+        row(j);
+    }
+    raw(
+        "raw timer wake-up |actual − nominal|, no work",
+        &timer.jitter_ns,
+    );
+    let e2e_p99 = lat["end_to_end"][0]["p99_us"].as_f64().unwrap_or(f64::NAN);
+    let jit_p99 = lat["jitter"][0]["p99_us"].as_f64().unwrap_or(f64::NAN);
+    let (c99, t99) = (pct(&chain, 0.99), pct(&timer.jitter_ns, 0.99));
+    print!("deadline misses:");
+    for m in lat["deadline_misses"].as_array().into_iter().flatten() {
+        print!(
+            " {} {}/{};",
+            m["component"].as_str().unwrap_or(""),
+            m["misses"],
+            m["of"]
+        );
+    }
+    println!();
+    let p_ns = period.as_nanos() as u64;
+    println!(
+        "baselines over one period: raw timer ticks > 1 period behind schedule {}/{}; raw chain way round > 1 period {}/{}",
+        timer.late,
+        timer.ticks,
+        chain.iter().filter(|&&l| l > p_ns).count(),
+        chain.len()
+    );
+    println!("{drift}");
+    println!(
+        "end-to-end p99 / raw chain p99 = {:.2} (target ≤ 1.5); jitter p99 / raw timer p99 = {:.2} (target ≤ 1.5)",
+        e2e_p99 / c99,
+        jit_p99 / t99
+    );
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    if let Some(i) = args.iter().position(|a| a == "--ring-member") {
-        let domain = Domain::new(&args[i + 1]).expect("domain");
-        let me: usize = args[i + 2].parse().expect("index");
+    let args = <Args as clap::Parser>::parse();
+    if let Some(m) = &args.ring_member {
+        let domain = Domain::new(&m[0]).expect("domain");
+        let me: usize = m[1].parse().expect("index");
+        if let Some(p) = m.get(2) {
+            sched::fifo(p.parse().expect("priority")).expect("SCHED_FIFO for a ring member");
+        }
         RingMember::new(&domain, me, HOPS)
             .expect("member")
             .forward()
@@ -53,98 +250,28 @@ fn main() {
     }
     let dir = std::env::temp_dir().join(format!("atitude-bench-rt-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
+    // SCHED_FIFO needs root, CAP_SYS_NICE or an rtprio limit: try it here
+    let fifo = std::thread::spawn(|| sched::fifo(PRIORITY).map_err(|e| e.to_string()))
+        .join()
+        .expect("probe thread");
     println!(
-        "realtime loop, nominal scenario, pace 1, {SECONDS} s per rate; control every 10 base steps"
+        "realtime loop, nominal scenario, pace 1, {} s per rate and scheduling; control every 10 base steps",
+        args.seconds
     );
-    for rate in [100.0, 1000.0] {
-        let period = Duration::from_secs_f64(1.0 / rate);
-        let sc = dir.join(format!("rt{rate}.toml"));
-        std::fs::write(
-            &sc,
-            format!(
-                "name = \"rt{rate}\"\nseed = 101\nduration_s = {SECONDS}\nclock = \"realtime\"\n\
-                 [plant]\nrate_hz = {rate}\n[controller]\nperiod_s = {}\n[summary]\nsteady_state_start_s = 0.0\n",
-                10.0 / rate
-            ),
-        )
-        .expect("scenario");
-        let out = dir.join(format!("run{rate}"));
-        let o = Command::new(env!("CARGO_BIN_EXE_atitude"))
-            .arg("run")
-            .arg(&sc)
-            .arg("--out")
-            .arg(&out)
-            .output()
-            .expect("atitude run");
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let s: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(out.join("summary.json")).expect("summary"),
-        )
-        .expect("json");
-        let lat = &s["latency"];
-        let ticks = (SECONDS * rate) as usize;
-        let timer = timer_jitter(period, ticks.min(10_000));
-        let chain = raw_chain(period, (ticks / 10).max(300));
-        println!("\n=== {rate} Hz base rate (tick {:.0} µs) ===", 1e6 / rate);
-        println!(
-            "{:<46}{:>8}{:>9}{:>9}{:>9}{:>9}{:>9}",
-            "[µs]", "count", "p50", "p90", "p99", "p99.9", "max"
-        );
-        let row = |v: &serde_json::Value| {
-            println!(
-                "{:<46}{:>8}{:>9.1}{:>9.1}{:>9.1}{:>9.1}{:>9.1}",
-                v["name"].as_str().unwrap_or(""),
-                v["count"],
-                v["p50_us"].as_f64().unwrap_or(f64::NAN),
-                v["p90_us"].as_f64().unwrap_or(f64::NAN),
-                v["p99_us"].as_f64().unwrap_or(f64::NAN),
-                v["p999_us"].as_f64().unwrap_or(f64::NAN),
-                v["max_us"].as_f64().unwrap_or(f64::NAN)
-            )
-        };
-        for h in lat["hops"].as_array().into_iter().flatten() {
-            row(h);
+    let mut prios: Vec<Prio> = Vec::new();
+    if args.scheduling != "fifo" {
+        prios.push(None);
+    }
+    if args.scheduling != "other" {
+        match &fifo {
+            Ok(()) => prios.push(Some(PRIORITY)),
+            Err(e) => println!("SCHED_FIFO runs skipped: {e}"),
         }
-        for h in lat["end_to_end"].as_array().into_iter().flatten() {
-            row(h);
+    }
+    for &rate in &args.rates {
+        for &prio in &prios {
+            measure(&dir, args.seconds, rate, prio);
         }
-        let raw = |name: &str, v: &[u64]| {
-            println!(
-                "{name:<46}{:>8}{:>9.1}{:>9.1}{:>9.1}{:>9.1}{:>9.1}",
-                v.len(),
-                pct(v, 0.5),
-                pct(v, 0.9),
-                pct(v, 0.99),
-                pct(v, 0.999),
-                pct(v, 1.0)
-            )
-        };
-        raw(
-            &format!("raw iceoryx2 chain, {HOPS} hops, blocking"),
-            &chain,
-        );
-        for j in lat["jitter"].as_array().into_iter().flatten() {
-            row(j);
-        }
-        raw("raw timer wake-up |actual − nominal|, no work", &timer);
-        let e2e_p99 = lat["end_to_end"][0]["p99_us"].as_f64().unwrap_or(f64::NAN);
-        let jit_p99 = lat["jitter"][0]["p99_us"].as_f64().unwrap_or(f64::NAN);
-        let (c99, t99) = (pct(&chain, 0.99), pct(&timer, 0.99));
-        print!("deadline misses:");
-        for m in lat["deadline_misses"].as_array().into_iter().flatten() {
-            print!(
-                " {} {}/{};",
-                m["component"].as_str().unwrap_or(""),
-                m["misses"],
-                m["of"]
-            );
-        }
-        println!();
-        println!(
-            "end-to-end p99 / raw chain p99 = {:.2} (target ≤ 1.5); jitter p99 / raw timer p99 = {:.2} (target ≤ 1.5)",
-            e2e_p99 / c99,
-            jit_p99 / t99
-        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -139,7 +139,11 @@ pub fn setup(role: &'static str, a: &CommonArgs) -> Result<Ctx, Fail> {
         tick: Some(Duration::from_millis(20)),
         ..cfg.clone()
     };
-    tracing::info!(role, domain = domain.name(), scenario = %a.scenario.display(), seed = sc.seed, "started");
+    if let Some(priority) = sc.role_priority(role) {
+        realtime(role, priority)?;
+    }
+    let (policy, priority) = atitude_runtime::sched::current();
+    tracing::info!(role, domain = domain.name(), scenario = %a.scenario.display(), seed = sc.seed, policy, priority, "started");
     Ok(Ctx {
         role,
         ctl_steps: queue_steps(&sc),
@@ -150,6 +154,22 @@ pub fn setup(role: &'static str, a: &CommonArgs) -> Result<Ctx, Fail> {
         cfg,
         startup,
     })
+}
+
+/// `runtime.realtime_priority`: this process at `SCHED_FIFO` `priority`
+/// with its memory locked. A refused priority fails the role (the figures
+/// of a run would not be what the scenario asked for); memory that cannot
+/// be locked is only warned about.
+fn realtime(role: &str, priority: i32) -> Result<(), Fail> {
+    atitude_runtime::sched::fifo(priority).map_err(|e| {
+        Fail::Config(format!(
+            "runtime.realtime_priority: {e}; without the key the loop runs at the default policy"
+        ))
+    })?;
+    if let Err(e) = atitude_runtime::sched::lock_memory() {
+        tracing::warn!(role, error = %e, "cannot lock memory (mlockall); page faults may add latency: raise `ulimit -l`");
+    }
+    Ok(())
 }
 
 impl Ctx {

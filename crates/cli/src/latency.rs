@@ -49,6 +49,9 @@ pub struct LatencyReport {
     pub clock: String,
     /// Wall-clock base period, µs (realtime), or 0 (lockstep).
     pub base_period_us: f64,
+    /// `runtime.realtime_priority` of the run: the roles ran at
+    /// `SCHED_FIFO`, the plant at this priority; `None` = default policy.
+    pub realtime_priority: Option<i32>,
     pub hops: Vec<Stats>,
     pub end_to_end: Vec<Stats>,
     pub jitter: Vec<Stats>,
@@ -260,6 +263,7 @@ pub fn analyse(records: &[Record], realtime: bool, base_period_wall_ns: u64) -> 
             "lockstep".into()
         },
         base_period_us: period as f64 / 1e3,
+        realtime_priority: None,
         hops: all_hops.iter().map(|a| a.stats()).collect(),
         end_to_end,
         jitter: jit,
@@ -285,9 +289,13 @@ impl std::fmt::Display for LatencyReport {
             )
         };
         if self.clock == "realtime" {
+            let sched = match self.realtime_priority {
+                Some(p) => format!(", SCHED_FIFO (plant at priority {p})"),
+                None => String::new(),
+            };
             writeln!(
                 f,
-                "latency and jitter [µs], realtime, base period {:.1} µs (wall)",
+                "latency and jitter [µs], realtime, base period {:.1} µs (wall){sched}",
                 self.base_period_us
             )?;
         } else {

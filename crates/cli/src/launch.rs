@@ -169,6 +169,26 @@ pub fn roles_here(sc: &Scenario, host: Option<&str>) -> Result<Vec<&'static str>
     }
 }
 
+/// `runtime.realtime_priority`: whether this process may give the roles of
+/// this host their `SCHED_FIFO` priorities, tried on a scratch thread, so
+/// that a refusal is one message before anything starts rather than one per
+/// role. Every role checks again when it applies its own.
+pub fn check_scheduling(sc: &Scenario, here: &[&str]) -> Result<(), String> {
+    let Some(top) = here.iter().filter_map(|r| sc.role_priority(r)).max() else {
+        return Ok(());
+    };
+    let tried =
+        std::thread::spawn(move || atitude_runtime::sched::fifo(top).map_err(|e| e.to_string()))
+            .join()
+            .map_err(|_| "runtime.realtime_priority: the probe thread panicked".to_string())?;
+    tried.map_err(|e| {
+        format!(
+            "runtime.realtime_priority = {}: {e}; without the key the loop runs at the default policy",
+            sc.runtime.realtime_priority.unwrap_or(top)
+        )
+    })
+}
+
 /// [`run`], with or without the progress bar, and with one more observer
 /// fed from the log (a campaign's statistics).
 pub fn run_observed(
@@ -233,6 +253,7 @@ pub fn run_observed(
             env: vec![(DOMAIN_ENV.into(), dom.name().into())],
             log: rd.process_log(role),
             max_restarts,
+            fifo_priority: sc.role_priority(role),
         });
     }
     if let Some(h) = host {
@@ -270,6 +291,7 @@ pub fn run_observed(
             env: vec![(DOMAIN_ENV.into(), dom.name().into())],
             log: rd.process_log("bridge"),
             max_restarts: 0,
+            fifo_priority: None,
         });
     }
     // install the signal handler before anything starts
@@ -515,7 +537,10 @@ pub fn latency_of(sc: &Scenario, records: &[atitude_runtime::log::Record]) -> La
     } else {
         0
     };
-    crate::latency::analyse(records, realtime, period)
+    crate::latency::LatencyReport {
+        realtime_priority: sc.role_priority("plant"),
+        ..crate::latency::analyse(records, realtime, period)
+    }
 }
 
 /// A failed role's exit as a string, for tests.

@@ -280,6 +280,9 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
         Ok(r) => r,
         Err(e) => return Ok(End::Config(e)),
     };
+    if let Err(e) = launch::check_scheduling(&sc, &here) {
+        return Ok(End::Config(format!("{}: {e}", a.common.scenario.display())));
+    }
     let primary = here.contains(&"plant");
     let dir = a.out.clone().unwrap_or_else(|| match &a.host {
         Some(h) if !primary => Path::new("runs").join(format!("{}-{h}", sc.name)),

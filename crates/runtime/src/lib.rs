@@ -9,7 +9,8 @@
 //!   iceoryx2 service type;
 //! - [`convert`]: model values ↔ messages (lossless copies);
 //! - [`log`]: the recorder's crash-tolerant log;
-//! - [`supervisor`]: starting, watching and stopping the processes of a run.
+//! - [`supervisor`]: starting, watching and stopping the processes of a run;
+//! - [`sched`]: realtime scheduling (`SCHED_FIFO`, locked memory) of a role.
 
 pub mod convert;
 pub mod cycle;
@@ -17,6 +18,7 @@ pub mod domain;
 pub mod log;
 pub mod pingpong;
 pub mod port;
+pub mod sched;
 pub mod supervisor;
 
 pub use cycle::{CycleCfg, Flow, RunError};

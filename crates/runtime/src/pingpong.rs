@@ -290,19 +290,46 @@ impl RingMember {
 }
 
 /// Wake-ups of a plain CLOCK_MONOTONIC absolute sleep at `period`, `n`
-/// times, doing nothing: |actual − nominal period| per tick, ns.
-pub fn timer_jitter(period: Duration, n: usize) -> Vec<u64> {
+/// times, doing nothing.
+pub struct TimerRun {
+    /// |actual − nominal period| per tick, ns (`n` samples).
+    pub jitter_ns: Vec<u64>,
+    /// Ticks more than one period behind the schedule s0 + k·P, s0 being the
+    /// earliest schedule consistent with all the ticks: the plant's
+    /// deadline-miss rule applied to a timer that does no work.
+    pub late: usize,
+    /// Ticks checked for `late` (`n` + 1).
+    pub ticks: usize,
+}
+
+/// Run the raw timer (see [`TimerRun`]).
+pub fn timer_jitter(period: Duration, n: usize) -> TimerRun {
     let p = period.as_nanos() as u64;
     let start = crate::monotonic_ns() + p;
-    let mut out = Vec::with_capacity(n);
-    let mut prev = None;
+    let mut wake = Vec::with_capacity(n + 1);
     for i in 0..=n {
         crate::sleep_until(start + i as u64 * p);
-        let now = crate::monotonic_ns();
-        if let Some(pr) = prev {
-            out.push((now as i64 - pr as i64 - p as i64).unsigned_abs());
-        }
-        prev = Some(now);
+        wake.push(crate::monotonic_ns());
     }
-    out
+    let jitter_ns = wake
+        .windows(2)
+        .map(|w| (w[1] as i64 - w[0] as i64 - p as i64).unsigned_abs())
+        .collect();
+    let behind = |k: usize, t: u64| t as i64 - (k as u64 * p) as i64;
+    let s0 = wake
+        .iter()
+        .enumerate()
+        .map(|(k, &t)| behind(k, t))
+        .min()
+        .unwrap_or(0);
+    let late = wake
+        .iter()
+        .enumerate()
+        .filter(|&(k, &t)| behind(k, t) - s0 > p as i64)
+        .count();
+    TimerRun {
+        jitter_ns,
+        late,
+        ticks: wake.len(),
+    }
 }

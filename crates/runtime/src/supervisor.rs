@@ -24,6 +24,9 @@ pub struct Spec {
     pub log: PathBuf,
     /// Restarts allowed after a failure (0: a failure stops the run).
     pub max_restarts: u32,
+    /// Start the process at `SCHED_FIFO` with this priority (set between
+    /// fork and exec, so a component in any language gets it).
+    pub fifo_priority: Option<i32>,
 }
 
 /// How one child ended.
@@ -163,6 +166,23 @@ fn spawn(spec: &Spec, append: bool) -> Result<Child, SuperviseError> {
         .stderr(Stdio::from(err));
     for (k, v) in &spec.env {
         cmd.env(k, v);
+    }
+    if let Some(priority) = spec.fifo_priority {
+        use std::os::unix::process::CommandExt as _;
+        let p = libc::sched_param {
+            sched_priority: priority,
+        };
+        // SAFETY: the closure runs between fork and exec and only makes one
+        // async-signal-safe system call on a parameter copied in beforehand.
+        unsafe {
+            cmd.pre_exec(move || {
+                if libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) == 0 {
+                    Ok(())
+                } else {
+                    Err(std::io::Error::last_os_error())
+                }
+            });
+        }
     }
     cmd.spawn().map_err(|source| SuperviseError::Spawn {
         role: spec.role.clone(),
@@ -390,6 +410,7 @@ mod tests {
             env: Vec::new(),
             log: dir.join(format!("{role}.log")),
             max_restarts,
+            fifo_priority: None,
         }
     }
 

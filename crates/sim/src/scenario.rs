@@ -67,6 +67,11 @@ pub struct RuntimeCfg {
     pub recorder_lag_periods: u64,
     /// Bound on the whole multi-process run, s (`None` = none).
     pub run_timeout_s: Option<f64>,
+    /// Realtime: run the loop's roles at `SCHED_FIFO` with their memory
+    /// locked; the plant at this priority, the controller one below, the
+    /// estimator two below, the sensors three below (4–99). The recorder
+    /// and the bridge keep the default policy. `None` = default policy.
+    pub realtime_priority: Option<i32>,
 }
 
 impl Default for RuntimeCfg {
@@ -78,6 +83,7 @@ impl Default for RuntimeCfg {
             pace: 1.0,
             recorder_lag_periods: 2,
             run_timeout_s: None,
+            realtime_priority: None,
         }
     }
 }
@@ -348,6 +354,25 @@ impl Scenario {
         })
     }
 
+    /// The `SCHED_FIFO` priority of `role` under `runtime.realtime_priority`
+    /// P: downstream above upstream, so that a message is taken up as soon
+    /// as it is published, and the plant, which owns time, above all. `None`
+    /// for the default policy (lockstep, no priority set, the recorder, the
+    /// bridge, any other role).
+    pub fn role_priority(&self, role: &str) -> Option<i32> {
+        let p = self.runtime.realtime_priority?;
+        if self.clock != Clock::Realtime {
+            return None;
+        }
+        match role {
+            "plant" => Some(p),
+            "controller" => Some(p - 1),
+            "estimator" => Some(p - 2),
+            "gyro" | "horizon" | "sun" => Some(p - 3),
+            _ => None,
+        }
+    }
+
     /// Base steps per control period (1 in open loop: the profile is
     /// sampled at every step).
     pub fn ctl_steps(&self) -> u64 {
@@ -434,6 +459,29 @@ impl Scenario {
                 format!("{t}"),
                 "must be a positive number of seconds",
             ));
+        }
+        if let Some(p) = rt.realtime_priority {
+            if !(4..=99).contains(&p) {
+                return Err(bad(
+                    "runtime.realtime_priority",
+                    format!("{p}"),
+                    "must be between 4 and 99 (the roles run at P down to P - 3)",
+                ));
+            }
+            if self.clock != Clock::Realtime {
+                return Err(bad(
+                    "runtime.realtime_priority",
+                    format!("{p}"),
+                    "needs clock = \"realtime\": in lockstep every role waits for the others anyway",
+                ));
+            }
+            if self.spin_us() > 0 {
+                return Err(bad(
+                    "runtime.realtime_priority",
+                    format!("{p}"),
+                    "cannot be combined with runtime.spin_us > 0: a role spinning at a realtime priority starves the roles below it",
+                ));
+            }
         }
         if rt.recorder_lag_periods == 0 {
             return Err(bad(
@@ -794,6 +842,48 @@ mod tests {
         ];
         for (text, want) in cases {
             let e = parse(&text).unwrap_err().to_string();
+            assert!(e.contains(want), "want `{want}` in: {e}\n{text}");
+        }
+    }
+
+    #[test]
+    fn realtime_priorities_put_downstream_above_upstream() {
+        let s = parse("clock = \"realtime\"\n[runtime]\nrealtime_priority = 80\n").unwrap();
+        let got: Vec<_> = ROLES.iter().map(|r| (*r, s.role_priority(r))).collect();
+        assert_eq!(
+            got,
+            [
+                ("recorder", None),
+                ("plant", Some(80)),
+                ("gyro", Some(77)),
+                ("horizon", Some(77)),
+                ("sun", Some(77)),
+                ("estimator", Some(78)),
+                ("controller", Some(79)),
+            ]
+        );
+        assert_eq!(s.role_priority("bridge"), None);
+        let plain = parse("clock = \"realtime\"\n").unwrap();
+        assert_eq!(plain.role_priority("plant"), None);
+        for (text, want) in [
+            (
+                "clock = \"realtime\"\n[runtime]\nrealtime_priority = 3\n",
+                "runtime.realtime_priority = 3: must be between 4 and 99",
+            ),
+            (
+                "clock = \"realtime\"\n[runtime]\nrealtime_priority = 100\n",
+                "runtime.realtime_priority = 100: must be between 4 and 99",
+            ),
+            (
+                "[runtime]\nrealtime_priority = 50\n",
+                "runtime.realtime_priority = 50: needs clock = \"realtime\"",
+            ),
+            (
+                "clock = \"realtime\"\n[runtime]\nrealtime_priority = 50\nspin_us = 20\n",
+                "cannot be combined with runtime.spin_us > 0",
+            ),
+        ] {
+            let e = parse(text).unwrap_err().to_string();
             assert!(e.contains(want), "want `{want}` in: {e}\n{text}");
         }
     }
