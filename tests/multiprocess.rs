@@ -367,31 +367,38 @@ fn realtime_priority_runs_the_roles_at_sched_fifo() {
         .join()
         .expect("probe thread");
     if !permitted {
-        assert!(!o.status.success(), "{stdout}");
+        eprintln!("SCHED_FIFO is not permitted here: only the refusal is checked");
+        assert_eq!(o.status.code(), Some(2), "{stdout}\n{stderr}");
         assert!(
-            stderr.contains("runtime.realtime_priority") && stderr.contains("ulimit -r"),
+            stderr.contains("runtime.realtime_priority = 20") && stderr.contains("ulimit -r"),
             "{stderr}"
         );
-        assert_clean(pid, &out);
+        assert!(!out.exists(), "nothing should have started");
+        let _ = std::fs::remove_dir_all(&dir);
         return;
     }
     assert!(o.status.success(), "{stdout}\n{stderr}");
-    for (role, want) in [
-        ("plant", "policy=\"SCHED_FIFO\" priority=20"),
-        ("controller", "policy=\"SCHED_FIFO\" priority=19"),
-        ("estimator", "policy=\"SCHED_FIFO\" priority=18"),
-        ("gyro", "policy=\"SCHED_FIFO\" priority=17"),
-        ("horizon", "policy=\"SCHED_FIFO\" priority=17"),
-        ("sun", "policy=\"SCHED_FIFO\" priority=17"),
-        ("recorder", "policy=\"SCHED_OTHER\" priority=0"),
+    // each role's own policy, and the one the launcher gave it before exec
+    // (what a swapped-in component in another language gets)
+    for (role, policy, priority) in [
+        ("plant", "SCHED_FIFO", 20),
+        ("controller", "SCHED_FIFO", 19),
+        ("estimator", "SCHED_FIFO", 18),
+        ("gyro", "SCHED_FIFO", 17),
+        ("horizon", "SCHED_FIFO", 17),
+        ("sun", "SCHED_FIFO", 17),
+        ("recorder", "SCHED_OTHER", 0),
     ] {
+        let want = format!(
+            "policy=\"{policy}\" priority={priority} exec_policy=\"{policy}\" exec_priority={priority}"
+        );
         let log = std::fs::read_to_string(out.join("logs").join(format!("{role}.log")))
             .unwrap_or_else(|e| panic!("{role}.log: {e}"));
         let started = log
             .lines()
             .find(|l| l.contains(" started "))
             .unwrap_or_else(|| panic!("no start line in {role}.log:\n{log}"));
-        assert!(started.contains(want), "{role}: want {want} in {started}");
+        assert!(started.contains(&want), "{role}: want {want} in {started}");
     }
     assert_eq!(summary(&out)["latency"]["realtime_priority"], 20);
     assert!(
@@ -402,8 +409,8 @@ fn realtime_priority_runs_the_roles_at_sched_fifo() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The same scenario without the right to SCHED_FIFO (CAP_SYS_NICE dropped
-/// with util-linux `setpriv`, rtprio limit 0): `atitude run` refuses before
+/// The same scenario without the right to SCHED_FIFO (rtprio limit 0, and
+/// for root CAP_SYS_NICE dropped with util-linux `setpriv`): `atitude run` refuses before
 /// starting anything, exit 2, naming the file, the key and the limit.
 #[test]
 fn a_refused_realtime_priority_is_one_error_before_anything_starts() {
@@ -415,19 +422,24 @@ fn a_refused_realtime_priority_is_one_error_before_anything_starts() {
     )
     .expect("scenario");
     let out = dir.join("run");
-    let o = Command::new("setpriv")
-        .args([
-            "--bounding-set=-sys_nice",
-            "--inh-caps=-sys_nice",
-            "sh",
-            "-c",
-        ])
+    // root keeps CAP_SYS_NICE unless it is dropped; anyone else only needs
+    // the rtprio limit lowered
+    // SAFETY: geteuid has no preconditions.
+    let mut cmd = if unsafe { libc::geteuid() } == 0 {
+        let mut c = Command::new("setpriv");
+        c.args(["--bounding-set=-sys_nice", "--inh-caps=-sys_nice", "sh"]);
+        c
+    } else {
+        Command::new("sh")
+    };
+    let o = cmd
+        .arg("-c")
         .arg("ulimit -r 0 && exec \"$0\" run \"$1\" --out \"$2\"")
         .arg(env!("CARGO_BIN_EXE_atitude"))
         .arg(&sc)
         .arg(&out)
         .output()
-        .expect("setpriv (util-linux) runs");
+        .expect("setpriv (util-linux) or sh runs");
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{stderr}");
     for want in [

@@ -57,7 +57,7 @@ type Prio = Option<i32>;
 fn label(prio: Prio) -> String {
     match prio {
         None => "default scheduling (SCHED_OTHER)".into(),
-        Some(p) => format!("SCHED_FIFO, runtime.realtime_priority = {p}, memory locked"),
+        Some(p) => format!("SCHED_FIFO, runtime.realtime_priority = {p}"),
     }
 }
 

@@ -8,7 +8,7 @@
 //! A component handles step k when it has step k from every input, and
 //! marks its outputs of the last step with FLAG_LAST, then exits.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -139,11 +139,13 @@ pub fn setup(role: &'static str, a: &CommonArgs) -> Result<Ctx, Fail> {
         tick: Some(Duration::from_millis(20)),
         ..cfg.clone()
     };
+    // the policy the launcher gave this process before exec, then its own
+    let (exec_policy, exec_priority) = atitude_runtime::sched::current();
     if let Some(priority) = sc.role_priority(role) {
-        realtime(role, priority)?;
+        realtime(&sc, &a.scenario, role, priority)?;
     }
     let (policy, priority) = atitude_runtime::sched::current();
-    tracing::info!(role, domain = domain.name(), scenario = %a.scenario.display(), seed = sc.seed, policy, priority, "started");
+    tracing::info!(role, domain = domain.name(), scenario = %a.scenario.display(), seed = sc.seed, policy, priority, exec_policy, exec_priority, "started");
     Ok(Ctx {
         role,
         ctl_steps: queue_steps(&sc),
@@ -160,14 +162,16 @@ pub fn setup(role: &'static str, a: &CommonArgs) -> Result<Ctx, Fail> {
 /// with its memory locked. A refused priority fails the role (the figures
 /// of a run would not be what the scenario asked for); memory that cannot
 /// be locked is only warned about.
-fn realtime(role: &str, priority: i32) -> Result<(), Fail> {
+fn realtime(sc: &Scenario, file: &Path, role: &str, priority: i32) -> Result<(), Fail> {
     atitude_runtime::sched::fifo(priority).map_err(|e| {
         Fail::Config(format!(
-            "runtime.realtime_priority: {e}; without the key the loop runs at the default policy"
+            "{}: runtime.realtime_priority = {} ({role} at {priority}): {e}; without the key the loop runs at the default policy",
+            file.display(),
+            sc.runtime.realtime_priority.unwrap_or(priority)
         ))
     })?;
     if let Err(e) = atitude_runtime::sched::lock_memory() {
-        tracing::warn!(role, error = %e, "cannot lock memory (mlockall); page faults may add latency: raise `ulimit -l`");
+        tracing::warn!(role, "{e}; page faults may add latency");
     }
     Ok(())
 }

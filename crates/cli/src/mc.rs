@@ -34,6 +34,7 @@ impl RunOne for MultiProcess {
         if self.interrupted.load(Ordering::Relaxed) {
             return Err("not started: the campaign was interrupted".into());
         }
+        launch::check_scheduling(sc, &atitude_sim::scenario::ROLES)?;
         let dir = self.dir.join(format!("run-{index:04}"));
         match launch::run_observed(sc, &dir, None, false, obs, |_| {}) {
             Ok(Outcome::Ok(_)) => Ok(()),

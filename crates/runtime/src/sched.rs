@@ -9,10 +9,12 @@ use std::io;
 /// Why the process could not get the scheduling it was asked for.
 #[derive(Debug, thiserror::Error)]
 pub enum SchedError {
-    #[error(
-        "cannot run at SCHED_FIFO priority {priority}: {source} (needs CAP_SYS_NICE, which root has, or an rtprio limit of at least {priority}: `ulimit -r`)"
-    )]
-    Fifo { priority: i32, source: io::Error },
+    #[error("cannot run at SCHED_FIFO priority {priority}: {source} ({hint})")]
+    Fifo {
+        priority: i32,
+        source: io::Error,
+        hint: String,
+    },
     #[error("cannot go back to SCHED_OTHER: {0}")]
     Other(io::Error),
 }
@@ -53,7 +55,21 @@ fn set(policy: libc::c_int, priority: i32) -> io::Result<()> {
 /// Run the calling thread (and the threads it starts later) at
 /// `SCHED_FIFO` `priority` (1–99).
 pub fn fifo(priority: i32) -> Result<(), SchedError> {
-    set(libc::SCHED_FIFO, priority).map_err(|source| SchedError::Fifo { priority, source })
+    set(libc::SCHED_FIFO, priority).map_err(|source| {
+        let hint = match source.raw_os_error() {
+            Some(libc::EINVAL) => "SCHED_FIFO priorities are 1 to 99".to_string(),
+            Some(libc::EPERM) => format!(
+                "needs CAP_SYS_NICE or an rtprio limit of at least {priority} (`ulimit -r`); \
+                 in a container or a cgroup without a realtime budget (cpu.rt_runtime_us = 0) it is refused even to root"
+            ),
+            _ => "see sched_setscheduler(2)".to_string(),
+        };
+        SchedError::Fifo {
+            priority,
+            source,
+            hint,
+        }
+    })
 }
 
 /// Back to the default time-sharing policy.
@@ -61,13 +77,55 @@ pub fn other() -> Result<(), SchedError> {
     set(libc::SCHED_OTHER, 0).map_err(SchedError::Other)
 }
 
-/// Lock every current and future page of the process in memory.
-pub fn lock_memory() -> io::Result<()> {
+/// Why memory was not locked.
+#[derive(Debug, thiserror::Error)]
+pub enum LockError {
+    #[error(
+        "memory not locked: the lock limit is {limit_bytes} bytes and the process lacks CAP_IPC_LOCK, so locking future mappings could make the shared memory fail to map (raise `ulimit -l` to unlimited)"
+    )]
+    Limit { limit_bytes: u64 },
+    #[error("mlockall: {0}")]
+    Call(io::Error),
+}
+
+/// The capability bit of CAP_IPC_LOCK (linux/capability.h).
+const CAP_IPC_LOCK: u32 = 14;
+
+/// Whether the effective capabilities include CAP_IPC_LOCK (from
+/// /proc/self/status).
+fn has_ipc_lock() -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("CapEff:"))
+                .and_then(|h| u64::from_str_radix(h.trim(), 16).ok())
+        })
+        .is_some_and(|caps| caps & (1 << CAP_IPC_LOCK) != 0)
+}
+
+/// Lock every current and future page of the process in memory, as each is
+/// first touched (`MCL_ONFAULT`: shared-memory segments are not faulted in
+/// whole). Only where nothing can run out of lock limit: with CAP_IPC_LOCK
+/// or an unlimited `RLIMIT_MEMLOCK`; otherwise a later mapping (a port, a
+/// thread's stack) could fail far from here.
+pub fn lock_memory() -> Result<(), LockError> {
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit writes into the struct we own.
+    unsafe { libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut lim) };
+    if lim.rlim_cur != libc::RLIM_INFINITY && !has_ipc_lock() {
+        return Err(LockError::Limit {
+            limit_bytes: lim.rlim_cur,
+        });
+    }
     // SAFETY: mlockall takes flags only.
-    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE | libc::MCL_ONFAULT) } == 0 {
         Ok(())
     } else {
-        Err(io::Error::last_os_error())
+        Err(LockError::Call(io::Error::last_os_error()))
     }
 }
 
@@ -76,9 +134,9 @@ mod tests {
     use super::*;
 
     #[test]
-    fn an_ordinary_thread_reports_sched_other() {
-        let h = std::thread::spawn(current);
-        assert_eq!(h.join().expect("thread"), ("SCHED_OTHER", 0));
+    fn a_thread_set_to_sched_other_reports_it() {
+        let h = std::thread::spawn(|| other().map(|()| current()).map_err(|e| e.to_string()));
+        assert_eq!(h.join().expect("thread"), Ok(("SCHED_OTHER", 0)));
     }
 
     #[test]
@@ -89,6 +147,6 @@ mod tests {
             .expect_err("priority 100 does not exist");
         let msg = e.to_string();
         assert!(msg.contains("SCHED_FIFO priority 100"), "{msg}");
-        assert!(msg.contains("ulimit -r"), "{msg}");
+        assert!(msg.contains("priorities are 1 to 99"), "{msg}");
     }
 }

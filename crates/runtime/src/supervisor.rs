@@ -108,6 +108,14 @@ pub enum SuperviseError {
         exe: PathBuf,
         source: std::io::Error,
     },
+    #[error(
+        "cannot start role `{role}` at SCHED_FIFO priority {priority} (runtime.realtime_priority): {source}"
+    )]
+    SpawnFifo {
+        role: String,
+        priority: i32,
+        source: std::io::Error,
+    },
 }
 
 fn kill(pid: u32, sig: i32) {
@@ -184,10 +192,19 @@ fn spawn(spec: &Spec, append: bool) -> Result<Child, SuperviseError> {
             });
         }
     }
-    cmd.spawn().map_err(|source| SuperviseError::Spawn {
-        role: spec.role.clone(),
-        exe: spec.exe.clone(),
-        source,
+    cmd.spawn().map_err(|source| match spec.fifo_priority {
+        // exec itself does not fail with EPERM for a file we may run, so
+        // this is the scheduling call before it
+        Some(priority) if source.raw_os_error() == Some(libc::EPERM) => SuperviseError::SpawnFifo {
+            role: spec.role.clone(),
+            priority,
+            source,
+        },
+        _ => SuperviseError::Spawn {
+            role: spec.role.clone(),
+            exe: spec.exe.clone(),
+            source,
+        },
     })
 }
 
