@@ -456,6 +456,11 @@ impl std::fmt::Display for Summary {
         let e = |x: f64| format!("{x:.3e}");
         let d = |x: f64| format!("{x:.4}");
         let pc = |x: f64| format!("{:.1} %", 100.0 * x);
+        // the window's figures mean nothing without a sample in it
+        let win = self.steady_state_samples > 0;
+        fn gated<'a>(win: bool, f: &'a dyn Fn(f64) -> String) -> impl Fn(f64) -> String + 'a {
+            move |x| if win { f(x) } else { "—".into() }
+        }
         let end = self
             .steady_state_end_s
             .map_or("end".to_string(), |e| format!("{e} s"));
@@ -477,44 +482,72 @@ impl std::fmt::Display for Summary {
             )?;
         }
         writeln!(f, "  {:<26}{:>12}{:>12}{:>12}", "", "roll", "pitch", "yaw")?;
-        writeln!(f, "{}", row3("|angle| rms [deg]", self.pointing_rms_deg, d))?;
+        writeln!(
+            f,
+            "{}",
+            row3("|angle| rms [deg]", self.pointing_rms_deg, gated(win, &d))
+        )?;
         writeln!(
             f,
             "{}   limit {} deg: {}",
-            row3("|angle| p99.7 [deg]", self.pointing_p997_deg, d),
+            row3(
+                "|angle| p99.7 [deg]",
+                self.pointing_p997_deg,
+                gated(win, &d)
+            ),
             self.pointing_limit_deg[0],
-            verdict(self.pointing_ok)
+            if win {
+                verdict(self.pointing_ok)
+            } else {
+                "not judged"
+            }
         )?;
-        writeln!(f, "{}", row3("|angle| max [deg]", self.pointing_max_deg, d))?;
-        writeln!(f, "{}", row3("|rate| rms [deg/s]", self.rate_rms_deg_s, e))?;
+        writeln!(
+            f,
+            "{}",
+            row3("|angle| max [deg]", self.pointing_max_deg, gated(win, &d))
+        )?;
+        writeln!(
+            f,
+            "{}",
+            row3("|rate| rms [deg/s]", self.rate_rms_deg_s, gated(win, &e))
+        )?;
         writeln!(
             f,
             "{}   limit {:.0e}/{:.0e}/{:.0e} deg/s: {}",
-            row3("|rate| p99.7 [deg/s]", self.rate_p997_deg_s, e),
+            row3("|rate| p99.7 [deg/s]", self.rate_p997_deg_s, gated(win, &e)),
             self.rate_limit_deg_s[0],
             self.rate_limit_deg_s[1],
             self.rate_limit_deg_s[2],
-            verdict(self.rate_ok)
+            if win {
+                verdict(self.rate_ok)
+            } else {
+                "not judged"
+            }
         )?;
-        writeln!(f, "{}", row3("|rate| max [deg/s]", self.rate_max_deg_s, e))?;
+        writeln!(
+            f,
+            "{}",
+            row3("|rate| max [deg/s]", self.rate_max_deg_s, gated(win, &e))
+        )?;
         writeln!(
             f,
             "{}",
             row3(
                 "estimation error rms [deg]",
                 self.estimation_error_rms_deg,
-                d
+                gated(win, &d)
             )
         )?;
         writeln!(
             f,
             "{}   ideal 68.3 %",
-            row3("within ±1σ", self.within_1sigma_fraction, pc)
+            row3("within ±1σ", self.within_1sigma_fraction, gated(win, &pc))
         )?;
         writeln!(
             f,
             "{}   ideal 99.7 %",
-            row3("within ±3σ", self.within_3sigma_fraction, pc)
+            row3("within ±3σ", self.within_3sigma_fraction, gated(win, &pc))
         )?;
         writeln!(
             f,
@@ -584,5 +617,25 @@ impl std::fmt::Display for Summary {
                 "NOT MET"
             }
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_shorter_than_the_window_shows_no_figures_and_no_verdict() {
+        let text = Accumulator::new(&SummaryCfg::default(), 0)
+            .summary()
+            .to_string();
+        assert!(text.contains("0 truth samples"), "{text}");
+        assert!(!text.contains("-0.0000") && !text.contains("pass"), "{text}");
+        assert_eq!(text.matches("not judged").count(), 2, "{text}");
+        let rms = text
+            .lines()
+            .find(|l| l.contains("|angle| rms"))
+            .expect("rms row");
+        assert_eq!(rms.matches('—').count(), 3, "{rms}");
     }
 }
