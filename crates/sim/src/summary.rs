@@ -630,7 +630,10 @@ mod tests {
             .summary()
             .to_string();
         assert!(text.contains("0 truth samples"), "{text}");
-        assert!(!text.contains("-0.0000") && !text.contains("pass"), "{text}");
+        assert!(
+            !text.contains("-0.0000") && !text.contains("pass"),
+            "{text}"
+        );
         assert_eq!(text.matches("not judged").count(), 2, "{text}");
         let rms = text
             .lines()
