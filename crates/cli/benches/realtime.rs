@@ -100,8 +100,8 @@ struct Args {
     ring_member: Option<Vec<String>>,
 }
 
-/// One rate under one scheduling: the loop for `seconds`, then the raw
-/// timer and the raw chain with the loop's processes gone; prints the table.
+/// One rate under one scheduling: half of the baselines, the loop for
+/// `seconds`, the other half; prints the table.
 fn measure(dir: &Path, seconds: f64, rate: f64, prio: Prio) {
     let period = Duration::from_secs_f64(1.0 / rate);
     let tag = format!(

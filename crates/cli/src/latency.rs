@@ -152,19 +152,16 @@ pub fn analyse(records: &[Record], realtime: bool, base_period_wall_ns: u64) -> 
         .iter()
         .map(|c| (c.to_string(), 0, 0))
         .collect();
-    let (mut plant_late, mut plant_ticks) = (0u64, 0u64);
     let period = base_period_wall_ns;
-    // the earliest schedule consistent with the ticks: tick_k ≥ s0 + k·P
-    let s0 = steps
-        .iter()
-        .filter_map(|k| {
-            truth
-                .get(k)
-                .map(|t| t.tick_mono_ns as i128 - (*k as i128) * period as i128)
-        })
-        .filter(|_| realtime)
-        .min()
-        .unwrap_or(0);
+    let (plant_late, plant_ticks) = if realtime {
+        let ticks = steps.iter().map(|k| (*k, truth[k].tick_mono_ns));
+        (
+            atitude_runtime::late_ticks(ticks, period),
+            steps.len() as u64,
+        )
+    } else {
+        (0, 0)
+    };
     let mut seen_cmd = None;
     let mut prev_tick = None;
     for &k in &steps {
@@ -197,11 +194,6 @@ pub fn analyse(records: &[Record], realtime: bool, base_period_wall_ns: u64) -> 
             }
         }
         if realtime {
-            plant_ticks += 1;
-            let lateness = t.tick_mono_ns as i128 - (k as i128) * period as i128 - s0;
-            if lateness > period as i128 {
-                plant_late += 1;
-            }
             if let Some(p) = prev_tick {
                 let d = t.tick_mono_ns as i128 - p as i128 - period as i128;
                 let _ = jitter.h.record(d.unsigned_abs() as u64);

@@ -56,6 +56,21 @@ pub fn sleep_until(t_ns: u64) -> bool {
     r == 0
 }
 
+/// Ticks more than one period behind schedule, the deadline-miss rule of a
+/// periodic wake-up: `ticks` are (k, wake-up time of tick k, ns), and the
+/// schedule is s0 + k·`period_ns`, s0 being the earliest consistent with
+/// every tick (min over k of t_k − k·P; the log does not carry the t0 the
+/// process used).
+pub fn late_ticks(ticks: impl Iterator<Item = (u64, u64)> + Clone, period_ns: u64) -> u64 {
+    let behind = |(k, t): (u64, u64)| t as i128 - k as i128 * period_ns as i128;
+    let Some(s0) = ticks.clone().map(behind).min() else {
+        return 0;
+    };
+    ticks
+        .filter(|&kt| behind(kt) - s0 > period_ns as i128)
+        .count() as u64
+}
+
 /// Install the tracing subscriber of a process (binaries only): to stderr,
 /// filtered by `ATITUDE_LOG` (default `info`).
 pub fn init_tracing(role: &str) {
@@ -74,4 +89,26 @@ pub fn init_tracing_with(role: &str, default_filter: &str) {
         .with_target(false)
         .try_init();
     tracing::debug!(role, "tracing ready");
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn late_ticks_are_judged_against_the_earliest_consistent_schedule() {
+        let p = 1000;
+        // every tick 300 ns after k·P, except tick 3 (1.5 P late) and tick 5
+        // (exactly one period late, which is not more than one)
+        let t = |k: u64| {
+            k * p
+                + 300
+                + match k {
+                    3 => 1500,
+                    5 => 1000,
+                    _ => 0,
+                }
+        };
+        let ticks: Vec<(u64, u64)> = (0..8).map(|k| (k, t(k))).collect();
+        assert_eq!(super::late_ticks(ticks.iter().copied(), p), 1);
+        assert_eq!(super::late_ticks(std::iter::empty(), p), 0);
+    }
 }

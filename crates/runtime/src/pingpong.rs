@@ -315,18 +315,7 @@ pub fn timer_jitter(period: Duration, n: usize) -> TimerRun {
         .windows(2)
         .map(|w| (w[1] as i64 - w[0] as i64 - p as i64).unsigned_abs())
         .collect();
-    let behind = |k: usize, t: u64| t as i64 - (k as u64 * p) as i64;
-    let s0 = wake
-        .iter()
-        .enumerate()
-        .map(|(k, &t)| behind(k, t))
-        .min()
-        .unwrap_or(0);
-    let late = wake
-        .iter()
-        .enumerate()
-        .filter(|&(k, &t)| behind(k, t) - s0 > p as i64)
-        .count();
+    let late = crate::late_ticks(wake.iter().enumerate().map(|(k, &t)| (k as u64, t)), p) as usize;
     TimerRun {
         jitter_ns,
         late,

@@ -40,6 +40,12 @@ pub fn current() -> (&'static str, i32) {
     (name, prio)
 }
 
+/// The bare `SCHED_FIFO` call on the calling thread: no allocation, so it
+/// may run between fork and exec (the launcher's `pre_exec`).
+pub fn set_fifo_raw(priority: i32) -> io::Result<()> {
+    set(libc::SCHED_FIFO, priority)
+}
+
 fn set(policy: libc::c_int, priority: i32) -> io::Result<()> {
     let p = libc::sched_param {
         sched_priority: priority,
@@ -55,7 +61,7 @@ fn set(policy: libc::c_int, priority: i32) -> io::Result<()> {
 /// Run the calling thread (and the threads it starts later) at
 /// `SCHED_FIFO` `priority` (1–99).
 pub fn fifo(priority: i32) -> Result<(), SchedError> {
-    set(libc::SCHED_FIFO, priority).map_err(|source| {
+    set_fifo_raw(priority).map_err(|source| {
         let hint = match source.raw_os_error() {
             Some(libc::EINVAL) => "SCHED_FIFO priorities are 1 to 99".to_string(),
             Some(libc::EPERM) => format!(

@@ -177,19 +177,10 @@ fn spawn(spec: &Spec, append: bool) -> Result<Child, SuperviseError> {
     }
     if let Some(priority) = spec.fifo_priority {
         use std::os::unix::process::CommandExt as _;
-        let p = libc::sched_param {
-            sched_priority: priority,
-        };
         // SAFETY: the closure runs between fork and exec and only makes one
-        // async-signal-safe system call on a parameter copied in beforehand.
+        // async-signal-safe system call, allocating nothing.
         unsafe {
-            cmd.pre_exec(move || {
-                if libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) == 0 {
-                    Ok(())
-                } else {
-                    Err(std::io::Error::last_os_error())
-                }
-            });
+            cmd.pre_exec(move || crate::sched::set_fifo_raw(priority));
         }
     }
     cmd.spawn().map_err(|source| match spec.fifo_priority {
