@@ -298,11 +298,27 @@ fn realtime_loop_meets_requirements_with_latency_statistics_and_report() {
     let misses = lat["deadline_misses"].as_array().expect("deadline misses");
     assert_eq!(misses.len(), 6, "{misses:?}");
     for m in misses {
+        let (n, of) = (
+            m["misses"].as_u64().expect("misses"),
+            m["of"].as_u64().expect("of"),
+        );
+        let stalls = m["stalls"].as_u64().expect("stalls");
+        // every miss belongs to one stall, and a stall has at least one miss
         assert!(
-            m["of"].as_u64().expect("of") > 0 && m["misses"].as_u64().is_some(),
+            of > 0 && n <= of && stalls <= n && (stalls > 0) == (n > 0),
             "{m}"
         );
     }
+    // the plant's worst tick is behind schedule by at least its misses say
+    let worst = misses[0]["worst_behind_us"]
+        .as_f64()
+        .expect("plant worst behind");
+    assert!(
+        (misses[0]["misses"] == 0 || worst > lat["base_period_us"].as_f64().expect("period"))
+            && worst >= 0.0,
+        "{}",
+        misses[0]
+    );
     // the report: every plot exists, is a real image, and is not blank
     for f in [
         "fig2_angles.png",

@@ -25,6 +25,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use atitude::app::{CommonArgs, Ctx, Fail, Ipc, main_with};
+use atitude_msgs::topics::{COMMAND, ESTIMATE};
 use atitude_msgs::{
     Command, Estimate, FLAG_LAST, Gyro, GyroTruth, Horizon, Message, Progress, Ready, Sun, Truth,
 };
@@ -226,10 +227,13 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
         if outs.iter().all(|o| o.done()) && (started || outs.is_empty()) {
             return Ok(Flow::Done);
         }
-        let waiting = outs.iter().find(|o| !o.done()).map_or("", |o| o.topic());
+        let (waiting, step) = outs
+            .iter()
+            .find(|o| !o.done())
+            .map_or(("", 0), |o| (o.topic(), o.next_step()));
         Ok(Flow::Wait {
             topic: waiting,
-            step: 0,
+            step,
             progressed: n > 0,
         })
     });
@@ -269,6 +273,8 @@ trait Outbound {
     /// The last-of-run message has gone out (never, for announcements).
     fn done(&self) -> bool;
     fn count(&self) -> u64;
+    /// The step of the next message it expects (for a timeout's message).
+    fn next_step(&self) -> u64;
 }
 
 struct Out<T: Message> {
@@ -276,6 +282,10 @@ struct Out<T: Message> {
     zpub: zenoh::pubsub::Publisher<'static>,
     last_sent: bool,
     sent: u64,
+    /// Base steps between two messages of the topic (the control period's
+    /// for estimates and commands, else 1).
+    stride: u64,
+    next_step: u64,
 }
 
 impl<T: Message> Outbound for Out<T> {
@@ -297,6 +307,7 @@ impl<T: Message> Outbound for Out<T> {
                     reason: format!("zenoh: put on `{}`: {e}", self.zpub.key_expr()),
                 })?;
             self.sent += 1;
+            self.next_step = m.header().step + self.stride;
             if m.header().flags & FLAG_LAST != 0 {
                 self.last_sent = true;
             }
@@ -310,6 +321,10 @@ impl<T: Message> Outbound for Out<T> {
 
     fn count(&self) -> u64 {
         self.sent
+    }
+
+    fn next_step(&self) -> u64 {
+        self.next_step
     }
 }
 
@@ -333,6 +348,12 @@ fn out_of<T: Message>(
             zpub,
             last_sent: false,
             sent: 0,
+            stride: if [ESTIMATE, COMMAND].contains(&T::TOPIC) {
+                ctx.sc.ctl_steps()
+            } else {
+                1
+            },
+            next_step: 0,
         }),
         listener,
     ))

@@ -121,7 +121,9 @@ fn measure(dir: &Path, seconds: f64, rate: f64, prio: Prio) {
     )
     .expect("scenario");
     let ticks = (seconds * rate) as usize;
-    let (n_timer, n_chain) = (ticks.min(10_000), (ticks / 10).max(300));
+    // the raw timer as many ticks as the loop (its misses are rare events);
+    // the chain as many traversals as the loop has control periods
+    let (n_timer, n_chain) = (ticks, (ticks / 10).max(300));
     let before = baselines(period, n_timer / 2, n_chain / 2, prio);
     let out = dir.join(&tag);
     let o = Command::new(env!("CARGO_BIN_EXE_atitude"))
@@ -153,7 +155,15 @@ fn measure(dir: &Path, seconds: f64, rate: f64, prio: Prio) {
             .chain(&after.0.jitter_ns)
             .copied()
             .collect(),
-        late: before.0.late + after.0.late,
+        late: atitude_runtime::Lateness {
+            late: before.0.late.late + after.0.late.late,
+            stalls: before.0.late.stalls + after.0.late.stalls,
+            worst_behind_ns: before
+                .0
+                .late
+                .worst_behind_ns
+                .max(after.0.late.worst_behind_ns),
+        },
         ticks: before.0.ticks + after.0.ticks,
     };
     println!(
@@ -169,7 +179,7 @@ fn measure(dir: &Path, seconds: f64, rate: f64, prio: Prio) {
         println!(
             "{:<46}{:>8}{:>9.1}{:>9.1}{:>9.1}{:>9.1}{:>9.1}",
             v["name"].as_str().unwrap_or(""),
-            v["count"],
+            v["count"].as_u64().unwrap_or(0),
             v["p50_us"].as_f64().unwrap_or(f64::NAN),
             v["p90_us"].as_f64().unwrap_or(f64::NAN),
             v["p99_us"].as_f64().unwrap_or(f64::NAN),
@@ -208,23 +218,45 @@ fn measure(dir: &Path, seconds: f64, rate: f64, prio: Prio) {
     let e2e_p99 = lat["end_to_end"][0]["p99_us"].as_f64().unwrap_or(f64::NAN);
     let jit_p99 = lat["jitter"][0]["p99_us"].as_f64().unwrap_or(f64::NAN);
     let (c99, t99) = (pct(&chain, 0.99), pct(&timer.jitter_ns, 0.99));
-    print!("deadline misses:");
+    // misses per 10 000 ticks, so that the loop and a raw timer of another
+    // length compare
+    let per10k = |n: u64, of: u64| 1e4 * n as f64 / of.max(1) as f64;
+    println!("deadline misses (late ticks in stalls, worst behind schedule; late per 10 000):");
     for m in lat["deadline_misses"].as_array().into_iter().flatten() {
-        print!(
-            " {} {}/{};",
+        let (n, of) = (
+            m["misses"].as_u64().unwrap_or(0),
+            m["of"].as_u64().unwrap_or(0),
+        );
+        println!(
+            "  {:<44}{:>6}/{:<6} in {:>4} stalls{}  {:>7.1}",
             m["component"].as_str().unwrap_or(""),
-            m["misses"],
-            m["of"]
+            n,
+            of,
+            m["stalls"].as_u64().unwrap_or(0),
+            m["worst_behind_us"]
+                .as_f64()
+                .map_or(String::new(), |w| format!(", worst {:>6.2} ms", w / 1e3)),
+            per10k(n, of)
         );
     }
-    println!();
-    let p_ns = period.as_nanos() as u64;
+    let tl = timer.late;
     println!(
-        "baselines over one period: raw timer ticks > 1 period behind schedule {}/{}; raw chain way round > 1 period {}/{}",
-        timer.late,
+        "  {:<44}{:>6}/{:<6} in {:>4} stalls, worst {:>6.2} ms  {:>7.1}",
+        "raw timer, no work (same rule)",
+        tl.late,
         timer.ticks,
-        chain.iter().filter(|&&l| l > p_ns).count(),
-        chain.len()
+        tl.stalls,
+        tl.worst_behind_ns as f64 / 1e6,
+        per10k(tl.late, timer.ticks as u64)
+    );
+    let p_ns = period.as_nanos() as u64;
+    let over = chain.iter().filter(|&&l| l > p_ns).count() as u64;
+    println!(
+        "  {:<44}{:>6}/{:<6}{:>32.1}",
+        "raw chain, way round > 1 period",
+        over,
+        chain.len(),
+        per10k(over, chain.len() as u64)
     );
     println!("{drift}");
     println!(

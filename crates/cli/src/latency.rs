@@ -11,7 +11,8 @@
 //! - plant period jitter (realtime): |tick_k − tick_{k−1} − nominal period|;
 //! - deadline misses (realtime): an output published more than one base
 //!   period (wall) after its chain's origin; plant ticks more than one period
-//!   behind the schedule.
+//!   behind the schedule; consecutive misses are counted once more as one
+//!   stall.
 //!
 //! Statistics are HDR histograms (3 significant digits), in µs.
 
@@ -41,6 +42,12 @@ pub struct Misses {
     pub component: String,
     pub misses: u64,
     pub of: u64,
+    /// Runs of consecutive outputs (ticks, for the plant) with a miss: one
+    /// 10 ms stall of a 1 kHz loop is 10 misses and 1 stall.
+    pub stalls: u64,
+    /// Plant only: the most any tick was behind schedule, µs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub worst_behind_us: Option<f64>,
 }
 
 /// Everything `atitude latency` reports.
@@ -148,10 +155,12 @@ pub fn analyse(records: &[Record], realtime: bool, base_period_wall_ns: u64) -> 
     let mut e2e = Acc::new("truth → command received by the plant");
     let mut e2e_applied = Acc::new("truth → command applied (next plant tick)");
     let mut jitter = Acc::new("plant tick period |actual − nominal|");
-    let mut miss: Vec<(String, u64, u64)> = ["gyro", "horizon", "sun", "estimate", "command"]
-        .iter()
-        .map(|c| (c.to_string(), 0, 0))
-        .collect();
+    // (component, misses, of, stalls, whether its previous output missed)
+    let mut miss: Vec<(String, u64, u64, u64, bool)> =
+        ["gyro", "horizon", "sun", "estimate", "command"]
+            .iter()
+            .map(|c| (c.to_string(), 0, 0, 0, false))
+            .collect();
     let period = base_period_wall_ns;
     let (plant_late, plant_ticks) = if realtime {
         let ticks = steps.iter().map(|k| (*k, truth[k].tick_mono_ns));
@@ -160,7 +169,7 @@ pub fn analyse(records: &[Record], realtime: bool, base_period_wall_ns: u64) -> 
             steps.len() as u64,
         )
     } else {
-        (0, 0)
+        (atitude_runtime::Lateness::default(), 0)
     };
     let mut seen_cmd = None;
     let mut prev_tick = None;
@@ -200,7 +209,7 @@ pub fn analyse(records: &[Record], realtime: bool, base_period_wall_ns: u64) -> 
                 jitter.raw.push(d as f64 / 1e3);
             }
             prev_tick = Some(t.tick_mono_ns);
-            for (c, m, of) in miss.iter_mut() {
+            for (c, m, of, stalls, prev_missed) in miss.iter_mut() {
                 let p = if c == "command" {
                     cmds.get(&k).copied()
                 } else {
@@ -208,9 +217,12 @@ pub fn analyse(records: &[Record], realtime: bool, base_period_wall_ns: u64) -> 
                 };
                 if let Some((tpub, origin)) = p {
                     *of += 1;
-                    if tpub > origin + period {
+                    let missed = tpub > origin + period;
+                    if missed {
                         *m += 1;
+                        *stalls += u64::from(!*prev_missed);
                     }
+                    *prev_missed = missed;
                 }
             }
         }
@@ -232,10 +244,12 @@ pub fn analyse(records: &[Record], realtime: bool, base_period_wall_ns: u64) -> 
         jit.push(jitter.stats());
         deadline_misses.push(Misses {
             component: "plant (ticks > 1 period behind schedule)".into(),
-            misses: plant_late,
+            misses: plant_late.late,
             of: plant_ticks,
+            stalls: plant_late.stalls,
+            worst_behind_us: Some(plant_late.worst_behind_ns as f64 / 1e3),
         });
-        for (c, m, of) in miss {
+        for (c, m, of, stalls, _) in miss {
             let name = match c.as_str() {
                 "estimate" => "estimator".to_string(),
                 "command" => "controller".to_string(),
@@ -245,6 +259,8 @@ pub fn analyse(records: &[Record], realtime: bool, base_period_wall_ns: u64) -> 
                 component: name,
                 misses: m,
                 of,
+                stalls,
+                worst_behind_us: None,
             });
         }
     }
@@ -311,11 +327,21 @@ impl std::fmt::Display for LatencyReport {
             }
         }
         if !self.deadline_misses.is_empty() {
-            write!(f, "  deadline misses:")?;
+            writeln!(
+                f,
+                "  {:<44}{:>8}{:>10}{:>10}{:>16}",
+                "deadline misses", "missed", "of", "stalls", "worst behind"
+            )?;
             for m in &self.deadline_misses {
-                write!(f, " {} {}/{};", m.component, m.misses, m.of)?;
+                let worst = m
+                    .worst_behind_us
+                    .map_or(String::new(), |w| format!("{:.1} µs", w));
+                let line = format!(
+                    "  {:<44}{:>8}{:>10}{:>10}{:>16}",
+                    m.component, m.misses, m.of, m.stalls, worst
+                );
+                writeln!(f, "{}", line.trim_end())?;
             }
-            writeln!(f)?;
         }
         Ok(())
     }

@@ -56,19 +56,42 @@ pub fn sleep_until(t_ns: u64) -> bool {
     r == 0
 }
 
-/// Ticks more than one period behind schedule, the deadline-miss rule of a
-/// periodic wake-up: `ticks` are (k, wake-up time of tick k, ns), and the
-/// schedule is s0 + k·`period_ns`, s0 being the earliest consistent with
-/// every tick (min over k of t_k − k·P; the log does not carry the t0 the
-/// process used).
-pub fn late_ticks(ticks: impl Iterator<Item = (u64, u64)> + Clone, period_ns: u64) -> u64 {
+/// How far a periodic wake-up fell behind its schedule (see [`late_ticks`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Lateness {
+    /// Ticks more than one period behind schedule: the deadline misses.
+    pub late: u64,
+    /// Stalls: maximal runs of consecutive late ticks (k, k+1, …). One
+    /// 10 ms stall of a 1 kHz loop is 10 late ticks and one stall.
+    pub stalls: u64,
+    /// The most any tick was behind schedule, ns.
+    pub worst_behind_ns: u64,
+}
+
+/// The deadline-miss rule of a periodic wake-up: `ticks` are (k, wake-up
+/// time of tick k, ns) in increasing k, and the schedule is
+/// s0 + k·`period_ns`, s0 being the earliest consistent with every tick
+/// (min over k of t_k − k·P; the log does not carry the t0 the process
+/// used). A tick is late when it is more than one period behind.
+pub fn late_ticks(ticks: impl Iterator<Item = (u64, u64)> + Clone, period_ns: u64) -> Lateness {
     let behind = |(k, t): (u64, u64)| t as i128 - k as i128 * period_ns as i128;
     let Some(s0) = ticks.clone().map(behind).min() else {
-        return 0;
+        return Lateness::default();
     };
-    ticks
-        .filter(|&kt| behind(kt) - s0 > period_ns as i128)
-        .count() as u64
+    let mut out = Lateness::default();
+    let mut prev_late: Option<u64> = None;
+    for (k, t) in ticks {
+        let b = (behind((k, t)) - s0) as u64;
+        out.worst_behind_ns = out.worst_behind_ns.max(b);
+        if b > period_ns {
+            out.late += 1;
+            if prev_late.is_none_or(|p| p + 1 != k) {
+                out.stalls += 1;
+            }
+            prev_late = Some(k);
+        }
+    }
+    out
 }
 
 /// Install the tracing subscriber of a process (binaries only): to stderr,
@@ -108,7 +131,16 @@ mod tests {
                 }
         };
         let ticks: Vec<(u64, u64)> = (0..8).map(|k| (k, t(k))).collect();
-        assert_eq!(super::late_ticks(ticks.iter().copied(), p), 1);
-        assert_eq!(super::late_ticks(std::iter::empty(), p), 0);
+        let l = super::late_ticks(ticks.iter().copied(), p);
+        assert_eq!((l.late, l.stalls, l.worst_behind_ns), (1, 1, 1500));
+        assert_eq!(
+            super::late_ticks(std::iter::empty(), p),
+            super::Lateness::default()
+        );
+        // a stall of ticks 2-4 (each 2 P behind) and another at tick 7: 4 late
+        // ticks in 2 stalls
+        let t = |k: u64| k * p + if matches!(k, 2..=4 | 7) { 2 * p } else { 0 };
+        let l = super::late_ticks((0..10).map(|k| (k, t(k))), p);
+        assert_eq!((l.late, l.stalls, l.worst_behind_ns), (4, 2, 2 * p));
     }
 }

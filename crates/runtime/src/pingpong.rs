@@ -295,9 +295,10 @@ pub struct TimerRun {
     /// |actual − nominal period| per tick, ns (`n` samples).
     pub jitter_ns: Vec<u64>,
     /// Ticks more than one period behind the schedule s0 + k·P, s0 being the
-    /// earliest schedule consistent with all the ticks: the plant's
-    /// deadline-miss rule applied to a timer that does no work.
-    pub late: usize,
+    /// earliest schedule consistent with all the ticks, and the stalls they
+    /// form: the plant's deadline-miss rule applied to a timer that does no
+    /// work.
+    pub late: crate::Lateness,
     /// Ticks checked for `late` (`n` + 1).
     pub ticks: usize,
 }
@@ -308,14 +309,18 @@ pub fn timer_jitter(period: Duration, n: usize) -> TimerRun {
     let start = crate::monotonic_ns() + p;
     let mut wake = Vec::with_capacity(n + 1);
     for i in 0..=n {
-        crate::sleep_until(start + i as u64 * p);
+        // as the plant waits: again if a signal woke it early
+        let target = start + i as u64 * p;
+        while crate::monotonic_ns() < target {
+            crate::sleep_until(target);
+        }
         wake.push(crate::monotonic_ns());
     }
     let jitter_ns = wake
         .windows(2)
         .map(|w| (w[1] as i64 - w[0] as i64 - p as i64).unsigned_abs())
         .collect();
-    let late = crate::late_ticks(wake.iter().enumerate().map(|(k, &t)| (k as u64, t)), p) as usize;
+    let late = crate::late_ticks(wake.iter().enumerate().map(|(k, &t)| (k as u64, t)), p);
     TimerRun {
         jitter_ns,
         late,
