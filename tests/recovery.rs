@@ -325,3 +325,68 @@ fn a_hung_role_is_named_when_the_loop_stalls() {
     nothing_left(pid, &out);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// In realtime a hung role stops no one, so the launcher's watchdog finds
+/// it: the gyro, SIGSTOPped at 100 s, is named within timeout_s / 2 (1 s
+/// wall) with the topic it went silent on and the input that went on, is
+/// killed and (with `on_failure = "restart"`) started again; it publishes
+/// to the end of the run, and nobody else is blamed. Without a restart
+/// policy the run stops with the gyro's exit code and the same reason.
+#[test]
+fn a_hung_role_in_realtime_is_found_killed_and_restarted() {
+    let _one = serial();
+    let dir = scratch("hang-rt");
+    let sc = common::root().join("launch/faults/hang-gyro-realtime.toml");
+    let out = dir.join("restart");
+    let (_, pid) = run_ok(&sc, &out);
+    let events = std::fs::read_to_string(out.join("events.log")).expect("events.log");
+    let found = events
+        .lines()
+        .filter(|l| l.contains("stopped answering"))
+        .collect::<Vec<_>>();
+    assert_eq!(found.len(), 1, "{events}");
+    assert!(
+        found[0].starts_with("`gyro` stopped answering: nothing on `atitude/gyro` after step")
+            && found[0].contains("while `atitude/truth` went on")
+            && found[0].ends_with("killing it"),
+        "{events}"
+    );
+    assert!(
+        events.contains("restarting `gyro` (restart 1 of"),
+        "{events}"
+    );
+    // the restarted gyro publishes again up to the last step (3000)
+    export(&out);
+    let gyro = column(&out.join("export/gyro.csv"), "header_step");
+    let last = gyro.iter().map(|(k, _)| *k).max().expect("gyro messages");
+    assert_eq!(last, 3000, "the restarted gyro did not reach the end");
+    nothing_left(pid, &out);
+
+    // the same without a restart policy: the run stops, naming the gyro
+    let text = std::fs::read_to_string(&sc)
+        .expect("scenario")
+        .replace("on_failure = \"restart\"", "on_failure = \"stop\"");
+    let sc2 = dir.join("no-restart.toml");
+    std::fs::write(&sc2, text).expect("scenario written");
+    let out2 = dir.join("stop");
+    let (o, pid2) = common::atitude_cmd(&[
+        "run",
+        sc2.to_str().expect("utf-8"),
+        "--out",
+        out2.to_str().expect("utf-8"),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(
+        o.status.code(),
+        Some(i32::from(atitude::launch::role_exit_code("gyro"))),
+        "{err}"
+    );
+    assert!(
+        err.contains("role `gyro` failed: killed by signal 9")
+            && err.contains("`gyro` stopped answering: nothing on `atitude/gyro`")
+            && err.contains("the launcher killed it"),
+        "{err}"
+    );
+    nothing_left(pid2, &out2);
+    let _ = std::fs::remove_dir_all(&dir);
+}

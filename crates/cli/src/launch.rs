@@ -306,6 +306,20 @@ pub fn run_observed(
         )
         .ok()
     });
+    // realtime: the hang watchdog's view of every stream (nobody waits for
+    // anyone there, so a stuck role would otherwise go unnoticed)
+    let realtime = sc.clock == atitude_sim::scenario::Clock::Realtime;
+    let mut taps: Vec<Box<dyn Tap>> = match (&node, realtime) {
+        (Some(n), true) => streams_tapped(n, crate::app::queue_steps(sc)),
+        _ => Vec::new(),
+    };
+    let hang_after = Duration::from_secs_f64(sc.runtime.timeout_s / 2.0).max(
+        3 * Duration::from_nanos(sc.ctl_steps() * sc.params().base_step_ns())
+            .div_f64(sc.runtime.pace),
+    );
+    let watchdog =
+        std::cell::RefCell::new(crate::watchdog::Watchdog::new(hang_after, sc.ctl_steps()));
+    let hung_notes = std::cell::RefCell::new(Vec::<(String, String)>::new());
     let bar = crate::progress::Bar::new(sc.n_steps(), sc.duration_s);
     if !progress || !primary {
         bar.hide();
@@ -341,6 +355,25 @@ pub fn run_observed(
                 if let Some(k) = last {
                     bar.set(k);
                     logged_step = k;
+                    if realtime {
+                        watchdog
+                            .borrow_mut()
+                            .saw("atitude/progress", k, false, Instant::now());
+                    }
+                }
+            }
+            if realtime {
+                let now = Instant::now();
+                let mut w = watchdog.borrow_mut();
+                for t in taps.iter_mut() {
+                    if let Some((k, ended)) = t.newest() {
+                        w.saw(t.topic(), k, ended, now);
+                    }
+                }
+                if let Some((role, why)) = w.hung(now, &here) {
+                    (events.borrow_mut())(&format!("{why}: killing it"));
+                    hung_notes.borrow_mut().push((role.to_string(), why));
+                    return Poll::Unresponsive(role.to_string());
                 }
             }
             if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
@@ -378,6 +411,7 @@ pub fn run_observed(
             }
             Event::Exited { .. } => {}
             Event::Restarted { role, pid, n, max } => {
+                watchdog.borrow_mut().restarted(role, Instant::now());
                 (events.borrow_mut())(&format!(
                     "restarting `{role}` (restart {n} of {max}, pid {pid}): it rejoins the running loop"
                 ));
@@ -385,6 +419,7 @@ pub fn run_observed(
         },
     );
     bar.finish();
+    drop(taps);
     drop(progress_in);
     drop(node);
     let removed = dom.remove_all();
@@ -399,6 +434,9 @@ pub fn run_observed(
         let mut message = format!("role `{role}` failed: {e}");
         if !detail.is_empty() {
             message += &format!("\n  {detail}");
+        }
+        if let Some((_, why)) = hung_notes.borrow().iter().rev().find(|(r, _)| r == role) {
+            message += &format!("\n  {why}; the launcher killed it");
         }
         if let Some(stall) = stalled(&rd, &report.exits, role) {
             message += &format!("\n  {stall}");
@@ -426,7 +464,6 @@ pub fn run_observed(
             rd.log().display()
         ));
     }
-    let realtime = sc.clock == atitude_sim::scenario::Clock::Realtime;
     let mut left_out = 0;
     let summary = crate::runlog::outputs(sc, Some(&rd.dir), |obs| {
         left_out = crate::runlog::replay(
@@ -465,6 +502,66 @@ pub fn run_observed(
         sc.duration_s / wall
     ));
     Ok(Outcome::Ok(Box::new((summary, latency))))
+}
+
+/// A launcher's subscriber on one stream, for the hang watchdog.
+trait Tap {
+    fn topic(&self) -> &'static str;
+    /// The newest step that arrived since the last call, and whether the
+    /// last-of-run message was among them.
+    fn newest(&mut self) -> Option<(u64, bool)>;
+}
+
+impl<T: atitude_msgs::Message> Tap
+    for atitude_runtime::port::Input<iceoryx2::prelude::ipc::Service, T>
+{
+    fn topic(&self) -> &'static str {
+        T::TOPIC.name
+    }
+
+    fn newest(&mut self) -> Option<(u64, bool)> {
+        self.drain().ok()?;
+        let mut out = None;
+        while let Some(m) = self.pop() {
+            let h = m.header();
+            let ended = out.is_some_and(|(_, e)| e) || h.flags & atitude_msgs::FLAG_LAST != 0;
+            out = Some((h.step, ended));
+        }
+        out
+    }
+}
+
+/// Subscribers on the loop's streams (those that cannot be opened are left
+/// out: the watchdog then does not judge their publishers).
+fn streams_tapped(
+    node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
+    ctl: usize,
+) -> Vec<Box<dyn Tap>> {
+    use atitude_msgs::{Command, Estimate, Gyro, Horizon, Sun, Truth};
+    use atitude_runtime::port::{Check, Input};
+    fn tap<T: atitude_msgs::Message>(
+        node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
+        ctl: usize,
+    ) -> Option<Box<dyn Tap>> {
+        match Input::<_, T>::open(node, ctl, Check::Any) {
+            Ok(i) => Some(Box::new(i)),
+            Err(e) => {
+                tracing::warn!(topic = T::TOPIC.name, "hang watchdog: not watching: {e}");
+                None
+            }
+        }
+    }
+    [
+        tap::<Truth>(node, ctl),
+        tap::<Gyro>(node, ctl),
+        tap::<Horizon>(node, ctl),
+        tap::<Sun>(node, ctl),
+        tap::<Estimate>(node, ctl),
+        tap::<Command>(node, ctl),
+    ]
+    .into_iter()
+    .flatten()
+    .collect()
 }
 
 /// The stream topics in the order of the loop, with their publishers.
@@ -516,6 +613,12 @@ fn stalled(rd: &RunDir, exits: &[(String, Exit)], failed: &str) -> Option<String
 /// of processes that are gone, one line each.
 fn report_dead_nodes(dom: &Domain, say: &mut dyn FnMut(&str)) {
     for d in dom.remove_dead_nodes::<iceoryx2::prelude::ipc::Service>() {
+        if d.name.is_empty() && !d.removed {
+            // a node whose details cannot be read yet (its process is still
+            // tearing it down): the next look, or the run's end, takes it
+            tracing::debug!("iceoryx2: a dead node without readable details; left for later");
+            continue;
+        }
         say(&format!(
             "iceoryx2: node `{}` of dead process {} {}",
             d.name,

@@ -10,3 +10,4 @@ pub mod progress;
 pub mod replay;
 pub mod report;
 pub mod runlog;
+pub mod watchdog;

@@ -136,6 +136,10 @@ pub enum Poll {
     Kill(String),
     /// Send SIGSTOP to this role now: it hangs (an injected fault).
     Hang(String),
+    /// Send SIGKILL to this role now: it has stopped answering (the
+    /// launcher's watchdog). It then fails, and is restarted if its policy
+    /// says so.
+    Unresponsive(String),
 }
 
 /// What the supervisor tells the launcher as the run goes.
@@ -347,17 +351,22 @@ pub fn run(
             match &poll() {
                 Poll::Continue => {}
                 Poll::Interrupt => was_interrupted = true,
-                p @ (Poll::Kill(role) | Poll::Hang(role)) => {
-                    let sig = if matches!(p, Poll::Kill(_)) {
-                        libc::SIGKILL
-                    } else {
+                p @ (Poll::Kill(role) | Poll::Hang(role) | Poll::Unresponsive(role)) => {
+                    let sig = if matches!(p, Poll::Hang(_)) {
                         libc::SIGSTOP
+                    } else {
+                        libc::SIGKILL
                     };
                     if let Some(i) = specs.iter().position(|s| s.role == *role)
                         && exits[i].is_none()
                         && !due.iter().any(|d| d.0 == i)
                     {
-                        tracing::info!(role, sig = signal_name(sig), "injected fault");
+                        let why = if matches!(p, Poll::Unresponsive(_)) {
+                            "stopped answering"
+                        } else {
+                            "injected fault"
+                        };
+                        tracing::info!(role, sig = signal_name(sig), "{why}");
                         kill(pids[i], sig);
                     }
                 }
