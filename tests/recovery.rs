@@ -351,6 +351,15 @@ fn a_hung_role_in_realtime_is_found_killed_and_restarted() {
             && found[0].ends_with("killing it"),
         "{events}"
     );
+    // named after timeout_s / 2 = 1 s of silence (plus a poll), before the
+    // estimator's own 2 s timeout
+    let silent_s: f64 = found[0]
+        .split(" for ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|x| x.parse().ok())
+        .expect("the silence in s");
+    assert!((1.0..2.0).contains(&silent_s), "{silent_s} s: {}", found[0]);
     assert!(
         events.contains("restarting `gyro` (restart 1 of"),
         "{events}"

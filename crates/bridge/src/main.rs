@@ -25,7 +25,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use atitude::app::{CommonArgs, Ctx, Fail, Ipc, main_with};
-use atitude_msgs::topics::{COMMAND, ESTIMATE};
+use atitude_msgs::topics::COMMAND;
 use atitude_msgs::{
     Command, Estimate, FLAG_LAST, Gyro, GyroTruth, Horizon, Message, Progress, Ready, Sun, Truth,
 };
@@ -283,7 +283,7 @@ struct Out<T: Message> {
     last_sent: bool,
     sent: u64,
     /// Base steps between two messages of the topic (the control period's
-    /// for estimates and commands, else 1).
+    /// for commands, else 1).
     stride: u64,
     next_step: u64,
 }
@@ -348,7 +348,7 @@ fn out_of<T: Message>(
             zpub,
             last_sent: false,
             sent: 0,
-            stride: if [ESTIMATE, COMMAND].contains(&T::TOPIC) {
+            stride: if T::TOPIC == COMMAND {
                 ctx.sc.ctl_steps()
             } else {
                 1

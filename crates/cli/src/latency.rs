@@ -42,8 +42,9 @@ pub struct Misses {
     pub component: String,
     pub misses: u64,
     pub of: u64,
-    /// Runs of consecutive outputs (ticks, for the plant) with a miss: one
-    /// 10 ms stall of a 1 kHz loop is 10 misses and 1 stall.
+    /// Runs of misses, one output (tick, for the plant) after the other
+    /// among those in the log: one 10 ms stall of a 1 kHz loop is 10
+    /// misses and 1 stall.
     pub stalls: u64,
     /// Plant only: the most any tick was behind schedule, µs.
     #[serde(skip_serializing_if = "Option::is_none")]

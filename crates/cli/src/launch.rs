@@ -311,14 +311,27 @@ pub fn run_observed(
     let realtime = sc.clock == atitude_sim::scenario::Clock::Realtime;
     let mut taps: Vec<Box<dyn Tap>> = match (&node, realtime) {
         (Some(n), true) => streams_tapped(n, crate::app::queue_steps(sc)),
+        (None, true) => {
+            say(
+                "warning: the launcher has no iceoryx2 node: no progress bar and no hang watchdog in this run",
+            );
+            Vec::new()
+        }
         _ => Vec::new(),
     };
-    let hang_after = Duration::from_secs_f64(sc.runtime.timeout_s / 2.0).max(
-        3 * Duration::from_nanos(sc.ctl_steps() * sc.params().base_step_ns())
-            .div_f64(sc.runtime.pace),
-    );
-    let watchdog =
-        std::cell::RefCell::new(crate::watchdog::Watchdog::new(hang_after, sc.ctl_steps()));
+    let hang_after =
+        Duration::from_secs_f64(sc.runtime.timeout_s / 2.0).max(Duration::from_millis(500));
+    let mut wd = crate::watchdog::Watchdog::new(hang_after, sc.ctl_steps());
+    for w in crate::watchdog::WATCHED {
+        let delays = atitude_model::faults::topic_delays(&sc.faults, w.topic);
+        if let Some(d) = delays.iter().map(|d| d.delay_ns).max() {
+            wd.allow(w.topic, Duration::from_nanos(d));
+        }
+    }
+    let watchdog = std::cell::RefCell::new(wd);
+    // after the last truth step, every role has this long to exit
+    let exit_within = Duration::from_secs_f64(sc.runtime.timeout_s).max(Duration::from_secs(5));
+    let mut truth_ended: Option<Instant> = None;
     let hung_notes = std::cell::RefCell::new(Vec::<(String, String)>::new());
     let bar = crate::progress::Bar::new(sc.n_steps(), sc.duration_s);
     if !progress || !primary {
@@ -345,7 +358,7 @@ pub fn run_observed(
         &specs,
         deadline,
         Duration::from_secs(2),
-        || {
+        |running| {
             if let Some(p) = progress_in.as_mut() {
                 let _ = p.drain();
                 let mut last = None;
@@ -368,9 +381,24 @@ pub fn run_observed(
                 for t in taps.iter_mut() {
                     if let Some((k, ended)) = t.newest() {
                         w.saw(t.topic(), k, ended, now);
+                        if ended && t.topic() == atitude_msgs::topics::TRUTH.name {
+                            truth_ended.get_or_insert(now);
+                        }
                     }
                 }
-                if let Some((role, why)) = w.hung(now, &here) {
+                if let Some(at) = truth_ended
+                    && now.saturating_duration_since(at) > exit_within
+                    && let Some(role) = here.iter().find(|r| running(r))
+                {
+                    let why = format!(
+                        "`{role}` did not exit {:.1} s after the run's last step",
+                        now.saturating_duration_since(at).as_secs_f64()
+                    );
+                    (events.borrow_mut())(&format!("{why}: killing it"));
+                    hung_notes.borrow_mut().push((role.to_string(), why));
+                    return Poll::Unresponsive(role.to_string());
+                }
+                if let Some((role, why)) = w.hung(now, &|r| here.contains(&r) && running(r)) {
                     (events.borrow_mut())(&format!("{why}: killing it"));
                     hung_notes.borrow_mut().push((role.to_string(), why));
                     return Poll::Unresponsive(role.to_string());
@@ -411,7 +439,8 @@ pub fn run_observed(
             }
             Event::Exited { .. } => {}
             Event::Restarted { role, pid, n, max } => {
-                watchdog.borrow_mut().restarted(role, Instant::now());
+                watchdog.borrow_mut().restarted(role);
+                hung_notes.borrow_mut().retain(|(r, _)| r != role);
                 (events.borrow_mut())(&format!(
                     "restarting `{role}` (restart {n} of {max}, pid {pid}): it rejoins the running loop"
                 ));
@@ -613,10 +642,14 @@ fn stalled(rd: &RunDir, exits: &[(String, Exit)], failed: &str) -> Option<String
 /// of processes that are gone, one line each.
 fn report_dead_nodes(dom: &Domain, say: &mut dyn FnMut(&str)) {
     for d in dom.remove_dead_nodes::<iceoryx2::prelude::ipc::Service>() {
-        if d.name.is_empty() && !d.removed {
-            // a node whose details cannot be read yet (its process is still
-            // tearing it down): the next look, or the run's end, takes it
-            tracing::debug!("iceoryx2: a dead node without readable details; left for later");
+        if d.name.is_empty() {
+            // a node whose details cannot be read (its process was still
+            // creating or tearing it down): nothing to name; the next look,
+            // or the run's end, takes what is left
+            tracing::debug!(
+                removed = d.removed,
+                "iceoryx2: a dead node without readable details"
+            );
             continue;
         }
         say(&format!(

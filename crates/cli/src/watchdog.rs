@@ -99,34 +99,49 @@ struct Seen {
     ended: bool,
 }
 
-/// Per-topic last steps and who has been reported.
+/// Per-topic last steps, who owes a message since when, and who has been
+/// reported.
 #[derive(Debug)]
 pub struct Watchdog {
     after: Duration,
     ctl_steps: u64,
     seen: [Seen; WATCHED.len()],
+    /// The role's last step when all its inputs had gone past its next one,
+    /// and since when: it owes a message from then on.
+    due: [Option<(u64, Instant)>; WATCHED.len()],
+    /// Extra time a role is allowed (a delay fault on its topic).
+    allowance: [Duration; WATCHED.len()],
     /// Reported as hung and not started again since.
     reported: [bool; WATCHED.len()],
-    /// Started again at: not judged until `after` has passed since.
-    restarted_at: [Option<Instant>; WATCHED.len()],
 }
 
 impl Watchdog {
-    /// A role is hung when its output has not advanced for `after` while
-    /// every input it answers went on past its next step (`ctl_steps`: base
-    /// steps per control period) and is still going within the last `after`.
+    /// A role is hung when it has owed a message for longer than `after`:
+    /// every input it answers went past its next step (`ctl_steps`: base
+    /// steps per control period; any new input, for the recorder's
+    /// progress) that long ago, is still going, and it published nothing
+    /// since.
     pub fn new(after: Duration, ctl_steps: u64) -> Self {
         Self {
             after,
             ctl_steps,
             seen: [Seen::default(); WATCHED.len()],
+            due: [None; WATCHED.len()],
+            allowance: [Duration::ZERO; WATCHED.len()],
             reported: [false; WATCHED.len()],
-            restarted_at: [None; WATCHED.len()],
         }
     }
 
     fn index(topic: &str) -> Option<usize> {
         WATCHED.iter().position(|w| w.topic == topic)
+    }
+
+    /// Allow the publisher of `topic` `extra` on top (its messages are
+    /// delayed on purpose by that much).
+    pub fn allow(&mut self, topic: &str, extra: Duration) {
+        if let Some(i) = Self::index(topic) {
+            self.allowance[i] = self.allowance[i].max(extra);
+        }
     }
 
     /// The newest step seen on `topic` at `now` (`ended`: its last-of-run
@@ -142,45 +157,51 @@ impl Watchdog {
         s.ended |= ended;
     }
 
-    /// `role` was started again at `now`: its silence counts from then (its
-    /// topic does not count as having gone on for the roles downstream).
-    pub fn restarted(&mut self, role: &str, now: Instant) {
+    /// `role` was started again: it is judged again from its first new
+    /// message (a process that hangs before that is left to the roles'
+    /// own timeouts), and its old messages no longer count as its topic
+    /// going on for the roles downstream.
+    pub fn restarted(&mut self, role: &str) {
         for (i, w) in WATCHED.iter().enumerate() {
             if w.role == role {
                 self.reported[i] = false;
-                self.restarted_at[i] = Some(now);
+                self.due[i] = None;
+                self.seen[i].last = None;
             }
         }
     }
 
-    /// The first role, among `watch`ed ones, that is hung at `now`, with
-    /// what shows it; each is reported once until it is started again.
-    pub fn hung(&mut self, now: Instant, watch: &[&str]) -> Option<(&'static str, String)> {
+    /// The first role, among the `running` ones, that is hung at `now`, with
+    /// what shows it; each is reported once until it is started again. Call
+    /// it on every poll: it keeps track of who owes a message since when.
+    pub fn hung(
+        &mut self,
+        now: Instant,
+        running: &dyn Fn(&str) -> bool,
+    ) -> Option<(&'static str, String)> {
         for (i, w) in WATCHED.iter().enumerate() {
             let s = self.seen[i];
-            if self.reported[i] || s.ended || !watch.contains(&w.role) {
+            // not started yet (start-up has its own timeout), ended, down
+            let Some((k, at)) = s
+                .last
+                .filter(|_| !self.reported[i] && !s.ended && running(w.role))
+            else {
+                self.due[i] = None;
                 continue;
-            }
-            // not started yet: start-up has its own timeout
-            let Some((k, at)) = s.last else { continue };
-            let at = self.restarted_at[i].map_or(at, |r| r.max(at));
-            let silent = now.saturating_duration_since(at);
-            if silent <= self.after {
-                continue;
-            }
-            // every input went on after its last output, and still goes: a
-            // role waiting for a silent input is not the one that is stuck
+            };
+            // its next message: every input must have gone past it, and
+            // still be going, for the role to owe it; a role that waits for
+            // a silent input is not the one that is stuck
             let next = match w.stride {
-                Stride::Base => k + 1,
-                Stride::Control => k + self.ctl_steps,
-                Stride::Untimed => 0,
+                Stride::Base => Some(k + 1),
+                Stride::Control => Some(k + self.ctl_steps),
+                Stride::Untimed => None,
             };
             let mut ahead = Vec::new();
             for input in w.inputs {
                 match Self::index(input).and_then(|j| self.seen[j].last) {
                     Some((kin, atin))
-                        if kin >= next
-                            && atin > at
+                        if next.map_or(atin > at, |n| kin >= n)
                             && now.saturating_duration_since(atin) <= self.after =>
                     {
                         ahead.push(format!("`{input}` went on to step {kin}"));
@@ -189,20 +210,34 @@ impl Watchdog {
                 }
             }
             if ahead.len() < w.inputs.len() {
+                self.due[i] = None;
+                continue;
+            }
+            let since = match self.due[i] {
+                Some((dk, since)) if dk == k => since,
+                _ => {
+                    // owed from now (the plant, which answers no one, from
+                    // its last message)
+                    let since = if w.inputs.is_empty() { at } else { now };
+                    self.due[i] = Some((k, since));
+                    since
+                }
+            };
+            if now.saturating_duration_since(since) <= self.after + self.allowance[i] {
                 continue;
             }
             self.reported[i] = true;
-            let mut why = format!(
-                "`{}` stopped answering: nothing on `{}` after step {k} for {:.1} s{}",
-                w.role,
-                w.topic,
-                silent.as_secs_f64(),
-                if self.restarted_at[i].is_some_and(|r| r >= s.last.map_or(r, |l| l.1)) {
-                    " since it was started again"
-                } else {
-                    ""
-                }
-            );
+            let silent = now.saturating_duration_since(at).as_secs_f64();
+            let mut why = match w.stride {
+                Stride::Untimed => format!(
+                    "`{}` stopped answering: its progress on `{}` stayed at {k} for {silent:.1} s",
+                    w.role, w.topic
+                ),
+                _ => format!(
+                    "`{}` stopped answering: nothing on `{}` after step {k} for {silent:.1} s",
+                    w.role, w.topic
+                ),
+            };
             if !ahead.is_empty() {
                 why += &format!(", while {}", ahead.join(", "));
             }
@@ -217,141 +252,191 @@ mod tests {
     use super::*;
 
     const ALL: [&str; 7] = atitude_sim::scenario::ROLES;
+    const MS: Duration = Duration::from_millis(1);
 
-    /// Feed every topic step k at t0 + k·10 ms, except `stuck` after `at`.
-    fn run(w: &mut Watchdog, t0: Instant, steps: u64, stuck: Option<(&str, u64)>) {
-        for k in 0..steps {
-            let now = t0 + Duration::from_millis(10 * k);
-            for x in WATCHED {
-                if stuck.is_some_and(|(t, at)| t == x.topic && k > at) {
-                    continue;
+    /// A loop at 10 ms a base step, control every 10 steps, polled every
+    /// `poll` steps; `quiet(topic, k)` says a topic publishes nothing at
+    /// step k. Returns the reports as (step, role).
+    struct Sim {
+        w: Watchdog,
+        t0: Instant,
+        poll: u64,
+        reports: Vec<(u64, &'static str, String)>,
+    }
+
+    impl Sim {
+        fn new(after_ms: u64, poll: u64) -> Self {
+            Self {
+                w: Watchdog::new(Duration::from_millis(after_ms), 10),
+                t0: Instant::now(),
+                poll,
+                reports: Vec::new(),
+            }
+        }
+
+        fn run(&mut self, ks: std::ops::Range<u64>, quiet: impl Fn(&str, u64) -> bool) {
+            for k in ks {
+                let now = self.t0 + 10 * k as u32 * MS;
+                for x in WATCHED {
+                    let on_its_step = x.topic != "atitude/command" || k % 10 == 0;
+                    if on_its_step && !quiet(x.topic, k) {
+                        self.w.saw(x.topic, k, false, now);
+                    }
                 }
-                w.saw(x.topic, k, false, now);
+                if k % self.poll == 0 {
+                    while let Some((role, why)) = self.w.hung(now, &|r| ALL.contains(&r)) {
+                        self.reports.push((k, role, why));
+                    }
+                }
             }
         }
     }
 
+    /// The gyro is stuck from step 41; the estimator, the controller and
+    /// the recorder's progress wait for it, as they do in the loop.
+    fn gyro_stuck(t: &str, k: u64, from: u64, to: u64) -> bool {
+        let waits = [
+            "atitude/gyro",
+            "atitude/estimate",
+            "atitude/command",
+            "atitude/progress",
+        ];
+        waits.contains(&t) && (from..to).contains(&k)
+    }
+
     #[test]
-    fn a_silent_role_whose_input_goes_on_is_hung_once_until_restarted() {
-        let t0 = Instant::now();
-        let mut w = Watchdog::new(Duration::from_millis(500), 10);
-        run(&mut w, t0, 100, Some(("atitude/gyro", 40)));
-        // 590 ms after step 40: the gyro, and only it (the estimator's
-        // input is the gyro, which stopped)
-        let now = t0 + Duration::from_millis(990);
-        let (role, why) = w.hung(now, &ALL).expect("the gyro is hung");
-        assert_eq!(role, "gyro");
+    fn only_the_stuck_role_is_named_and_not_its_waiting_peers_when_it_comes_back() {
+        let mut sim = Sim::new(500, 5);
+        sim.run(0..120, |t, k| gyro_stuck(t, k, 41, 1000));
+        let found: Vec<_> = sim.reports.iter().map(|r| (r.0, r.1)).collect();
+        // owed from the first poll after step 41 (45), reported 500 ms later
+        assert_eq!(found, [(100, "gyro")], "{:?}", sim.reports);
+        let why = &sim.reports[0].2;
         assert!(
-            why.contains("after step 40") && why.contains("`atitude/truth` went on to step 99"),
+            why.contains("nothing on `atitude/gyro` after step 40 for 0.6 s")
+                && why.contains("`atitude/truth` went on to step 100"),
             "{why}"
         );
-        assert_eq!(w.hung(now, &ALL), None, "reported once");
-        // started again at 990 ms, and still silent while the rest goes on:
-        // hung again once `after` has passed since the restart, not before
-        w.restarted("gyro", now);
-        let feed = |w: &mut Watchdog, ks: std::ops::RangeInclusive<u64>| {
-            for k in ks {
-                for x in WATCHED.iter().filter(|x| x.topic != "atitude/gyro") {
-                    w.saw(x.topic, k, false, t0 + Duration::from_millis(10 * k));
-                }
-            }
-        };
-        feed(&mut w, 100..=145);
-        assert_eq!(w.hung(t0 + Duration::from_millis(1450), &ALL), None);
-        feed(&mut w, 146..=160);
+        // killed and started again: it comes back at step 130, and the
+        // estimator, the controller (at its next control instant, 130) and
+        // the recorder follow; nobody else is named, whenever the polls fall
+        sim.w.restarted("gyro");
+        for poll in [1, 3, 5, 7] {
+            let mut s = Sim::new(500, poll);
+            s.run(0..120, |t, k| gyro_stuck(t, k, 41, 130));
+            s.w.restarted("gyro");
+            s.reports.clear();
+            s.run(120..400, |t, k| gyro_stuck(t, k, 41, 130));
+            assert!(s.reports.is_empty(), "poll {poll}: {:?}", s.reports);
+        }
+        // the restarted gyro stuck again: named again
+        sim.run(120..400, |t, k| {
+            gyro_stuck(t, k, 41, 1000) && !(130..200).contains(&k)
+        });
         assert_eq!(
-            w.hung(t0 + Duration::from_millis(1600), &ALL).map(|h| h.0),
-            Some("gyro")
+            sim.reports.iter().map(|r| r.1).collect::<Vec<_>>(),
+            ["gyro", "gyro"]
         );
     }
 
     #[test]
-    fn nobody_is_hung_while_everything_goes_on_or_after_the_end() {
-        let t0 = Instant::now();
-        let mut w = Watchdog::new(Duration::from_millis(500), 10);
-        run(&mut w, t0, 100, None);
-        assert_eq!(w.hung(t0 + Duration::from_millis(1000), &ALL), None);
-        // the whole loop stops (the end of the run): the plant is silent
-        // with no input; it is hung unless its last message came
+    fn a_controller_is_owed_a_command_only_from_its_next_control_instant() {
+        // polled every step, `after` shorter than the control period
+        // (100 ms): a healthy controller is never named
+        let mut sim = Sim::new(30, 1);
+        sim.run(0..300, |_, _| false);
+        assert!(sim.reports.is_empty(), "{:?}", sim.reports);
+        // one that stops after step 100 is, 30 ms after its estimate
+        // reached 110
+        sim.run(300..400, |_, _| false);
+        let mut sim = Sim::new(30, 1);
+        sim.run(0..300, |t, k| t == "atitude/command" && k > 100);
+        assert_eq!(sim.reports[0].0, 114, "{:?}", sim.reports);
+        assert_eq!(sim.reports[0].1, "controller");
+        assert!(
+            sim.reports[0]
+                .2
+                .contains("`atitude/estimate` went on to step 114")
+        );
+    }
+
+    #[test]
+    fn a_silent_plant_is_named_alone() {
+        let mut sim = Sim::new(500, 5);
+        sim.run(0..200, |t, k| k > 20 && t != "atitude/horizon");
+        let found: Vec<_> = sim.reports.iter().map(|r| (r.0, r.1)).collect();
+        // its last message at step 20 (200 ms), named at the first poll
+        // after 700 ms; the horizon answers no one after it stopped
+        assert_eq!(found, [(75, "plant")], "{:?}", sim.reports);
+        assert!(
+            sim.reports[0]
+                .2
+                .contains("nothing on `atitude/truth` after step 20")
+        );
+    }
+
+    #[test]
+    fn the_end_of_the_run_a_stopped_role_and_an_allowed_delay_are_not_hangs() {
+        // everything ends at step 100 with the last-of-run flags
+        let mut sim = Sim::new(500, 5);
+        sim.run(0..101, |_, _| false);
+        let end = sim.t0 + 1000 * MS;
         for x in WATCHED {
-            w.saw(
-                x.topic,
-                100,
-                x.topic == "atitude/truth",
-                t0 + Duration::from_secs(1),
+            sim.w.saw(x.topic, 100, x.topic != "atitude/progress", end);
+        }
+        for ms in (1000..10_000).step_by(50) {
+            assert_eq!(
+                sim.w
+                    .hung(sim.t0 + Duration::from_millis(ms), &|r| ALL.contains(&r)),
+                None
             );
         }
-        assert_eq!(w.hung(t0 + Duration::from_secs(5), &ALL), None);
-        // a silent role that is not watched here (another host's) is not judged
-        let mut w = Watchdog::new(Duration::from_millis(500), 10);
-        run(&mut w, t0, 100, Some(("atitude/sun", 10)));
-        assert_eq!(
-            w.hung(t0 + Duration::from_millis(990), &["gyro", "plant"]),
-            None
-        );
-        assert_eq!(
-            w.hung(t0 + Duration::from_millis(990), &ALL).map(|h| h.0),
-            Some("sun")
-        );
-    }
-
-    #[test]
-    fn a_controller_waiting_for_its_next_control_instant_is_not_hung() {
-        let t0 = Instant::now();
-        let mut w = Watchdog::new(Duration::from_millis(500), 10);
-        // commands at 0, 10, …, 100; everything else to step 103, then the
-        // estimate stops (its gyro hung): the controller, whose next command
-        // is at 110, is waiting, not stuck
-        for k in 0..=103 {
-            let now = t0 + Duration::from_millis(10 * k);
-            for x in WATCHED {
-                if x.topic != "atitude/command" || k % 10 == 0 {
-                    w.saw(x.topic, k, false, now);
-                }
-            }
-        }
-        for k in 104..=200 {
-            let now = t0 + Duration::from_millis(10 * k);
+        // a role that is not running (down, or on another host) is not judged
+        let mut sim = Sim::new(500, 5);
+        sim.run(0..50, |t, k| gyro_stuck(t, k, 41, 1000));
+        for ms in (500..3000).step_by(50) {
+            let now = sim.t0 + Duration::from_millis(ms);
             for t in ["atitude/truth", "atitude/horizon", "atitude/sun"] {
-                w.saw(t, k, false, now);
+                sim.w.saw(t, ms / 10, false, now);
+            }
+            assert_eq!(sim.w.hung(now, &|r| r != "gyro"), None);
+        }
+        // running again: owed from then
+        let mut named = None;
+        for ms in (3000..4000).step_by(50) {
+            let now = sim.t0 + Duration::from_millis(ms);
+            for t in ["atitude/truth", "atitude/horizon", "atitude/sun"] {
+                sim.w.saw(t, ms / 10, false, now);
+            }
+            if let Some((role, _)) = sim.w.hung(now, &|r| ALL.contains(&r)) {
+                named.get_or_insert((ms, role));
             }
         }
-        let hung: Vec<_> = std::iter::from_fn(|| w.hung(t0 + Duration::from_millis(2000), &ALL))
-            .map(|h| h.0)
-            .collect();
-        assert_eq!(hung, ["gyro"]);
-        // the estimate going on past 110 without a command: hung
-        let mut w2 = Watchdog::new(Duration::from_millis(500), 10);
-        for k in 0..=200 {
-            let now = t0 + Duration::from_millis(10 * k);
-            for x in WATCHED {
-                if x.topic != "atitude/command" || (k % 10 == 0 && k <= 100) {
-                    w2.saw(x.topic, k, false, now);
-                }
-            }
-        }
-        let (role, why) = w2
-            .hung(t0 + Duration::from_millis(2000), &ALL)
-            .expect("the controller is hung");
-        assert_eq!(role, "controller");
-        assert!(
-            why.contains("`atitude/estimate` went on to step 200"),
-            "{why}"
+        assert_eq!(named, Some((3550, "gyro")));
+        // a delay fault on the Sun topic allows it 2 s more
+        let mut sim = Sim::new(500, 5);
+        sim.w.allow("atitude/sun", 2000 * MS);
+        sim.run(0..400, |t, k| t == "atitude/sun" && (50..300).contains(&k));
+        assert!(sim.reports.is_empty(), "{:?}", sim.reports);
+        sim.run(400..700, |t, k| t == "atitude/sun" && k >= 400);
+        assert_eq!(
+            sim.reports.iter().map(|r| (r.0, r.1)).collect::<Vec<_>>(),
+            [(655, "sun")]
         );
     }
 
     #[test]
-    fn a_silent_plant_is_hung_on_its_own() {
-        let t0 = Instant::now();
-        let mut w = Watchdog::new(Duration::from_millis(500), 10);
-        run(&mut w, t0, 50, Some(("atitude/truth", 20)));
-        let (role, why) = w
-            .hung(t0 + Duration::from_millis(800), &ALL)
-            .expect("the plant is hung");
-        assert_eq!(role, "plant");
+    fn a_stuck_recorder_is_named_by_its_progress() {
+        let mut sim = Sim::new(500, 5);
+        sim.run(0..200, |t, k| t == "atitude/progress" && k > 60);
+        assert_eq!(sim.reports.len(), 1, "{:?}", sim.reports);
+        assert_eq!(sim.reports[0].1, "recorder");
         assert!(
-            why.contains("nothing on `atitude/truth` after step 20"),
-            "{why}"
+            sim.reports[0]
+                .2
+                .contains("its progress on `atitude/progress` stayed at 60"),
+            "{}",
+            sim.reports[0].2
         );
     }
 }

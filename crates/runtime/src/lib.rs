@@ -61,8 +61,9 @@ pub fn sleep_until(t_ns: u64) -> bool {
 pub struct Lateness {
     /// Ticks more than one period behind schedule: the deadline misses.
     pub late: u64,
-    /// Stalls: maximal runs of consecutive late ticks (k, k+1, …). One
-    /// 10 ms stall of a 1 kHz loop is 10 late ticks and one stall.
+    /// Stalls: maximal runs of late ticks, one after the other among the
+    /// ticks given (a tick missing from them neither ends nor starts one).
+    /// One 10 ms stall of a 1 kHz loop is 10 late ticks and one stall.
     pub stalls: u64,
     /// The most any tick was behind schedule, ns.
     pub worst_behind_ns: u64,
@@ -79,17 +80,16 @@ pub fn late_ticks(ticks: impl Iterator<Item = (u64, u64)> + Clone, period_ns: u6
         return Lateness::default();
     };
     let mut out = Lateness::default();
-    let mut prev_late: Option<u64> = None;
+    let mut prev_late = false;
     for (k, t) in ticks {
         let b = (behind((k, t)) - s0) as u64;
         out.worst_behind_ns = out.worst_behind_ns.max(b);
-        if b > period_ns {
+        let late = b > period_ns;
+        if late {
             out.late += 1;
-            if prev_late.is_none_or(|p| p + 1 != k) {
-                out.stalls += 1;
-            }
-            prev_late = Some(k);
+            out.stalls += u64::from(!prev_late);
         }
+        prev_late = late;
     }
     out
 }
@@ -142,5 +142,9 @@ mod tests {
         let t = |k: u64| k * p + if matches!(k, 2..=4 | 7) { 2 * p } else { 0 };
         let l = super::late_ticks((0..10).map(|k| (k, t(k))), p);
         assert_eq!((l.late, l.stalls, l.worst_behind_ns), (4, 2, 2 * p));
+        // tick 3 missing from the log: ticks 2 and 4 are still one stall, as
+        // a role's outputs are counted
+        let l = super::late_ticks((0..10).filter(|&k| k != 3).map(|k| (k, t(k))), p);
+        assert_eq!((l.late, l.stalls), (3, 2));
     }
 }

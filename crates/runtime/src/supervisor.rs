@@ -226,13 +226,15 @@ fn backoff(n: u32) -> Duration {
 }
 
 /// Start every spec and supervise until all have exited. `deadline` bounds
-/// the whole run; `poll` is called every 50 ms, to honour Ctrl-C and the
-/// injected kills; `event` hears of every exit and restart.
+/// the whole run; `poll` is called every 50 ms, to honour Ctrl-C, the
+/// injected kills and the launcher's watchdog, with a test of whether a
+/// role's process is running now (not exited, not waiting for its
+/// restart); `event` hears of every exit and restart.
 pub fn run(
     specs: &[Spec],
     deadline: Option<Duration>,
     grace: Duration,
-    mut poll: impl FnMut() -> Poll,
+    mut poll: impl FnMut(&dyn Fn(&str) -> bool) -> Poll,
     mut event: impl FnMut(Event<'_>),
 ) -> Result<Report, SuperviseError> {
     let (tx, rx) = mpsc::channel::<(usize, Option<ExitStatus>)>();
@@ -348,7 +350,13 @@ pub fn run(
             exits[i] = Some(e);
         }
         if stopping.is_none() {
-            match &poll() {
+            let running = |role: &str| {
+                specs
+                    .iter()
+                    .position(|s| s.role == role)
+                    .is_some_and(|i| exits[i].is_none() && !due.iter().any(|d| d.0 == i))
+            };
+            match &poll(&running) {
                 Poll::Continue => {}
                 Poll::Interrupt => was_interrupted = true,
                 p @ (Poll::Kill(role) | Poll::Hang(role) | Poll::Unresponsive(role)) => {
@@ -445,7 +453,7 @@ mod tests {
             &specs,
             Some(Duration::from_secs(20)),
             Duration::from_secs(2),
-            || Poll::Continue,
+            |_| Poll::Continue,
             |ev| match ev {
                 Event::Exited { role, exit } => exited.push((role.to_string(), exit.clone())),
                 Event::Restarted { role, n, max, .. } => restarted.push((role.to_string(), n, max)),
