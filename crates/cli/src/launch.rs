@@ -321,17 +321,14 @@ pub fn run_observed(
     };
     let hang_after =
         Duration::from_secs_f64(sc.runtime.timeout_s / 2.0).max(Duration::from_millis(500));
-    let mut wd = crate::watchdog::Watchdog::new(hang_after, sc.ctl_steps());
-    for w in crate::watchdog::WATCHED {
-        let delays = atitude_model::faults::topic_delays(&sc.faults, w.topic);
-        if let Some(d) = delays.iter().map(|d| d.delay_ns).max() {
-            wd.allow(w.topic, Duration::from_nanos(d));
-        }
-    }
+    let (wd, delays) = watchdog_for(sc, hang_after);
     let watchdog = std::cell::RefCell::new(wd);
-    // after the last truth step, every role has this long to exit
-    let exit_within = Duration::from_secs_f64(sc.runtime.timeout_s).max(Duration::from_secs(5));
-    let mut truth_ended: Option<Instant> = None;
+    // after the first last-of-run message, every role has this long to exit
+    // (the delay faults' delays on top); the recorder, which may still be
+    // writing and syncing a long log, a minute more
+    let exit_within =
+        Duration::from_secs_f64(sc.runtime.timeout_s).max(Duration::from_secs(5)) + delays;
+    let mut run_ended: Option<Instant> = None;
     let hung_notes = std::cell::RefCell::new(Vec::<(String, String)>::new());
     let bar = crate::progress::Bar::new(sc.n_steps(), sc.duration_s);
     if !progress || !primary {
@@ -369,9 +366,13 @@ pub fn run_observed(
                     bar.set(k);
                     logged_step = k;
                     if realtime {
-                        watchdog
-                            .borrow_mut()
-                            .saw("atitude/progress", k, false, Instant::now());
+                        watchdog.borrow_mut().saw(
+                            "atitude/progress",
+                            k,
+                            false,
+                            atitude_runtime::monotonic_ns(),
+                            Instant::now(),
+                        );
                     }
                 }
             }
@@ -379,16 +380,25 @@ pub fn run_observed(
                 let now = Instant::now();
                 let mut w = watchdog.borrow_mut();
                 for t in taps.iter_mut() {
-                    if let Some((k, ended)) = t.newest() {
-                        w.saw(t.topic(), k, ended, now);
-                        if ended && t.topic() == atitude_msgs::topics::TRUTH.name {
-                            truth_ended.get_or_insert(now);
+                    if let Some((k, ended, t_pub)) = t.newest() {
+                        w.saw(t.topic(), k, ended, t_pub, now);
+                        if ended {
+                            run_ended.get_or_insert(now);
                         }
                     }
                 }
-                if let Some(at) = truth_ended
-                    && now.saturating_duration_since(at) > exit_within
-                    && let Some(role) = here.iter().find(|r| running(r))
+                let late = |role: &str| {
+                    run_ended.is_some_and(|at| {
+                        let extra = if role == "recorder" {
+                            Duration::from_secs(60)
+                        } else {
+                            Duration::ZERO
+                        };
+                        now.saturating_duration_since(at) > exit_within + extra
+                    })
+                };
+                if let Some(role) = here.iter().find(|r| running(r) && late(r))
+                    && let Some(at) = run_ended
                 {
                     let why = format!(
                         "`{role}` did not exit {:.1} s after the run's last step",
@@ -439,7 +449,9 @@ pub fn run_observed(
             }
             Event::Exited { .. } => {}
             Event::Restarted { role, pid, n, max } => {
-                watchdog.borrow_mut().restarted(role);
+                watchdog
+                    .borrow_mut()
+                    .restarted(role, atitude_runtime::monotonic_ns());
                 hung_notes.borrow_mut().retain(|(r, _)| r != role);
                 (events.borrow_mut())(&format!(
                     "restarting `{role}` (restart {n} of {max}, pid {pid}): it rejoins the running loop"
@@ -533,12 +545,41 @@ pub fn run_observed(
     Ok(Outcome::Ok(Box::new((summary, latency))))
 }
 
+/// The hang watchdog of a realtime run, with its allowances: a delay
+/// fault's delay on its topic, one wall-clock tick for the plant (it owes
+/// its next tick from its last), one control period for the controller (it
+/// answers only the estimates of its control instants, which a gap in the
+/// estimates may skip), and `after` again for the recorder (a batch of a
+/// lagging recorder may take that long). Also the sum of the delays (for
+/// the end of the run).
+fn watchdog_for(sc: &Scenario, after: Duration) -> (crate::watchdog::Watchdog, Duration) {
+    let mut wd = crate::watchdog::Watchdog::new(after, sc.ctl_steps());
+    let mut all = Duration::ZERO;
+    for w in crate::watchdog::WATCHED {
+        let delays =
+            atitude_model::faults::topic_delays(&sc.faults, crate::app::short_topic(w.topic));
+        if let Some(d) = delays.iter().map(|d| d.delay_ns).max() {
+            wd.allow(w.topic, Duration::from_nanos(d));
+            all += Duration::from_nanos(d);
+        }
+    }
+    let tick = Duration::from_nanos(sc.params().base_step_ns()).div_f64(sc.runtime.pace);
+    wd.allow(atitude_msgs::topics::TRUTH.name, tick);
+    wd.allow(
+        atitude_msgs::topics::COMMAND.name,
+        tick * sc.ctl_steps() as u32,
+    );
+    wd.allow(atitude_msgs::topics::PROGRESS.name, after);
+    (wd, all)
+}
+
 /// A launcher's subscriber on one stream, for the hang watchdog.
 trait Tap {
     fn topic(&self) -> &'static str;
-    /// The newest step that arrived since the last call, and whether the
-    /// last-of-run message was among them.
-    fn newest(&mut self) -> Option<(u64, bool)>;
+    /// The newest step that arrived since the last call, whether the
+    /// last-of-run message was among them, and when the newest was
+    /// published (CLOCK_MONOTONIC, ns).
+    fn newest(&mut self) -> Option<(u64, bool, u64)>;
 }
 
 impl<T: atitude_msgs::Message> Tap
@@ -548,13 +589,13 @@ impl<T: atitude_msgs::Message> Tap
         T::TOPIC.name
     }
 
-    fn newest(&mut self) -> Option<(u64, bool)> {
+    fn newest(&mut self) -> Option<(u64, bool, u64)> {
         self.drain().ok()?;
         let mut out = None;
         while let Some(m) = self.pop() {
             let h = m.header();
-            let ended = out.is_some_and(|(_, e)| e) || h.flags & atitude_msgs::FLAG_LAST != 0;
-            out = Some((h.step, ended));
+            let ended = out.is_some_and(|(_, e, _)| e) || h.flags & atitude_msgs::FLAG_LAST != 0;
+            out = Some((h.step, ended, h.t_pub_mono_ns));
         }
         out
     }
@@ -682,4 +723,35 @@ pub fn latency_of(sc: &Scenario, records: &[atitude_runtime::log::Record]) -> La
 /// A failed role's exit as a string, for tests.
 pub fn describe(e: &Exit) -> String {
     e.to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+    use std::time::Duration;
+
+    /// The allowances of a run: a delay fault names its topic by its short
+    /// name; the plant gets one wall tick, the controller one control
+    /// period (plus its delay), the recorder `after` again.
+    #[test]
+    fn the_watchdog_allows_the_delays_a_wall_tick_and_a_control_period() {
+        let sc = atitude_sim::scenario::Scenario::parse(
+            "clock = \"realtime\"\n[plant]\nrate_hz = 10\n[runtime]\npace = 0.5\n\
+             [[faults]]\nkind = \"delay\"\ntopic = \"command\"\ndelay_ms = 1500\nstart_s = 100\nend_s = 200\n\
+             [[faults]]\nkind = \"delay\"\ntopic = \"sun\"\ndelay_ms = 250\nstart_s = 100\nend_s = 200\n",
+            Path::new("t.toml"),
+        )
+        .expect("scenario");
+        let after = Duration::from_secs(5);
+        let (wd, delays) = super::watchdog_for(&sc, after);
+        let ms = |t: &str| wd.allowance(t).as_millis();
+        // 10 Hz at pace 0.5: a tick is 200 ms of wall time; control every 1 s
+        // simulated = 10 ticks = 2 s of wall time
+        assert_eq!(ms("atitude/truth"), 200);
+        assert_eq!(ms("atitude/command"), 1500 + 2000);
+        assert_eq!(ms("atitude/sun"), 250);
+        assert_eq!(ms("atitude/gyro"), 0);
+        assert_eq!(ms("atitude/progress"), 5000);
+        assert_eq!(delays.as_millis(), 1750);
+    }
 }

@@ -113,6 +113,9 @@ pub struct Watchdog {
     allowance: [Duration; WATCHED.len()],
     /// Reported as hung and not started again since.
     reported: [bool; WATCHED.len()],
+    /// Started again at (CLOCK_MONOTONIC, ns): messages of the dead process
+    /// published before that, still in the launcher's queue, do not count.
+    restarted_ns: [u64; WATCHED.len()],
 }
 
 impl Watchdog {
@@ -129,6 +132,7 @@ impl Watchdog {
             due: [None; WATCHED.len()],
             allowance: [Duration::ZERO; WATCHED.len()],
             reported: [false; WATCHED.len()],
+            restarted_ns: [0; WATCHED.len()],
         }
     }
 
@@ -136,20 +140,28 @@ impl Watchdog {
         WATCHED.iter().position(|w| w.topic == topic)
     }
 
-    /// Allow the publisher of `topic` `extra` on top (its messages are
-    /// delayed on purpose by that much).
+    /// Allow the publisher of `topic` `extra` more, on top of what it has
+    /// (its messages are delayed on purpose, or come at a slower cadence).
     pub fn allow(&mut self, topic: &str, extra: Duration) {
         if let Some(i) = Self::index(topic) {
-            self.allowance[i] = self.allowance[i].max(extra);
+            self.allowance[i] += extra;
         }
     }
 
-    /// The newest step seen on `topic` at `now` (`ended`: its last-of-run
-    /// message was among them).
-    pub fn saw(&mut self, topic: &str, step: u64, ended: bool, now: Instant) {
+    /// What the publisher of `topic` is allowed on top of `after`.
+    pub fn allowance(&self, topic: &str) -> Duration {
+        Self::index(topic).map_or(Duration::ZERO, |i| self.allowance[i])
+    }
+
+    /// The newest step seen on `topic` at `now`, published at `t_pub_ns`
+    /// (CLOCK_MONOTONIC; `ended`: its last-of-run message was among them).
+    pub fn saw(&mut self, topic: &str, step: u64, ended: bool, t_pub_ns: u64, now: Instant) {
         let Some(i) = Self::index(topic) else {
             return;
         };
+        if t_pub_ns < self.restarted_ns[i] {
+            return;
+        }
         let s = &mut self.seen[i];
         if s.last.is_none_or(|(k, _)| step > k) {
             s.last = Some((step, now));
@@ -157,16 +169,18 @@ impl Watchdog {
         s.ended |= ended;
     }
 
-    /// `role` was started again: it is judged again from its first new
-    /// message (a process that hangs before that is left to the roles'
-    /// own timeouts), and its old messages no longer count as its topic
-    /// going on for the roles downstream.
-    pub fn restarted(&mut self, role: &str) {
+    /// `role` was started again at `t_mono_ns` (CLOCK_MONOTONIC): it is
+    /// judged again from its first new message (a process that hangs before
+    /// that is left to the roles' own timeouts), and its old messages,
+    /// including those still queued, no longer count as its topic going on
+    /// for the roles downstream.
+    pub fn restarted(&mut self, role: &str, t_mono_ns: u64) {
         for (i, w) in WATCHED.iter().enumerate() {
             if w.role == role {
                 self.reported[i] = false;
                 self.due[i] = None;
                 self.seen[i].last = None;
+                self.restarted_ns[i] = t_mono_ns;
             }
         }
     }
@@ -254,6 +268,11 @@ mod tests {
     const ALL: [&str; 7] = atitude_sim::scenario::ROLES;
     const MS: Duration = Duration::from_millis(1);
 
+    /// The publish time of step k, ns (10 ms a step).
+    fn ns(k: u64) -> u64 {
+        k * 10_000_000
+    }
+
     /// A loop at 10 ms a base step, control every 10 steps, polled every
     /// `poll` steps; `quiet(topic, k)` says a topic publishes nothing at
     /// step k. Returns the reports as (step, role).
@@ -280,7 +299,7 @@ mod tests {
                 for x in WATCHED {
                     let on_its_step = x.topic != "atitude/command" || k % 10 == 0;
                     if on_its_step && !quiet(x.topic, k) {
-                        self.w.saw(x.topic, k, false, now);
+                        self.w.saw(x.topic, k, false, ns(k), now);
                     }
                 }
                 if k % self.poll == 0 {
@@ -317,19 +336,33 @@ mod tests {
                 && why.contains("`atitude/truth` went on to step 100"),
             "{why}"
         );
-        // killed and started again: it comes back at step 130, and the
-        // estimator, the controller (at its next control instant, 130) and
-        // the recorder follow; nobody else is named, whenever the polls fall
-        sim.w.restarted("gyro");
+        // killed and started again at step 120: it comes back at step 130,
+        // the estimator, the controller (at its next control instant, 140)
+        // and the recorder 1–3 polls later; nobody else is named, whenever
+        // the polls fall
+        let late = |t: &str, k: u64| {
+            gyro_stuck(t, k, 41, 130) || (t != "atitude/gyro" && gyro_stuck(t, k, 41, 145))
+        };
         for poll in [1, 3, 5, 7] {
             let mut s = Sim::new(500, poll);
-            s.run(0..120, |t, k| gyro_stuck(t, k, 41, 130));
-            s.w.restarted("gyro");
+            s.run(0..120, late);
+            s.w.restarted("gyro", ns(120));
             s.reports.clear();
-            s.run(120..400, |t, k| gyro_stuck(t, k, 41, 130));
+            s.run(120..400, late);
             assert!(s.reports.is_empty(), "poll {poll}: {:?}", s.reports);
         }
+        // messages of the dead process still queued after its restart do not
+        // count, and the new one is judged only from its first message: back
+        // 1.5 s after the restart, it is not named
+        let mut s = Sim::new(500, 5);
+        s.run(0..120, |t, k| gyro_stuck(t, k, 41, 1000));
+        s.w.restarted("gyro", ns(120));
+        s.w.saw("atitude/gyro", 41, false, ns(41), s.t0 + 1200 * MS);
+        s.reports.clear();
+        s.run(120..400, |t, k| gyro_stuck(t, k, 41, 270));
+        assert!(s.reports.is_empty(), "{:?}", s.reports);
         // the restarted gyro stuck again: named again
+        sim.w.restarted("gyro", ns(120));
         sim.run(120..400, |t, k| {
             gyro_stuck(t, k, 41, 1000) && !(130..200).contains(&k)
         });
@@ -348,7 +381,6 @@ mod tests {
         assert!(sim.reports.is_empty(), "{:?}", sim.reports);
         // one that stops after step 100 is, 30 ms after its estimate
         // reached 110
-        sim.run(300..400, |_, _| false);
         let mut sim = Sim::new(30, 1);
         sim.run(0..300, |t, k| t == "atitude/command" && k > 100);
         assert_eq!(sim.reports[0].0, 114, "{:?}", sim.reports);
@@ -382,7 +414,8 @@ mod tests {
         sim.run(0..101, |_, _| false);
         let end = sim.t0 + 1000 * MS;
         for x in WATCHED {
-            sim.w.saw(x.topic, 100, x.topic != "atitude/progress", end);
+            sim.w
+                .saw(x.topic, 100, x.topic != "atitude/progress", ns(100), end);
         }
         for ms in (1000..10_000).step_by(50) {
             assert_eq!(
@@ -397,7 +430,7 @@ mod tests {
         for ms in (500..3000).step_by(50) {
             let now = sim.t0 + Duration::from_millis(ms);
             for t in ["atitude/truth", "atitude/horizon", "atitude/sun"] {
-                sim.w.saw(t, ms / 10, false, now);
+                sim.w.saw(t, ms / 10, false, ns(ms / 10), now);
             }
             assert_eq!(sim.w.hung(now, &|r| r != "gyro"), None);
         }
@@ -406,7 +439,7 @@ mod tests {
         for ms in (3000..4000).step_by(50) {
             let now = sim.t0 + Duration::from_millis(ms);
             for t in ["atitude/truth", "atitude/horizon", "atitude/sun"] {
-                sim.w.saw(t, ms / 10, false, now);
+                sim.w.saw(t, ms / 10, false, ns(ms / 10), now);
             }
             if let Some((role, _)) = sim.w.hung(now, &|r| ALL.contains(&r)) {
                 named.get_or_insert((ms, role));
