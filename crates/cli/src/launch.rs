@@ -397,21 +397,27 @@ pub fn run_observed(
                         now.saturating_duration_since(at) > exit_within + extra
                     })
                 };
-                if let Some(role) = here.iter().find(|r| running(r) && late(r))
-                    && let Some(at) = run_ended
-                {
-                    let why = format!(
-                        "`{role}` did not exit {:.1} s after the run's last step",
-                        now.saturating_duration_since(at).as_secs_f64()
-                    );
+                // a role still running after the end, or one that has stopped
+                // answering: say why and kill it
+                let stuck = run_ended
+                    .and_then(|at| {
+                        let role = here.iter().find(|r| running(r) && late(r))?;
+                        Some((
+                            role.to_string(),
+                            format!(
+                                "`{role}` did not exit {:.1} s after the run's last step",
+                                now.saturating_duration_since(at).as_secs_f64()
+                            ),
+                        ))
+                    })
+                    .or_else(|| {
+                        w.hung(now, &|r| here.contains(&r) && running(r))
+                            .map(|(role, why)| (role.to_string(), why))
+                    });
+                if let Some((role, why)) = stuck {
                     (events.borrow_mut())(&format!("{why}: killing it"));
-                    hung_notes.borrow_mut().push((role.to_string(), why));
-                    return Poll::Unresponsive(role.to_string());
-                }
-                if let Some((role, why)) = w.hung(now, &|r| here.contains(&r) && running(r)) {
-                    (events.borrow_mut())(&format!("{why}: killing it"));
-                    hung_notes.borrow_mut().push((role.to_string(), why));
-                    return Poll::Unresponsive(role.to_string());
+                    hung_notes.borrow_mut().push((role.clone(), why));
+                    return Poll::Unresponsive(role);
                 }
             }
             if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
@@ -634,16 +640,6 @@ fn streams_tapped(
     .collect()
 }
 
-/// The stream topics in the order of the loop, with their publishers.
-const PIPELINE: [(&str, &str); 6] = [
-    ("atitude/truth", "plant"),
-    ("atitude/gyro", "gyro"),
-    ("atitude/horizon", "horizon"),
-    ("atitude/sun", "sun"),
-    ("atitude/estimate", "estimator"),
-    ("atitude/command", "controller"),
-];
-
 /// Where the loop stalled, from the recorder's log: the topic whose last
 /// logged step is the earliest (the most upstream one on a tie), if its
 /// publisher was still running when the run was stopped and is not the role
@@ -668,7 +664,9 @@ fn stalled(rd: &RunDir, exits: &[(String, Exit)], failed: &str) -> Option<String
     let (i, k) = (0..5)
         .filter_map(|i| last[i].map(|k| (i, k)))
         .min_by_key(|&(i, k)| (k, i))?;
-    let (topic, role) = PIPELINE[i];
+    // the watchdog's table lists the streams in the loop's order, with
+    // their publishers
+    let crate::watchdog::Watched { topic, role, .. } = crate::watchdog::WATCHED[i];
     let alive = exits
         .iter()
         .any(|(r, e)| r == role && matches!(e, Exit::Stopped(_)));

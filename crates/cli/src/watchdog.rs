@@ -34,69 +34,83 @@ pub enum Stride {
     Untimed,
 }
 
+use atitude_msgs::topics::{COMMAND, ESTIMATE, GYRO, HORIZON, PROGRESS, SUN, TRUTH};
+
 const STREAMS: [&str; 6] = [
-    "atitude/truth",
-    "atitude/gyro",
-    "atitude/horizon",
-    "atitude/sun",
-    "atitude/estimate",
-    "atitude/command",
+    TRUTH.name,
+    GYRO.name,
+    HORIZON.name,
+    SUN.name,
+    ESTIMATE.name,
+    COMMAND.name,
 ];
 
 /// The loop's watched topics: every role's output and the inputs it
-/// answers. The recorder's output is its progress, which is the step of the
-/// slowest topic it logs, so it answers all of them.
+/// answers, the six streams first in the loop's order (the launcher's
+/// stall finder relies on it). The recorder's output is its progress, which
+/// is the step of the slowest topic it logs, so it answers all of them.
 pub const WATCHED: [Watched; 7] = [
     Watched {
-        topic: "atitude/truth",
+        topic: TRUTH.name,
         role: "plant",
         inputs: &[],
         stride: Stride::Base,
     },
     Watched {
-        topic: "atitude/gyro",
+        topic: GYRO.name,
         role: "gyro",
-        inputs: &["atitude/truth"],
+        inputs: &[TRUTH.name],
         stride: Stride::Base,
     },
     Watched {
-        topic: "atitude/horizon",
+        topic: HORIZON.name,
         role: "horizon",
-        inputs: &["atitude/truth"],
+        inputs: &[TRUTH.name],
         stride: Stride::Base,
     },
     Watched {
-        topic: "atitude/sun",
+        topic: SUN.name,
         role: "sun",
-        inputs: &["atitude/truth"],
+        inputs: &[TRUTH.name],
         stride: Stride::Base,
     },
     Watched {
-        topic: "atitude/estimate",
+        topic: ESTIMATE.name,
         role: "estimator",
-        inputs: &["atitude/gyro", "atitude/horizon", "atitude/sun"],
+        inputs: &[GYRO.name, HORIZON.name, SUN.name],
         stride: Stride::Base,
     },
     Watched {
-        topic: "atitude/command",
+        topic: COMMAND.name,
         role: "controller",
-        inputs: &["atitude/estimate"],
+        inputs: &[ESTIMATE.name],
         stride: Stride::Control,
     },
     Watched {
-        topic: "atitude/progress",
+        topic: PROGRESS.name,
         role: "recorder",
         inputs: &STREAMS,
         stride: Stride::Untimed,
     },
 ];
 
+/// What the watchdog knows of one watched topic.
 #[derive(Debug, Clone, Copy, Default)]
-struct Seen {
+struct Slot {
     /// Last step seen, and when it advanced.
     last: Option<(u64, Instant)>,
     /// The last-of-run message came: no longer watched.
     ended: bool,
+    /// The publisher's last step when all its inputs had gone past its next
+    /// one, and since when: it owes a message from then on.
+    due: Option<(u64, Instant)>,
+    /// Extra time the publisher is allowed (a delay fault, a slower cadence).
+    allowance: Duration,
+    /// Reported as hung and not started again since.
+    reported: bool,
+    /// Started again at (CLOCK_MONOTONIC, ns): messages of the dead process
+    /// published before that, still in the launcher's queue, do not count.
+    restarted_ns: u64,
 }
 
 /// Per-topic last steps, who owes a message since when, and who has been
@@ -105,17 +119,7 @@ struct Seen {
 pub struct Watchdog {
     after: Duration,
     ctl_steps: u64,
-    seen: [Seen; WATCHED.len()],
-    /// The role's last step when all its inputs had gone past its next one,
-    /// and since when: it owes a message from then on.
-    due: [Option<(u64, Instant)>; WATCHED.len()],
-    /// Extra time a role is allowed (a delay fault on its topic).
-    allowance: [Duration; WATCHED.len()],
-    /// Reported as hung and not started again since.
-    reported: [bool; WATCHED.len()],
-    /// Started again at (CLOCK_MONOTONIC, ns): messages of the dead process
-    /// published before that, still in the launcher's queue, do not count.
-    restarted_ns: [u64; WATCHED.len()],
+    slots: [Slot; WATCHED.len()],
 }
 
 impl Watchdog {
@@ -128,11 +132,7 @@ impl Watchdog {
         Self {
             after,
             ctl_steps,
-            seen: [Seen::default(); WATCHED.len()],
-            due: [None; WATCHED.len()],
-            allowance: [Duration::ZERO; WATCHED.len()],
-            reported: [false; WATCHED.len()],
-            restarted_ns: [0; WATCHED.len()],
+            slots: [Slot::default(); WATCHED.len()],
         }
     }
 
@@ -144,13 +144,13 @@ impl Watchdog {
     /// (its messages are delayed on purpose, or come at a slower cadence).
     pub fn allow(&mut self, topic: &str, extra: Duration) {
         if let Some(i) = Self::index(topic) {
-            self.allowance[i] += extra;
+            self.slots[i].allowance += extra;
         }
     }
 
     /// What the publisher of `topic` is allowed on top of `after`.
     pub fn allowance(&self, topic: &str) -> Duration {
-        Self::index(topic).map_or(Duration::ZERO, |i| self.allowance[i])
+        Self::index(topic).map_or(Duration::ZERO, |i| self.slots[i].allowance)
     }
 
     /// The newest step seen on `topic` at `now`, published at `t_pub_ns`
@@ -159,10 +159,10 @@ impl Watchdog {
         let Some(i) = Self::index(topic) else {
             return;
         };
-        if t_pub_ns < self.restarted_ns[i] {
+        let s = &mut self.slots[i];
+        if t_pub_ns < s.restarted_ns {
             return;
         }
-        let s = &mut self.seen[i];
         if s.last.is_none_or(|(k, _)| step > k) {
             s.last = Some((step, now));
         }
@@ -177,10 +177,11 @@ impl Watchdog {
     pub fn restarted(&mut self, role: &str, t_mono_ns: u64) {
         for (i, w) in WATCHED.iter().enumerate() {
             if w.role == role {
-                self.reported[i] = false;
-                self.due[i] = None;
-                self.seen[i].last = None;
-                self.restarted_ns[i] = t_mono_ns;
+                let s = &mut self.slots[i];
+                s.reported = false;
+                s.due = None;
+                s.last = None;
+                s.restarted_ns = t_mono_ns;
             }
         }
     }
@@ -193,14 +194,15 @@ impl Watchdog {
         now: Instant,
         running: &dyn Fn(&str) -> bool,
     ) -> Option<(&'static str, String)> {
+        let lasts = self.slots.map(|s| s.last);
         for (i, w) in WATCHED.iter().enumerate() {
-            let s = self.seen[i];
+            let s = self.slots[i];
             // not started yet (start-up has its own timeout), ended, down
             let Some((k, at)) = s
                 .last
-                .filter(|_| !self.reported[i] && !s.ended && running(w.role))
+                .filter(|_| !s.reported && !s.ended && running(w.role))
             else {
-                self.due[i] = None;
+                self.slots[i].due = None;
                 continue;
             };
             // its next message: every input must have gone past it, and
@@ -211,36 +213,31 @@ impl Watchdog {
                 Stride::Control => Some(k + self.ctl_steps),
                 Stride::Untimed => None,
             };
-            let mut ahead = Vec::new();
-            for input in w.inputs {
-                match Self::index(input).and_then(|j| self.seen[j].last) {
-                    Some((kin, atin))
-                        if next.map_or(atin > at, |n| kin >= n)
-                            && now.saturating_duration_since(atin) <= self.after =>
-                    {
-                        ahead.push(format!("`{input}` went on to step {kin}"));
-                    }
-                    _ => break,
-                }
-            }
-            if ahead.len() < w.inputs.len() {
-                self.due[i] = None;
+            let input = |t: &str| Self::index(t).and_then(|j| lasts[j]);
+            let owed = w.inputs.iter().all(|t| {
+                input(t).is_some_and(|(kin, atin)| {
+                    next.map_or(atin > at, |n| kin >= n)
+                        && now.saturating_duration_since(atin) <= self.after
+                })
+            });
+            if !owed {
+                self.slots[i].due = None;
                 continue;
             }
-            let since = match self.due[i] {
+            let since = match s.due {
                 Some((dk, since)) if dk == k => since,
                 _ => {
                     // owed from now (the plant, which answers no one, from
                     // its last message)
                     let since = if w.inputs.is_empty() { at } else { now };
-                    self.due[i] = Some((k, since));
+                    self.slots[i].due = Some((k, since));
                     since
                 }
             };
-            if now.saturating_duration_since(since) <= self.after + self.allowance[i] {
+            if now.saturating_duration_since(since) <= self.after + s.allowance {
                 continue;
             }
-            self.reported[i] = true;
+            self.slots[i].reported = true;
             let silent = now.saturating_duration_since(at).as_secs_f64();
             let mut why = match w.stride {
                 Stride::Untimed => format!(
@@ -252,6 +249,11 @@ impl Watchdog {
                     w.role, w.topic
                 ),
             };
+            let ahead: Vec<String> = w
+                .inputs
+                .iter()
+                .filter_map(|t| input(t).map(|(kin, _)| format!("`{t}` went on to step {kin}")))
+                .collect();
             if !ahead.is_empty() {
                 why += &format!(", while {}", ahead.join(", "));
             }
