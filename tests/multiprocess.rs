@@ -75,6 +75,16 @@ fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&text).expect("json")
 }
 
+/// The `started` line of `role`'s log in the run folder `out`.
+fn started_line(out: &Path, role: &str) -> String {
+    let log = std::fs::read_to_string(out.join("logs").join(format!("{role}.log")))
+        .unwrap_or_else(|e| panic!("{role}.log: {e}"));
+    log.lines()
+        .find(|l| l.contains(" started "))
+        .unwrap_or_else(|| panic!("no start line in {role}.log:\n{log}"))
+        .to_string()
+}
+
 fn assert_clean(pid: u32, out: &Path) {
     common::nothing_left(pid, out);
 }
@@ -408,12 +418,7 @@ fn realtime_priority_runs_the_roles_at_sched_fifo() {
         let want = format!(
             "policy=\"{policy}\" priority={priority} exec_policy=\"{policy}\" exec_priority={priority}"
         );
-        let log = std::fs::read_to_string(out.join("logs").join(format!("{role}.log")))
-            .unwrap_or_else(|e| panic!("{role}.log: {e}"));
-        let started = log
-            .lines()
-            .find(|l| l.contains(" started "))
-            .unwrap_or_else(|| panic!("no start line in {role}.log:\n{log}"));
+        let started = started_line(&out, role);
         assert!(started.contains(&want), "{role}: want {want} in {started}");
     }
     assert_eq!(summary(&out)["latency"]["realtime_priority"], 20);
@@ -422,6 +427,89 @@ fn realtime_priority_runs_the_roles_at_sched_fifo() {
         "{stdout}"
     );
     assert_clean(pid, &out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `launch/realtime-1khz.toml`, the shipped one-CPU example: the nominal
+/// scenario at pace 100 (a 1 ms wall tick, 15 s of wall time) with the
+/// loop's roles on CPU 0 and the plant spinning to each tick. The
+/// requirements hold; the plant, the sensors, the estimator and the
+/// controller ran on CPU 0 only, the recorder on the other CPUs; the
+/// plant ticked at 1 ms; every deadline-miss count is present (zero is not
+/// assumed).
+#[test]
+fn the_one_cpu_example_runs_the_loop_on_cpu_0_and_meets_the_requirements() {
+    let _one_at_a_time = serial();
+    let dir = scratch("one-cpu");
+    let out = dir.join("run");
+    let (pid, o) = finish(start_run("launch/realtime-1khz.toml", &out, &[]));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let s = summary(&out);
+    assert_eq!(s["requirements_met"], true, "{stdout}");
+    // the recorder goes to the launcher's other CPUs, if it has any
+    let mine = atitude_runtime::sched::allowed_cpus().expect("this process's CPUs");
+    let others: Vec<usize> = mine.iter().copied().filter(|&c| c != 0).collect();
+    let off_loop =
+        atitude_runtime::sched::cpu_list(if others.is_empty() { &mine } else { &others });
+    for (role, cpus) in [
+        ("plant", "0"),
+        ("gyro", "0"),
+        ("horizon", "0"),
+        ("sun", "0"),
+        ("estimator", "0"),
+        ("controller", "0"),
+        ("recorder", off_loop.as_str()),
+    ] {
+        let started = started_line(&out, role);
+        let want = format!("cpus=\"{cpus}\"");
+        assert!(started.contains(&want), "{role}: want {want} in {started}");
+    }
+    let lat = &s["latency"];
+    // 0.1 s simulated per tick / pace 100 = 1 ms of wall time, ± 0.5 %
+    let p = lat["base_period_us"].as_f64().expect("period");
+    assert!((p - 1000.0).abs() < 5.0, "base period {p} µs");
+    let misses = lat["deadline_misses"].as_array().expect("deadline misses");
+    assert_eq!(misses.len(), 6, "{misses:?}");
+    assert!(
+        misses[0]["of"].as_u64().expect("plant ticks") == 15_001,
+        "{}",
+        misses[0]
+    );
+    assert_clean(pid, &out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `runtime.cpus` naming a CPU the machine does not have: `atitude run`
+/// refuses before starting anything, exit 2, naming the key and the CPU.
+#[test]
+fn a_cpu_the_machine_lacks_is_one_error_before_anything_starts() {
+    let dir = scratch("no-cpu");
+    let sc = dir.join("cpus.toml");
+    std::fs::write(
+        &sc,
+        "name = \"cpus\"\nduration_s = 20.0\nclock = \"realtime\"\n[runtime]\ncpus = [1023]\n",
+    )
+    .expect("scenario");
+    let out = dir.join("run");
+    let o = atitude()
+        .arg("run")
+        .arg(&sc)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("runs");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("cpus.toml: runtime.cpus = [1023]: CPU 1023 cannot run a process here"),
+        "{stderr}"
+    );
+    assert!(!out.exists(), "nothing should have started");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

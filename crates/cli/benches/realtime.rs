@@ -3,8 +3,10 @@
 //! same number of hops and a raw timer wake-up measured in the same run
 //! (half just before the loop, half just after).
 //! Per-hop and end-to-end latency percentiles, period jitter, deadline misses.
-//! Each rate runs twice: at the default policy, and (where permitted) at
-//! `SCHED_FIFO` (`runtime.realtime_priority`), the baselines alike.
+//! Each rate runs three times, the baselines alike: at the default policy;
+//! (where permitted) at `SCHED_FIFO` (`runtime.realtime_priority`); and on
+//! one CPU with a spinning plant (`runtime.cpus = [c]`,
+//! `runtime.plant_spin_us` = one period).
 
 use std::path::Path;
 use std::process::Command;
@@ -25,7 +27,8 @@ fn pct(v: &[u64], q: f64) -> f64 {
 }
 
 /// A raw ring of HOPS processes paced at `period`, `n` traversals: latencies, ns.
-fn raw_chain(period: Duration, n: usize, prio: Prio) -> Vec<u64> {
+/// The members inherit the calling thread's CPUs.
+fn raw_chain(period: Duration, n: usize, cfg: Config) -> Vec<u64> {
     let domain = Domain::unique();
     let driver = RingMember::new(&domain, 0, HOPS).expect("ring driver");
     let exe = std::env::current_exe().expect("bench exe");
@@ -33,13 +36,13 @@ fn raw_chain(period: Duration, n: usize, prio: Prio) -> Vec<u64> {
         .map(|i| {
             let mut c = Command::new(&exe);
             c.args(["--ring-member", domain.name(), &i.to_string()]);
-            if let Some(p) = prio {
+            if let Some(p) = cfg.prio {
                 c.arg((p - 4 + i as i32).to_string());
             }
             c.spawn().expect("ring member")
         })
         .collect();
-    let lat = driver.drive(n, period).expect("ring");
+    let lat = driver.drive(n, period, cfg.spin(period)).expect("ring");
     for mut k in kids {
         let _ = k.wait();
     }
@@ -48,39 +51,94 @@ fn raw_chain(period: Duration, n: usize, prio: Prio) -> Vec<u64> {
     lat
 }
 
-/// Scheduling of one bench configuration: `None` = the default policy,
-/// `Some(P)` = `runtime.realtime_priority = P` for the loop and the same
-/// priorities for the baselines (the driver and the timer at P, like the
-/// plant; ring member i at P − 4 + i, like sensor, estimator, controller).
-type Prio = Option<i32>;
+/// One bench configuration, for the loop and its baselines alike.
+#[derive(Clone, Copy)]
+struct Config {
+    /// `Some(P)`: `runtime.realtime_priority = P` for the loop, and the same
+    /// priorities for the baselines (the driver and the timer at P, like the
+    /// plant; ring member i at P − 4 + i, like sensor, estimator,
+    /// controller). `None`: the default policy.
+    prio: Option<i32>,
+    /// `Some(c)`: the loop's roles on CPU c (`runtime.cpus = [c]`) and the
+    /// plant spinning a whole period to each tick (`runtime.plant_spin_us`);
+    /// the timer, the driver and the ring members on c too, the timer and
+    /// the driver spinning alike.
+    one_cpu: Option<usize>,
+}
 
-fn label(prio: Prio) -> String {
-    match prio {
-        None => "default scheduling (SCHED_OTHER)".into(),
-        Some(p) => format!("SCHED_FIFO, runtime.realtime_priority = {p}"),
+impl Config {
+    fn label(self) -> String {
+        match (self.prio, self.one_cpu) {
+            (Some(p), _) => format!("SCHED_FIFO, runtime.realtime_priority = {p}"),
+            (None, Some(c)) => format!(
+                "one CPU, spinning plant: runtime.cpus = [{c}], runtime.plant_spin_us = one period (SCHED_OTHER)"
+            ),
+            (None, None) => "default scheduling (SCHED_OTHER)".into(),
+        }
+    }
+
+    fn tag(self) -> String {
+        match (self.prio, self.one_cpu) {
+            (Some(p), _) => format!("fifo{p}"),
+            (None, Some(c)) => format!("cpu{c}-spin"),
+            (None, None) => "other".into(),
+        }
+    }
+
+    /// The `[runtime]` lines of the loop's scenario.
+    fn runtime_lines(self, period: Duration) -> String {
+        match (self.prio, self.one_cpu) {
+            (Some(p), _) => format!("realtime_priority = {p}\n"),
+            (None, Some(c)) => format!(
+                "cpus = [{c}]\nplant_spin_us = {}\n",
+                period.as_micros().min(1_000_000)
+            ),
+            (None, None) => String::new(),
+        }
+    }
+
+    /// How long before each tick the plant, the timer and the driver spin.
+    fn spin(self, period: Duration) -> Duration {
+        if self.one_cpu.is_some() {
+            period
+        } else {
+            Duration::ZERO
+        }
     }
 }
 
-/// The raw timer and the raw chain under `prio`, with the loop's processes
+/// The raw timer and the raw chain under `cfg`, with the loop's processes
 /// gone: half of each baseline is taken before the loop and half after, so
 /// that a machine whose speed drifts shows it.
-fn baselines(period: Duration, n_timer: usize, n_chain: usize, prio: Prio) -> (TimerRun, Vec<u64>) {
-    if let Some(p) = prio {
+fn baselines(
+    period: Duration,
+    n_timer: usize,
+    n_chain: usize,
+    cfg: Config,
+) -> (TimerRun, Vec<u64>) {
+    let all = sched::allowed_cpus().expect("this thread's CPUs");
+    if let Some(p) = cfg.prio {
         sched::fifo(p).expect("SCHED_FIFO for the baselines");
     }
-    let timer = timer_jitter(period, n_timer);
-    let chain = raw_chain(period, n_chain, prio);
-    if prio.is_some() {
+    if let Some(c) = cfg.one_cpu {
+        sched::set_affinity_raw(&sched::CpuSet::of(&[c]).expect("cpu")).expect("pin the baselines");
+    }
+    let timer = timer_jitter(period, n_timer, cfg.spin(period));
+    let chain = raw_chain(period, n_chain, cfg);
+    if cfg.prio.is_some() {
         sched::other().expect("back to SCHED_OTHER");
+    }
+    if cfg.one_cpu.is_some() {
+        sched::set_affinity_raw(&sched::CpuSet::of(&all).expect("cpus")).expect("unpin");
     }
     (timer, chain)
 }
 
-/// The realtime bench: the loop at each rate, under each scheduling, with
+/// The realtime bench: the loop at each rate, under each configuration, with
 /// its baselines.
 #[derive(clap::Parser)]
 struct Args {
-    /// Wall seconds of loop per rate and scheduling (the figure is
+    /// Wall seconds of loop per rate and configuration (the figure is
     /// 30; at 100 Hz that gives 300 end-to-end samples, so p99 is the third
     /// largest).
     #[arg(long, default_value_t = 30.0)]
@@ -88,10 +146,15 @@ struct Args {
     /// Base rates, Hz.
     #[arg(long, value_delimiter = ',', default_values_t = [100.0, 1000.0])]
     rates: Vec<f64>,
-    /// Which scheduling to run: `other` (default policy), `fifo`
-    /// (`SCHED_FIFO`, where permitted) or `both`.
-    #[arg(long, default_value = "both", value_parser = ["other", "fifo", "both"])]
-    scheduling: String,
+    /// Which configurations to run, comma-separated: `other` (default
+    /// policy), `fifo` (`SCHED_FIFO`, where permitted), `cpu` (the loop on
+    /// one CPU with a spinning plant), or `all`.
+    #[arg(long, value_delimiter = ',', default_value = "all", value_parser = ["other", "fifo", "cpu", "all"])]
+    scheduling: Vec<String>,
+    /// The CPU of the `cpu` configuration (default: the first this process
+    /// may use).
+    #[arg(long)]
+    cpu: Option<usize>,
     /// Passed by `cargo bench`.
     #[arg(long, hide = true)]
     bench: bool,
@@ -100,16 +163,13 @@ struct Args {
     ring_member: Option<Vec<String>>,
 }
 
-/// One rate under one scheduling: half of the baselines, the loop for
+/// One rate under one configuration: half of the baselines, the loop for
 /// `seconds`, the other half; prints the table.
-fn measure(dir: &Path, seconds: f64, rate: f64, prio: Prio) {
+fn measure(dir: &Path, seconds: f64, rate: f64, cfg: Config) {
     let period = Duration::from_secs_f64(1.0 / rate);
-    let tag = format!(
-        "rt{rate}-{}",
-        prio.map_or("other".into(), |p| format!("fifo{p}"))
-    );
+    let tag = format!("rt{rate}-{}", cfg.tag());
     let sc = dir.join(format!("{tag}.toml"));
-    let prio_line = prio.map_or(String::new(), |p| format!("realtime_priority = {p}\n"));
+    let prio_line = cfg.runtime_lines(period);
     std::fs::write(
         &sc,
         format!(
@@ -124,7 +184,7 @@ fn measure(dir: &Path, seconds: f64, rate: f64, prio: Prio) {
     // the raw timer as many ticks as the loop (its misses are rare events);
     // the chain as many traversals as the loop has control periods
     let (n_timer, n_chain) = (ticks, (ticks / 10).max(300));
-    let before = baselines(period, n_timer / 2, n_chain / 2, prio);
+    let before = baselines(period, n_timer / 2, n_chain / 2, cfg);
     let out = dir.join(&tag);
     let o = Command::new(env!("CARGO_BIN_EXE_atitude"))
         .arg("run")
@@ -138,7 +198,7 @@ fn measure(dir: &Path, seconds: f64, rate: f64, prio: Prio) {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary"))
             .expect("json");
     let lat = &s["latency"];
-    let after = baselines(period, n_timer - n_timer / 2, n_chain - n_chain / 2, prio);
+    let after = baselines(period, n_timer - n_timer / 2, n_chain - n_chain / 2, cfg);
     let drift = format!(
         "baselines before / after the loop, p99 µs: raw chain {:.1} / {:.1}, raw timer {:.1} / {:.1}",
         pct(&before.1, 0.99),
@@ -169,7 +229,7 @@ fn measure(dir: &Path, seconds: f64, rate: f64, prio: Prio) {
     println!(
         "\n=== {rate} Hz base rate (tick {:.0} µs), {} ===",
         1e6 / rate,
-        label(prio)
+        cfg.label()
     );
     println!(
         "{:<46}{:>8}{:>9}{:>9}{:>9}{:>9}{:>9}",
@@ -287,22 +347,37 @@ fn main() {
         .join()
         .expect("probe thread");
     println!(
-        "realtime loop, nominal scenario, pace 1, {} s per rate and scheduling; control every 10 base steps",
+        "realtime loop, nominal scenario, pace 1, {} s per rate and configuration; control every 10 base steps",
         args.seconds
     );
-    let mut prios: Vec<Prio> = Vec::new();
-    if args.scheduling != "fifo" {
-        prios.push(None);
+    let want = |c: &str| args.scheduling.iter().any(|s| s == c || s == "all");
+    let mut configs: Vec<Config> = Vec::new();
+    let plain = Config {
+        prio: None,
+        one_cpu: None,
+    };
+    if want("other") {
+        configs.push(plain);
     }
-    if args.scheduling != "other" {
+    if want("fifo") {
         match &fifo {
-            Ok(()) => prios.push(Some(PRIORITY)),
+            Ok(()) => configs.push(Config {
+                prio: Some(PRIORITY),
+                ..plain
+            }),
             Err(e) => println!("SCHED_FIFO runs skipped: {e}"),
         }
     }
+    if want("cpu") {
+        let first = sched::allowed_cpus().expect("this process's CPUs")[0];
+        configs.push(Config {
+            one_cpu: Some(args.cpu.unwrap_or(first)),
+            ..plain
+        });
+    }
     for &rate in &args.rates {
-        for &prio in &prios {
-            measure(&dir, args.seconds, rate, prio);
+        for &cfg in &configs {
+            measure(&dir, args.seconds, rate, cfg);
         }
     }
     let _ = std::fs::remove_dir_all(&dir);

@@ -145,7 +145,9 @@ pub fn setup(role: &'static str, a: &CommonArgs) -> Result<Ctx, Fail> {
         realtime(&sc, &a.scenario, role, priority)?;
     }
     let (policy, priority) = atitude_runtime::sched::current();
-    tracing::info!(role, domain = domain.name(), scenario = %a.scenario.display(), seed = sc.seed, policy, priority, exec_policy, exec_priority, "started");
+    let cpus = atitude_runtime::sched::allowed_cpus()
+        .map_or_else(|e| e.to_string(), |c| atitude_runtime::sched::cpu_list(&c));
+    tracing::info!(role, domain = domain.name(), scenario = %a.scenario.display(), seed = sc.seed, policy, priority, exec_policy, exec_priority, cpus, "started");
     Ok(Ctx {
         role,
         ctl_steps: queue_steps(&sc),

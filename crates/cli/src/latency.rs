@@ -154,7 +154,7 @@ pub fn analyse(records: &[Record], realtime: bool, base_period_wall_ns: u64) -> 
     let mut est_ctl = Acc::new("estimate → controller");
     let mut cmd_plant = Acc::new("command → plant");
     let mut e2e = Acc::new("truth → command received by the plant");
-    let mut e2e_applied = Acc::new("truth → command applied (next plant tick)");
+    let mut e2e_applied = Acc::new("truth → command applied by the plant");
     let mut jitter = Acc::new("plant tick period |actual − nominal|");
     // (component, misses, of, stalls, whether its previous output missed)
     let mut miss: Vec<(String, u64, u64, u64, bool)> =
@@ -196,9 +196,15 @@ pub fn analyse(records: &[Record], realtime: bool, base_period_wall_ns: u64) -> 
                 cmd_plant.add(t.cmd_recv_mono_ns, *pc);
                 e2e.add(t.cmd_recv_mono_ns, t.cmd_origin_mono_ns);
                 if realtime {
-                    // truth k carries the command applied over [k−1, k): applied at tick k−1
+                    // truth k carries the command applied over [k−1, k): taken at
+                    // tick k−1, or just after it if it arrived between that
+                    // tick's wake-up and the take (the chain ran while the
+                    // plant published)
                     if let Some(prev) = truth.get(&(k - 1)) {
-                        e2e_applied.add(prev.tick_mono_ns, t.cmd_origin_mono_ns);
+                        e2e_applied.add(
+                            prev.tick_mono_ns.max(t.cmd_recv_mono_ns),
+                            t.cmd_origin_mono_ns,
+                        );
                     }
                 }
             }

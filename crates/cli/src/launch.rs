@@ -169,11 +169,15 @@ pub fn roles_here(sc: &Scenario, host: Option<&str>) -> Result<Vec<&'static str>
     }
 }
 
-/// `runtime.realtime_priority`: whether this process may give the roles of
-/// this host their `SCHED_FIFO` priorities, tried on a scratch thread, so
+/// `runtime.cpus` ([`check_cpus`]), then `runtime.realtime_priority`:
+/// whether this process may give the roles of this host their `SCHED_FIFO`
+/// priorities, tried on a scratch thread, so
 /// that a refusal is one message before anything starts rather than one per
 /// role. Every role checks again when it applies its own.
 pub fn check_scheduling(sc: &Scenario, here: &[&str]) -> Result<(), String> {
+    if runs_loop_roles(here) {
+        check_cpus(sc)?;
+    }
     let Some(top) = here.iter().filter_map(|r| sc.role_priority(r)).max() else {
         return Ok(());
     };
@@ -187,6 +191,98 @@ pub fn check_scheduling(sc: &Scenario, here: &[&str]) -> Result<(), String> {
             sc.runtime.realtime_priority.unwrap_or(top)
         )
     })
+}
+
+/// The CPUs of `role` under `runtime.cpus`: the loop's roles and the
+/// bridge (across hosts it carries the loop's messages) on the CPUs named;
+/// the recorder on `off_loop`, the launcher's other CPUs.
+pub fn role_cpus(sc: &Scenario, role: &str, off_loop: Option<&[usize]>) -> Option<Vec<usize>> {
+    match role {
+        "recorder" => off_loop.map(<[usize]>::to_vec),
+        _ => sc.runtime.cpus.clone(),
+    }
+}
+
+/// Whether `here` (the roles of this host) holds one of the loop's roles,
+/// the ones `runtime.cpus` pins.
+fn runs_loop_roles(here: &[&str]) -> bool {
+    here.iter().any(|r| *r != "recorder")
+}
+
+/// Under `runtime.cpus`: the CPUs the launcher may use that the loop's
+/// roles do not, where the launcher and the recorder go, so that nothing
+/// but the loop competes for the loop's CPUs. `None` without the key, on a
+/// host without loop roles, or when there are no others.
+pub fn off_loop_cpus(sc: &Scenario, here: &[&str]) -> Option<Vec<usize>> {
+    let loop_cpus = sc.runtime.cpus.as_ref().filter(|_| runs_loop_roles(here))?;
+    let others: Vec<usize> = atitude_runtime::sched::allowed_cpus()
+        .ok()?
+        .into_iter()
+        .filter(|c| !loop_cpus.contains(c))
+        .collect();
+    (!others.is_empty()).then_some(others)
+}
+
+/// The calling thread moved to other CPUs for as long as this lives, then
+/// back.
+struct Moved(Vec<usize>);
+
+impl Moved {
+    fn to(cpus: &[usize]) -> Option<Self> {
+        use atitude_runtime::sched::{CpuSet, allowed_cpus, set_affinity_raw};
+        let before = allowed_cpus().ok()?;
+        set_affinity_raw(&CpuSet::of(cpus)?).ok()?;
+        Some(Self(before))
+    }
+}
+
+impl Drop for Moved {
+    fn drop(&mut self) {
+        use atitude_runtime::sched::{CpuSet, set_affinity_raw};
+        if let Some(set) = CpuSet::of(&self.0) {
+            let _ = set_affinity_raw(&set);
+        }
+    }
+}
+
+/// `runtime.cpus`: whether a process here may run on every CPU named,
+/// tried on a scratch thread (the kernel keeps only the CPUs that exist
+/// and the cgroup allows, so the probe compares what it got), so that a
+/// wrong number is one message before anything starts. The launcher's own
+/// CPUs do not limit the roles' (`taskset -c 1 atitude run` with
+/// `cpus = [0]` is fine).
+pub fn check_cpus(sc: &Scenario) -> Result<(), String> {
+    use atitude_runtime::sched::{CpuSet, allowed_cpus, cpu_list, set_affinity_raw};
+    let Some(want) = sc.runtime.cpus.clone() else {
+        return Ok(());
+    };
+    let Some(set) = CpuSet::of(&want) else {
+        return Err(format!(
+            "runtime.cpus = {want:?}: CPU numbers must be below {} here",
+            atitude_runtime::sched::MAX_CPUS
+        ));
+    };
+    let got = std::thread::spawn(move || {
+        set_affinity_raw(&set)?;
+        allowed_cpus()
+    })
+    .join()
+    .map_err(|_| "runtime.cpus: the probe thread panicked".to_string())?;
+    let missing: Vec<usize> = match &got {
+        Ok(got) => want.iter().copied().filter(|c| !got.contains(c)).collect(),
+        Err(_) => want.clone(),
+    };
+    if missing.is_empty() {
+        return Ok(());
+    }
+    let here = std::fs::read_to_string("/sys/devices/system/cpu/online")
+        .map(|s| format!("; the machine's online CPUs are {}", s.trim()))
+        .unwrap_or_default();
+    Err(format!(
+        "runtime.cpus = {want:?}: CPU {} cannot run a process here{here}{}",
+        cpu_list(&missing),
+        got.err().map(|e| format!(" ({e})")).unwrap_or_default()
+    ))
 }
 
 /// [`run`], with or without the progress bar, and with one more observer
@@ -222,6 +318,10 @@ pub fn run_observed(
     }
     let here = roles_here(sc, host).map_err(|e| anyhow::anyhow!(e))?;
     let primary = here.contains(&"plant");
+    let off_loop = off_loop_cpus(sc, &here);
+    // the launcher's own thread (its taps, its reaper threads) off the
+    // loop's CPUs too, until the processes are gone
+    let moved = off_loop.as_deref().and_then(Moved::to);
     let dom = Domain::unique();
     let scenario_arg = rd.scenario().to_string_lossy().into_owned();
     let mut specs = Vec::new();
@@ -254,6 +354,7 @@ pub fn run_observed(
             log: rd.process_log(role),
             max_restarts,
             fifo_priority: sc.role_priority(role),
+            cpus: role_cpus(sc, role, off_loop.as_deref()),
         });
     }
     if let Some(h) = host {
@@ -292,6 +393,7 @@ pub fn run_observed(
             log: rd.process_log("bridge"),
             max_restarts: 0,
             fifo_priority: None,
+            cpus: role_cpus(sc, "bridge", off_loop.as_deref()),
         });
     }
     // install the signal handler before anything starts
@@ -469,6 +571,8 @@ pub fn run_observed(
     drop(taps);
     drop(progress_in);
     drop(node);
+    // the summary and the report are not the loop's: back to every CPU
+    drop(moved);
     let removed = dom.remove_all();
     tracing::debug!(removed, "domain resources removed");
     let report = report?;

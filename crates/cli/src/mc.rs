@@ -101,6 +101,15 @@ pub fn run_campaign(sc: &Scenario, plan: &Plan) -> Ran {
             bar.done(failed.load(Ordering::Relaxed));
         }
     };
+    if plan.multiprocess.is_some()
+        && plan.jobs > 1
+        && let Some(cpus) = &sc.runtime.cpus
+    {
+        bar.println(&format!(
+            "warning: runtime.cpus = {cpus:?} with {} jobs: the loops running side by side share those CPUs, so their timing figures disturb each other (--jobs 1 keeps them apart)",
+            plan.jobs
+        ));
+    }
     let t0 = std::time::Instant::now();
     let (campaign, interrupted) = match &plan.multiprocess {
         None => (campaign(sc, plan.runs, plan.jobs, &InProcess, &done), false),

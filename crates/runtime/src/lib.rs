@@ -56,6 +56,24 @@ pub fn sleep_until(t_ns: u64) -> bool {
     r == 0
 }
 
+/// Wait until CLOCK_MONOTONIC reaches `t_ns`: sleep until `spin_ns` before
+/// it, then poll the clock, yielding the CPU between polls, for the rest.
+/// `spin_ns` = 0 is [`sleep_until`] again after an early (signal) wake-up.
+/// The spin costs the CPU its idle time, but no timer interrupt has to wake
+/// the thread at `t_ns`: on a virtual machine, whose host delivers those
+/// late now and then, that is the difference between a tick on time and a
+/// stall of milliseconds (latency.md §5).
+pub fn wait_until(t_ns: u64, spin_ns: u64) {
+    if spin_ns < t_ns {
+        while monotonic_ns() < t_ns - spin_ns {
+            sleep_until(t_ns - spin_ns);
+        }
+    }
+    while monotonic_ns() < t_ns {
+        std::thread::yield_now();
+    }
+}
+
 /// How far a periodic wake-up fell behind its schedule (see [`late_ticks`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Lateness {

@@ -244,7 +244,9 @@ impl RingMember {
     /// The driving member (0): once the ring is closed (a warm-up message
     /// came back), send one message every `period` on CLOCK_MONOTONIC and
     /// time its way round, `n` times. Returns the latencies, ns.
-    pub fn drive(&self, n: usize, period: Duration) -> Result<Vec<u64>, String> {
+    /// Each send is waited for as the plant waits for its tick
+    /// ([`crate::wait_until`], spinning the last `spin`).
+    pub fn drive(&self, n: usize, period: Duration, spin: Duration) -> Result<Vec<u64>, String> {
         let ws = WaitSetBuilder::new()
             .create::<ipc::Service>()
             .map_err(|e| format!("{e:?}"))?;
@@ -270,7 +272,7 @@ impl RingMember {
         let start = crate::monotonic_ns() + p;
         let mut lat = Vec::with_capacity(n);
         for i in 0..n {
-            crate::sleep_until(start + i as u64 * p);
+            crate::wait_until(start + i as u64 * p, spin.as_nanos() as u64);
             let sent = crate::monotonic_ns();
             self.send(Ping {
                 seq: i as u64,
@@ -303,17 +305,14 @@ pub struct TimerRun {
     pub ticks: usize,
 }
 
-/// Run the raw timer (see [`TimerRun`]).
-pub fn timer_jitter(period: Duration, n: usize) -> TimerRun {
+/// Run the raw timer (see [`TimerRun`]), waiting as the plant waits
+/// ([`crate::wait_until`], spinning the last `spin`).
+pub fn timer_jitter(period: Duration, n: usize, spin: Duration) -> TimerRun {
     let p = period.as_nanos() as u64;
     let start = crate::monotonic_ns() + p;
     let mut wake = Vec::with_capacity(n + 1);
     for i in 0..=n {
-        // as the plant waits: again if a signal woke it early
-        let target = start + i as u64 * p;
-        while crate::monotonic_ns() < target {
-            crate::sleep_until(target);
-        }
+        crate::wait_until(start + i as u64 * p, spin.as_nanos() as u64);
         wake.push(crate::monotonic_ns());
     }
     let jitter_ns = wake

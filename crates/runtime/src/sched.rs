@@ -1,5 +1,6 @@
 //! Realtime scheduling of a role's process: `SCHED_FIFO` at a fixed
-//! priority, and its memory locked so that no page fault lands in a tick.
+//! priority, its memory locked so that no page fault lands in a tick, and
+//! the CPUs it may run on.
 //!
 //! Linux applies a policy per thread; [`fifo`] sets the calling thread's,
 //! and threads it starts afterwards inherit it (the plant's command thread).
@@ -135,6 +136,90 @@ pub fn lock_memory() -> Result<(), LockError> {
     }
 }
 
+/// A set of CPUs for [`set_affinity_raw`], built before a fork.
+#[derive(Clone, Copy)]
+pub struct CpuSet(libc::cpu_set_t);
+
+impl std::fmt::Debug for CpuSet {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "CpuSet({})", cpu_list(&self.cpus()))
+    }
+}
+
+/// The highest CPU number a [`CpuSet`] holds, plus one.
+pub const MAX_CPUS: usize = libc::CPU_SETSIZE as usize;
+
+impl CpuSet {
+    /// The set of `cpus`; `None` if one is not below [`MAX_CPUS`].
+    pub fn of(cpus: &[usize]) -> Option<Self> {
+        // SAFETY: cpu_set_t is a plain bit array; all zeros is the empty set.
+        let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+        for &c in cpus {
+            if c >= MAX_CPUS {
+                return None;
+            }
+            // SAFETY: c < CPU_SETSIZE, checked above.
+            unsafe { libc::CPU_SET(c, &mut set) };
+        }
+        Some(Self(set))
+    }
+
+    /// The CPUs in the set, in increasing order.
+    pub fn cpus(&self) -> Vec<usize> {
+        (0..MAX_CPUS)
+            // SAFETY: c < CPU_SETSIZE.
+            .filter(|&c| unsafe { libc::CPU_ISSET(c, &self.0) })
+            .collect()
+    }
+}
+
+/// The CPUs the calling thread may run on (`sched_getaffinity`).
+pub fn allowed_cpus() -> io::Result<Vec<usize>> {
+    // SAFETY: as in CpuSet::of.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: sched_getaffinity writes at most size_of::<cpu_set_t>() bytes
+    // into the set we own.
+    let r = unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
+    if r == 0 {
+        Ok(CpuSet(set).cpus())
+    } else {
+        Err(io::Error::last_os_error())
+    }
+}
+
+/// Restrict the calling thread (and the threads and processes it starts
+/// later) to `set`. No allocation, so it may run between fork and exec.
+pub fn set_affinity_raw(set: &CpuSet) -> io::Result<()> {
+    // SAFETY: sched_setaffinity reads size_of::<cpu_set_t>() bytes from a
+    // set we own.
+    let r = unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set.0) };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(io::Error::last_os_error())
+    }
+}
+
+/// `[0, 1, 2, 5]` as `0-2,5`, the form of `taskset -c` and
+/// `/proc/<pid>/status`.
+pub fn cpu_list(cpus: &[usize]) -> String {
+    let mut out: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < cpus.len() {
+        let mut j = i;
+        while j + 1 < cpus.len() && cpus[j + 1] == cpus[j] + 1 {
+            j += 1;
+        }
+        out.push(if j == i {
+            cpus[i].to_string()
+        } else {
+            format!("{}-{}", cpus[i], cpus[j])
+        });
+        i = j + 1;
+    }
+    out.join(",")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -143,6 +228,28 @@ mod tests {
     fn a_thread_set_to_sched_other_reports_it() {
         let h = std::thread::spawn(|| other().map(|()| current()).map_err(|e| e.to_string()));
         assert_eq!(h.join().expect("thread"), Ok(("SCHED_OTHER", 0)));
+    }
+
+    #[test]
+    fn a_thread_pinned_to_one_of_its_cpus_reports_that_cpu() {
+        let first = allowed_cpus().expect("affinity")[0];
+        let got = std::thread::spawn(move || {
+            set_affinity_raw(&CpuSet::of(&[first]).expect("set"))?;
+            allowed_cpus()
+        })
+        .join()
+        .expect("thread")
+        .expect("pinned");
+        assert_eq!(got, [first]);
+    }
+
+    #[test]
+    fn cpu_sets_and_lists_round_trip() {
+        let set = CpuSet::of(&[5, 0, 1, 2, 9, 10]).expect("in range");
+        assert_eq!(set.cpus(), [0, 1, 2, 5, 9, 10]);
+        assert_eq!(cpu_list(&set.cpus()), "0-2,5,9-10");
+        assert_eq!(cpu_list(&[]), "");
+        assert!(CpuSet::of(&[MAX_CPUS]).is_none());
     }
 
     #[test]

@@ -27,6 +27,9 @@ pub struct Spec {
     /// Start the process at `SCHED_FIFO` with this priority (set between
     /// fork and exec, so a component in any language gets it).
     pub fifo_priority: Option<i32>,
+    /// Start the process on these CPUs only (set between fork and exec;
+    /// its threads and children inherit it). `None` = wherever allowed.
+    pub cpus: Option<Vec<usize>>,
 }
 
 /// How one child ended.
@@ -116,6 +119,17 @@ pub enum SuperviseError {
         priority: i32,
         source: std::io::Error,
     },
+    #[error("cannot start role `{role}` on CPUs {cpus} (runtime.cpus): {source}")]
+    SpawnCpus {
+        role: String,
+        cpus: String,
+        source: std::io::Error,
+    },
+    #[error(
+        "role `{role}`: runtime.cpus {cpus}: CPU numbers must be below {}",
+        crate::sched::MAX_CPUS
+    )]
+    Cpus { role: String, cpus: String },
 }
 
 fn kill(pid: u32, sig: i32) {
@@ -179,10 +193,29 @@ fn spawn(spec: &Spec, append: bool) -> Result<Child, SuperviseError> {
     for (k, v) in &spec.env {
         cmd.env(k, v);
     }
-    if let Some(priority) = spec.fifo_priority {
+    let cpus = match &spec.cpus {
+        Some(list) => Some(
+            crate::sched::CpuSet::of(list).ok_or_else(|| SuperviseError::Cpus {
+                role: spec.role.clone(),
+                cpus: crate::sched::cpu_list(list),
+            })?,
+        ),
+        None => None,
+    };
+    // the CPUs first, so that the process never runs at its realtime
+    // priority on the launcher's CPUs
+    if let Some(set) = cpus {
         use std::os::unix::process::CommandExt as _;
         // SAFETY: the closure runs between fork and exec and only makes one
-        // async-signal-safe system call, allocating nothing.
+        // async-signal-safe system call, allocating nothing (the set was
+        // built before the fork).
+        unsafe {
+            cmd.pre_exec(move || crate::sched::set_affinity_raw(&set));
+        }
+    }
+    if let Some(priority) = spec.fifo_priority {
+        use std::os::unix::process::CommandExt as _;
+        // SAFETY: as above.
         unsafe {
             cmd.pre_exec(move || crate::sched::set_fifo_raw(priority));
         }
@@ -195,6 +228,15 @@ fn spawn(spec: &Spec, append: bool) -> Result<Child, SuperviseError> {
             priority,
             source,
         },
+        // nor with EINVAL: that is the affinity call, none of the CPUs
+        // being online
+        _ if spec.cpus.is_some() && source.raw_os_error() == Some(libc::EINVAL) => {
+            SuperviseError::SpawnCpus {
+                role: spec.role.clone(),
+                cpus: crate::sched::cpu_list(spec.cpus.as_deref().unwrap_or_default()),
+                source,
+            }
+        }
         _ => SuperviseError::Spawn {
             role: spec.role.clone(),
             exe: spec.exe.clone(),
@@ -436,6 +478,7 @@ mod tests {
             log: dir.join(format!("{role}.log")),
             max_restarts,
             fifo_priority: None,
+            cpus: None,
         }
     }
 

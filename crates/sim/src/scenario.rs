@@ -72,6 +72,17 @@ pub struct RuntimeCfg {
     /// estimator two below, the sensors three below (4–99). The recorder
     /// and the bridge keep the default policy. `None` = default policy.
     pub realtime_priority: Option<i32>,
+    /// Realtime: the plant sleeps until this long before each tick and
+    /// then polls the clock, yielding the CPU, until the tick, µs. A tick
+    /// then needs no timer interrupt on time, which a virtual machine's
+    /// host does not always deliver; the price is the CPU's idle time.
+    /// 0 = sleep to the tick (the default).
+    pub plant_spin_us: u64,
+    /// Run the loop's roles (plant, sensors, estimator, controller, a
+    /// swapped-in component too) and the bridge on these CPUs only; the
+    /// recorder and the launcher move to the launcher's other CPUs. The
+    /// same numbers on every host. `None` = anywhere.
+    pub cpus: Option<Vec<usize>>,
 }
 
 impl Default for RuntimeCfg {
@@ -84,6 +95,8 @@ impl Default for RuntimeCfg {
             recorder_lag_periods: 2,
             run_timeout_s: None,
             realtime_priority: None,
+            plant_spin_us: 0,
+            cpus: None,
         }
     }
 }
@@ -481,6 +494,53 @@ impl Scenario {
                     format!("{p}"),
                     "cannot be combined with runtime.spin_us > 0: a role spinning at a realtime priority starves the roles below it",
                 ));
+            }
+        }
+        if rt.plant_spin_us > 0 {
+            let v = format!("{}", rt.plant_spin_us);
+            if rt.plant_spin_us > 1_000_000 {
+                return Err(bad(
+                    "runtime.plant_spin_us",
+                    v,
+                    "must be at most 1000000 µs",
+                ));
+            }
+            if self.clock != Clock::Realtime {
+                return Err(bad(
+                    "runtime.plant_spin_us",
+                    v,
+                    "needs clock = \"realtime\": in lockstep the plant does not wait for the clock",
+                ));
+            }
+            if rt.realtime_priority.is_some() {
+                return Err(bad(
+                    "runtime.plant_spin_us",
+                    v,
+                    "cannot be combined with runtime.realtime_priority: a plant spinning at a realtime priority starves the roles below it on its CPU",
+                ));
+            }
+        }
+        if let Some(cpus) = &rt.cpus {
+            let v = format!("{cpus:?}");
+            if cpus.is_empty() {
+                return Err(bad(
+                    "runtime.cpus",
+                    v,
+                    "must name at least one CPU (leave the key out to run anywhere)",
+                ));
+            }
+            if let Some(c) = cpus.iter().find(|&&c| c >= 1024) {
+                return Err(bad(
+                    "runtime.cpus",
+                    v,
+                    &format!("CPU {c}: CPU numbers must be below 1024"),
+                ));
+            }
+            let mut seen = cpus.clone();
+            seen.sort_unstable();
+            seen.dedup();
+            if seen.len() != cpus.len() {
+                return Err(bad("runtime.cpus", v, "names a CPU twice"));
             }
         }
         if rt.recorder_lag_periods == 0 {
@@ -882,6 +942,41 @@ mod tests {
                 "clock = \"realtime\"\n[runtime]\nrealtime_priority = 50\nspin_us = 20\n",
                 "cannot be combined with runtime.spin_us > 0",
             ),
+        ] {
+            let e = parse(text).unwrap_err().to_string();
+            assert!(e.contains(want), "want `{want}` in: {e}\n{text}");
+        }
+    }
+
+    #[test]
+    fn plant_spin_and_cpus_are_checked() {
+        let s =
+            parse("clock = \"realtime\"\n[runtime]\nplant_spin_us = 1000\ncpus = [0]\n").unwrap();
+        assert_eq!(s.runtime.plant_spin_us, 1000);
+        assert_eq!(s.runtime.cpus.as_deref(), Some(&[0][..]));
+        for (text, want) in [
+            (
+                "[runtime]\nplant_spin_us = 100\n",
+                "runtime.plant_spin_us = 100: needs clock = \"realtime\"",
+            ),
+            (
+                "clock = \"realtime\"\n[runtime]\nplant_spin_us = 1000001\n",
+                "runtime.plant_spin_us = 1000001: must be at most 1000000",
+            ),
+            (
+                "clock = \"realtime\"\n[runtime]\nplant_spin_us = 100\nrealtime_priority = 50\n",
+                "cannot be combined with runtime.realtime_priority",
+            ),
+            (
+                "[runtime]\ncpus = []\n",
+                "runtime.cpus = []: must name at least one CPU",
+            ),
+            ("[runtime]\ncpus = [0, 0]\n", "names a CPU twice"),
+            (
+                "[runtime]\ncpus = [2000]\n",
+                "CPU 2000: CPU numbers must be below 1024",
+            ),
+            ("[runtime]\ncpus = [-1]\n", "line 2, column 9"),
         ] {
             let e = parse(text).unwrap_err().to_string();
             assert!(e.contains(want), "want `{want}` in: {e}\n{text}");

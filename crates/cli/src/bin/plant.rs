@@ -335,7 +335,8 @@ impl CommandThread {
     }
 }
 
-/// Realtime: tick k at `t0 + k·δt/pace` on CLOCK_MONOTONIC: publish truth
+/// Realtime: tick k at `t0 + k·δt/pace` on CLOCK_MONOTONIC (slept to, or
+/// the last `runtime.plant_spin_us` spun to): publish truth
 /// k, take the latest command (zero-order hold), integrate to k+1. Never
 /// waits for anyone; ticks more than a period late are counted. A command
 /// older than [`WATCHDOG_PERIODS`] control periods (its controller, or the
@@ -354,12 +355,11 @@ fn realtime_loop(
     let (mut late, mut max_late) = (0u64, 0u64);
     let watchdog_steps = WATCHDOG_PERIODS * ctx.sc.ctl_steps();
     let (mut stale, mut stale_ticks) = (false, 0u64);
+    let spin_ns = ctx.sc.runtime.plant_spin_us * 1_000;
     let t0 = monotonic_ns() + 2 * period.max(1_000_000);
     for k in 0..=n {
         let target = t0 + k * period;
-        while monotonic_ns() < target {
-            atitude_runtime::sleep_until(target);
-        }
+        atitude_runtime::wait_until(target, spin_ns);
         let woke = monotonic_ns();
         if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
             let _ = cmds.finish();
