@@ -84,6 +84,7 @@ enum Expect {
 const EXPECTATIONS: &[(&str, Expect)] = &[
     ("launch/nominal.toml", Expect::Pass),
     ("launch/realtime.toml", Expect::Pass),
+    ("launch/realtime-1khz.toml", Expect::Pass),
     ("launch/multihost/two-hosts.toml", Expect::Pass),
     ("launch/law-a.toml", Expect::RateFailsAllAxes),
     ("launch/law-b.toml", Expect::Pass),

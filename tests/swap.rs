@@ -38,7 +38,8 @@ fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&text).expect("json")
 }
 
-/// `atitude run` of a shipped scenario into `out`; the launcher's pid and output.
+/// `atitude run` of a shipped scenario (or of an absolute path) into
+/// `out`; the launcher's pid and output.
 fn run(scenario: &str, out: &Path) -> (u32, Output) {
     let child = atitude()
         .arg("run")
@@ -147,6 +148,50 @@ fn python_and_rust_pd_controllers_run_the_loop() {
         trajectories[0] == trajectories[1],
         "Python and Rust PD trajectories differ"
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The Python controller in realtime (×25, 700 s), the estimator killed at
+/// 300 s and restarted: the Python input takes the restarted publisher's
+/// sequence, which starts again, as the Rust roles do (it used to fail on
+/// the gap), the run goes to its end, the requirements hold over 500–700 s,
+/// and the controller's last line counts the one estimator restart.
+#[test]
+fn the_python_controller_rides_out_an_estimator_restart_in_realtime() {
+    let _ = python();
+    let dir = scratch("py-restart");
+    let sc = dir.join("py-restart.toml");
+    std::fs::write(
+        &sc,
+        format!(
+            "name = \"py-restart\"\nseed = 101\nduration_s = 700.0\nclock = \"realtime\"\n\
+             [runtime]\npace = 25.0\n[summary]\nsteady_state_start_s = 500.0\n\
+             [roles.controller]\nexec = \"{}\"\n[roles.estimator]\non_failure = \"restart\"\n\
+             [[faults]]\nkind = \"kill\"\nrole = \"estimator\"\nat_s = 300.0\n",
+            root().join("examples/python/pd-controller").display()
+        ),
+    )
+    .expect("scenario");
+    let out = dir.join("run");
+    let (pid, o) = run(sc.to_str().expect("utf-8"), &out);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let log = std::fs::read_to_string(out.join("logs/controller.log")).expect("controller log");
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}\ncontroller.log:\n{log}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        log.contains("Python PD"),
+        "the Python controller ran: {log}"
+    );
+    assert!(
+        log.contains("publisher restarted") && log.contains("estimator restarts 1"),
+        "{log}"
+    );
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["requirements_met"], true, "{stdout}");
+    common::nothing_left(pid, &out);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -54,6 +54,8 @@ class Component:
         self.role = role
         self.domain = domain
         self.q = queue_steps(sc)
+        # realtime: gaps are counted, not fatal, as in the Rust roles
+        self.realtime = sc.get("clock", "lockstep") == "realtime"
         self.timeout_s = sc["runtime"]["timeout_s"]
         self.startup_timeout_s = sc["runtime"]["startup_timeout_s"]
         self.terminated = False
@@ -110,7 +112,12 @@ class Component:
 
     def input(self, topic: str) -> "Input":
         svc, ev, d = self._service(topic)
-        return Input(topic, svc.subscriber_builder().buffer_size(d).create(), ev.listener_builder().create())
+        return Input(
+            topic,
+            svc.subscriber_builder().buffer_size(d).create(),
+            ev.listener_builder().create(),
+            tolerate_gaps=self.realtime,
+        )
 
     def output(self, topic: str) -> "Output":
         svc, ev, _ = self._service(topic)
@@ -155,9 +162,16 @@ class Component:
 
 
 class Input:
-    """A stream input: messages queued in arrival order, checked for sequence and step."""
+    """A stream input: messages queued in arrival order, checked for sequence and step.
 
-    def __init__(self, topic, subscriber, listener):
+    In lockstep a gap in the sequence or the steps is an error. In realtime
+    (`tolerate_gaps`), as in the Rust roles (docs/runtime.md §17.5): messages
+    lost to a full queue or a dead publisher are counted in `lost`, steps may
+    jump forward, and a publisher whose sequence starts again at a later step
+    (a restarted component rejoining the loop) is counted in `restarts`.
+    """
+
+    def __init__(self, topic, subscriber, listener, tolerate_gaps=False):
         self.topic = topic
         self.type = m.TOPICS[topic]["type"]
         self.subscriber = subscriber
@@ -165,6 +179,9 @@ class Input:
         self.queue = []
         self.next_step = 0
         self.next_seq = None
+        self.tolerate_gaps = tolerate_gaps
+        self.lost = 0
+        self.restarts = 0
 
     def wait(self, seconds: float) -> None:
         self.listener.timed_wait(iox2.Duration.from_secs_f64(seconds))
@@ -187,11 +204,20 @@ class Input:
     def _check(self, msg) -> None:
         h = msg.header
         if self.next_seq is not None and h.seq != self.next_seq:
-            raise ComponentError(
-                f"topic `{self.topic}`: sequence gap: expected seq {self.next_seq}, got {h.seq}"
-            )
+            if self.tolerate_gaps and h.seq > self.next_seq:
+                self.lost += h.seq - self.next_seq
+            elif self.tolerate_gaps and h.step >= self.next_step:
+                self.restarts += 1
+                print(
+                    f"topic `{self.topic}`: publisher restarted: sequence starts again at seq {h.seq}, step {h.step}",
+                    file=sys.stderr,
+                )
+            else:
+                raise ComponentError(
+                    f"topic `{self.topic}`: sequence gap: expected seq {self.next_seq}, got {h.seq}"
+                )
         self.next_seq = h.seq + 1
-        if h.step != self.next_step:
+        if h.step != self.next_step and not (self.tolerate_gaps and h.step > self.next_step):
             raise ComponentError(
                 f"topic `{self.topic}`: message out of order: expected step {self.next_step}, got step {h.step}"
             )

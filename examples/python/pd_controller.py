@@ -81,7 +81,11 @@ def run(args) -> None:
         if last:
             if h.step != n_steps:
                 raise ac.ComponentError(f"FLAG_LAST at step {h.step}, expected {n_steps}")
-            print(f"controller finished: {cmd_out.seq} commands", file=sys.stderr)
+            print(
+                f"controller finished: {cmd_out.seq} commands; estimates lost {est_in.lost}, "
+                f"estimator restarts {est_in.restarts}",
+                file=sys.stderr,
+            )
             return
 
 
