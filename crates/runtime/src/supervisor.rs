@@ -517,6 +517,34 @@ mod tests {
     }
 
     #[test]
+    fn a_role_given_cpus_starts_on_them_and_keeps_them_after_a_restart() {
+        let dir = std::env::temp_dir().join(format!("atitude-sup-cpus-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("scratch");
+        let first = crate::sched::allowed_cpus().expect("affinity")[0];
+        let script = "grep Cpus_allowed_list /proc/self/status; exit 3";
+        let mut pinned = spec("pinned", "/bin/sh", &["-c", script], 1, &dir);
+        pinned.cpus = Some(vec![first]);
+        let r = run(
+            &[pinned],
+            Some(Duration::from_secs(20)),
+            Duration::from_secs(2),
+            |_| Poll::Continue,
+            |_| {},
+        )
+        .expect("runs");
+        assert_eq!(r.first_failure, Some(("pinned".into(), Exit::Code(3))));
+        let log = std::fs::read_to_string(dir.join("pinned.log")).expect("log");
+        let lists: Vec<&str> = log
+            .lines()
+            .filter_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+            .map(str::trim)
+            .collect();
+        // both lives, the first and the restarted one, on that CPU only
+        assert_eq!(lists, [first.to_string(), first.to_string()], "{log}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn backoff_grows_after_the_first_restart() {
         assert_eq!(backoff(1), Duration::ZERO);
         assert_eq!(backoff(2), Duration::from_millis(100));
