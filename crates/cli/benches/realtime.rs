@@ -1,8 +1,11 @@
 //! `cargo bench -p atitude --bench realtime`: the realtime loop at 100 Hz
 //! and at 1 kHz for 30 s each, side by side with a raw iceoryx2 chain of the
-//! same number of hops and a raw timer wake-up measured in the same run
-//! (half just before the loop, half just after).
-//! Per-hop and end-to-end latency percentiles, period jitter, deadline misses.
+//! same number of hops (4, truth to command), a raw graph of the loop's own
+//! shape (8 hops: truth to three sensors, the three to the estimator, to the
+//! controller, back to the plant) and a raw timer wake-up measured in the
+//! same run (half just before the loop, half just after).
+//! Per-hop and end-to-end latency percentiles, period jitter, deadline misses,
+//! and at the end every run side by side (`--repeat N` runs it all N times).
 //! Each rate runs three times, the baselines alike: at the default policy;
 //! (where permitted) at `SCHED_FIFO` (`runtime.realtime_priority`); and on
 //! one CPU with a spinning plant (`runtime.cpus = [c]`,
@@ -13,10 +16,12 @@ use std::process::Command;
 use std::time::Duration;
 
 use atitude_runtime::domain::Domain;
-use atitude_runtime::pingpong::{RingMember, TimerRun, timer_jitter};
+use atitude_runtime::pingpong::{Member, Shape, TimerRun, timer_jitter};
 use atitude_runtime::sched;
 
-const HOPS: usize = 4;
+/// The raw chain: a ring of 4 processes, as many hops as from truth to the
+/// plant's command.
+const CHAIN: Shape = Shape::Ring(4);
 /// The plant's priority in the SCHED_FIFO runs.
 const PRIORITY: i32 = 80;
 
@@ -26,23 +31,39 @@ fn pct(v: &[u64], q: f64) -> f64 {
     s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1] as f64 / 1e3
 }
 
-/// A raw ring of HOPS processes paced at `period`, `n` traversals: latencies, ns.
-/// The members inherit the calling thread's CPUs.
-fn raw_chain(period: Duration, n: usize, cfg: Config) -> Vec<u64> {
+/// `--member` names of the shapes.
+fn shape_tag(s: Shape) -> &'static str {
+    if s == Shape::Loop { "loop" } else { "ring" }
+}
+
+/// Member `i`'s SCHED_FIFO priority when the driver is at `p`: as the role it
+/// stands for (sensor P − 3, estimator P − 2, controller P − 1).
+fn member_priority(shape: Shape, i: usize, p: i32) -> i32 {
+    match (shape, i) {
+        (Shape::Loop, 1..=3) => p - 3,
+        (Shape::Loop, 4) => p - 2,
+        (Shape::Loop, _) => p - 1,
+        (Shape::Ring(n), _) => p - n as i32 + i as i32,
+    }
+}
+
+/// A raw forwarding graph of `shape` paced at `period`, `n` traversals:
+/// latencies, ns. The members inherit the calling thread's CPUs.
+fn raw_graph(shape: Shape, period: Duration, n: usize, cfg: Config) -> Vec<u64> {
     let domain = Domain::unique();
-    let driver = RingMember::new(&domain, 0, HOPS).expect("ring driver");
+    let driver = Member::new(&domain, shape, 0).expect("graph driver");
     let exe = std::env::current_exe().expect("bench exe");
-    let kids: Vec<_> = (1..HOPS)
+    let kids: Vec<_> = (1..shape.members())
         .map(|i| {
             let mut c = Command::new(&exe);
-            c.args(["--ring-member", domain.name(), &i.to_string()]);
+            c.args(["--member", shape_tag(shape), domain.name(), &i.to_string()]);
             if let Some(p) = cfg.prio {
-                c.arg((p - 4 + i as i32).to_string());
+                c.arg(member_priority(shape, i, p).to_string());
             }
-            c.spawn().expect("ring member")
+            c.spawn().expect("graph member")
         })
         .collect();
-    let lat = driver.drive(n, period, cfg.spin(period)).expect("ring");
+    let lat = driver.drive(n, period, cfg.spin(period)).expect("graph");
     for mut k in kids {
         let _ = k.wait();
     }
@@ -57,7 +78,8 @@ struct Config {
     /// `Some(P)`: `runtime.realtime_priority = P` for the loop, and the same
     /// priorities for the baselines (the driver and the timer at P, like the
     /// plant; ring member i at P − 4 + i, like sensor, estimator,
-    /// controller). `None`: the default policy.
+    /// controller; in the loop-shaped graph as the role each member stands
+    /// for). `None`: the default policy.
     prio: Option<i32>,
     /// `Some(c)`: the loop's roles on CPU c (`runtime.cpus = [c]`) and the
     /// plant spinning a whole period to each tick (`runtime.plant_spin_us`);
@@ -107,31 +129,38 @@ impl Config {
     }
 }
 
-/// The raw timer and the raw chain under `cfg`, with the loop's processes
-/// gone: half of each baseline is taken before the loop and half after, so
-/// that a machine whose speed drifts shows it.
-fn baselines(
-    period: Duration,
-    n_timer: usize,
-    n_chain: usize,
-    cfg: Config,
-) -> (TimerRun, Vec<u64>) {
+/// The baselines of one half.
+struct Baselines {
+    timer: TimerRun,
+    chain: Vec<u64>,
+    graph: Vec<u64>,
+}
+
+/// The raw timer, the raw chain and the raw loop-shaped graph under `cfg`,
+/// with the loop's processes gone: half of each baseline is taken before the
+/// loop and half after, so that a machine whose speed drifts shows it.
+fn baselines(period: Duration, n_timer: usize, n_chain: usize, cfg: Config) -> Baselines {
     let all = sched::allowed_cpus().expect("this thread's CPUs");
     if let Some(p) = cfg.prio {
         sched::fifo(p).expect("SCHED_FIFO for the baselines");
     }
     if let Some(c) = cfg.one_cpu {
-        sched::set_affinity_raw(&sched::CpuSet::of(&[c]).expect("cpu")).expect("pin the baselines");
+        sched::pin_this_thread(&[c]).expect("pin the baselines");
     }
     let timer = timer_jitter(period, n_timer, cfg.spin(period));
-    let chain = raw_chain(period, n_chain, cfg);
+    let chain = raw_graph(CHAIN, period, n_chain, cfg);
+    let graph = raw_graph(Shape::Loop, period, n_chain, cfg);
     if cfg.prio.is_some() {
         sched::other().expect("back to SCHED_OTHER");
     }
     if cfg.one_cpu.is_some() {
-        sched::set_affinity_raw(&sched::CpuSet::of(&all).expect("cpus")).expect("unpin");
+        sched::pin_this_thread(&all).expect("unpin");
     }
-    (timer, chain)
+    Baselines {
+        timer,
+        chain,
+        graph,
+    }
 }
 
 /// The realtime bench: the loop at each rate, under each configuration, with
@@ -151,6 +180,10 @@ struct Args {
     /// one CPU with a spinning plant), or `all`.
     #[arg(long, value_delimiter = ',', default_value = "all", value_parser = ["other", "fifo", "cpu", "all"])]
     scheduling: Vec<String>,
+    /// Run every rate and configuration this many times (the closing table
+    /// lists each run).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    repeat: u32,
     /// The CPU of the `cpu` configuration (default: the first this process
     /// may use).
     #[arg(long)]
@@ -158,14 +191,15 @@ struct Args {
     /// Passed by `cargo bench`.
     #[arg(long, hide = true)]
     bench: bool,
-    /// Internal: run as member of the raw ring (domain, index[, priority]).
-    #[arg(long, hide = true, num_args = 2..=3)]
-    ring_member: Option<Vec<String>>,
+    /// Internal: run as member of a raw graph (ring|loop, domain, index[,
+    /// priority]).
+    #[arg(long, hide = true, num_args = 3..=4)]
+    member: Option<Vec<String>>,
 }
 
 /// One rate under one configuration: half of the baselines, the loop for
 /// `seconds`, the other half; prints the table.
-fn measure(dir: &Path, seconds: f64, rate: f64, cfg: Config) {
+fn measure(dir: &Path, seconds: f64, rate: f64, cfg: Config) -> Row {
     let period = Duration::from_secs_f64(1.0 / rate);
     let tag = format!("rt{rate}-{}", cfg.tag());
     let sc = dir.join(format!("{tag}.toml"));
@@ -200,31 +234,34 @@ fn measure(dir: &Path, seconds: f64, rate: f64, cfg: Config) {
     let lat = &s["latency"];
     let after = baselines(period, n_timer - n_timer / 2, n_chain - n_chain / 2, cfg);
     let drift = format!(
-        "baselines before / after the loop, p99 µs: raw chain {:.1} / {:.1}, raw timer {:.1} / {:.1}",
-        pct(&before.1, 0.99),
-        pct(&after.1, 0.99),
-        pct(&before.0.jitter_ns, 0.99),
-        pct(&after.0.jitter_ns, 0.99)
+        "baselines before / after the loop, p99 µs: raw chain {:.1} / {:.1}, raw graph {:.1} / {:.1}, raw timer {:.1} / {:.1}",
+        pct(&before.chain, 0.99),
+        pct(&after.chain, 0.99),
+        pct(&before.graph, 0.99),
+        pct(&after.graph, 0.99),
+        pct(&before.timer.jitter_ns, 0.99),
+        pct(&after.timer.jitter_ns, 0.99)
     );
-    let chain: Vec<u64> = before.1.iter().chain(&after.1).copied().collect();
+    let chain: Vec<u64> = before.chain.iter().chain(&after.chain).copied().collect();
+    let graph: Vec<u64> = before.graph.iter().chain(&after.graph).copied().collect();
     let timer = TimerRun {
         jitter_ns: before
-            .0
+            .timer
             .jitter_ns
             .iter()
-            .chain(&after.0.jitter_ns)
+            .chain(&after.timer.jitter_ns)
             .copied()
             .collect(),
         late: atitude_runtime::Lateness {
-            late: before.0.late.late + after.0.late.late,
-            stalls: before.0.late.stalls + after.0.late.stalls,
+            late: before.timer.late.late + after.timer.late.late,
+            stalls: before.timer.late.stalls + after.timer.late.stalls,
             worst_behind_ns: before
-                .0
+                .timer
                 .late
                 .worst_behind_ns
-                .max(after.0.late.worst_behind_ns),
+                .max(after.timer.late.worst_behind_ns),
         },
-        ticks: before.0.ticks + after.0.ticks,
+        ticks: before.timer.ticks + after.timer.ticks,
     };
     println!(
         "\n=== {rate} Hz base rate (tick {:.0} µs), {} ===",
@@ -265,8 +302,12 @@ fn measure(dir: &Path, seconds: f64, rate: f64, cfg: Config) {
         )
     };
     raw(
-        &format!("raw iceoryx2 chain, {HOPS} hops, blocking"),
+        &format!("raw iceoryx2 chain, {} hops, blocking", CHAIN.hops()),
         &chain,
+    );
+    raw(
+        &format!("raw graph of the loop's shape, {} hops", Shape::Loop.hops()),
+        &graph,
     );
     for j in lat["jitter"].as_array().into_iter().flatten() {
         row(j);
@@ -277,7 +318,11 @@ fn measure(dir: &Path, seconds: f64, rate: f64, cfg: Config) {
     );
     let e2e_p99 = lat["end_to_end"][0]["p99_us"].as_f64().unwrap_or(f64::NAN);
     let jit_p99 = lat["jitter"][0]["p99_us"].as_f64().unwrap_or(f64::NAN);
-    let (c99, t99) = (pct(&chain, 0.99), pct(&timer.jitter_ns, 0.99));
+    let (c99, g99, t99) = (
+        pct(&chain, 0.99),
+        pct(&graph, 0.99),
+        pct(&timer.jitter_ns, 0.99),
+    );
     // misses per 10 000 ticks, so that the loop and a raw timer of another
     // length compare
     let per10k = |n: u64, of: u64| 1e4 * n as f64 / of.max(1) as f64;
@@ -310,31 +355,119 @@ fn measure(dir: &Path, seconds: f64, rate: f64, cfg: Config) {
         per10k(tl.late, timer.ticks as u64)
     );
     let p_ns = period.as_nanos() as u64;
-    let over = chain.iter().filter(|&&l| l > p_ns).count() as u64;
-    println!(
-        "  {:<44}{:>6}/{:<6}{:>32.1}",
-        "raw chain, way round > 1 period",
-        over,
-        chain.len(),
-        per10k(over, chain.len() as u64)
-    );
+    for (name, v) in [("raw chain", &chain), ("raw loop-shaped graph", &graph)] {
+        let over = v.iter().filter(|&&l| l > p_ns).count() as u64;
+        println!(
+            "  {:<44}{:>6}/{:<6}{:>32.1}",
+            format!("{name}, way round > 1 period"),
+            over,
+            v.len(),
+            per10k(over, v.len() as u64)
+        );
+    }
     println!("{drift}");
     println!(
-        "end-to-end p99 / raw chain p99 = {:.2} (target ≤ 1.5); jitter p99 / raw timer p99 = {:.2} (target ≤ 1.5)",
+        "end-to-end p99 / raw chain p99 = {:.2} (target ≤ 1.5); / raw loop-shaped graph p99 = {:.2}; jitter p99 / raw timer p99 = {:.2} (target ≤ 1.5)",
         e2e_p99 / c99,
+        e2e_p99 / g99,
         jit_p99 / t99
+    );
+    let plant = &lat["deadline_misses"][0];
+    Row {
+        rate,
+        cfg,
+        e2e_p99,
+        chain_p99: c99,
+        graph_p99: g99,
+        jitter_p99: jit_p99,
+        timer_p99: t99,
+        plant_misses: plant["misses"].as_u64().unwrap_or(0),
+        plant_stalls: plant["stalls"].as_u64().unwrap_or(0),
+        timer_misses: tl.late,
+        timer_stalls: tl.stalls,
+        roles_worst: lat["deadline_misses"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .skip(1)
+            .filter_map(|m| m["misses"].as_u64())
+            .max()
+            .unwrap_or(0),
+    }
+}
+
+/// One rate under one configuration, for the closing table.
+struct Row {
+    rate: f64,
+    cfg: Config,
+    e2e_p99: f64,
+    chain_p99: f64,
+    graph_p99: f64,
+    jitter_p99: f64,
+    timer_p99: f64,
+    plant_misses: u64,
+    plant_stalls: u64,
+    timer_misses: u64,
+    timer_stalls: u64,
+    roles_worst: u64,
+}
+
+/// Every run side by side; `*` marks a ratio above the 1.5 target.
+fn print_rows(rows: &[Row]) {
+    println!("\n=== side by side (µs; ratio > 1.5 marked *) ===");
+    println!(
+        "{:>6} {:<10}{:>9}{:>9}{:>9}{:>8}{:>8}{:>9}{:>9}{:>8}{:>14}{:>14}{:>7}",
+        "Hz",
+        "config",
+        "e2e p99",
+        "chain",
+        "graph",
+        "/chain",
+        "/graph",
+        "jit p99",
+        "timer",
+        "/timer",
+        "plant misses",
+        "timer misses",
+        "roles"
+    );
+    let mark = |r: f64| format!("{r:.2}{}", if r > 1.5 { "*" } else { " " });
+    for r in rows {
+        println!(
+            "{:>6} {:<10}{:>9.1}{:>9.1}{:>9.1}{:>8}{:>8}{:>9.1}{:>9.1}{:>8}{:>14}{:>14}{:>7}",
+            r.rate,
+            r.cfg.tag(),
+            r.e2e_p99,
+            r.chain_p99,
+            r.graph_p99,
+            mark(r.e2e_p99 / r.chain_p99),
+            mark(r.e2e_p99 / r.graph_p99),
+            r.jitter_p99,
+            r.timer_p99,
+            mark(r.jitter_p99 / r.timer_p99),
+            format!("{} in {}", r.plant_misses, r.plant_stalls),
+            format!("{} in {}", r.timer_misses, r.timer_stalls),
+            r.roles_worst
+        );
+    }
+    println!(
+        "e2e: truth → command received by the plant; chain: raw {}-hop ring; graph: raw loop-shaped graph, {} hops; \
+         misses: late ticks in stalls; roles: most late outputs of one role",
+        CHAIN.hops(),
+        Shape::Loop.hops()
     );
 }
 
 fn main() {
     let args = <Args as clap::Parser>::parse();
-    if let Some(m) = &args.ring_member {
-        let domain = Domain::new(&m[0]).expect("domain");
-        let me: usize = m[1].parse().expect("index");
-        if let Some(p) = m.get(2) {
+    if let Some(m) = &args.member {
+        let shape = if m[0] == "loop" { Shape::Loop } else { CHAIN };
+        let domain = Domain::new(&m[1]).expect("domain");
+        let me: usize = m[2].parse().expect("index");
+        if let Some(p) = m.get(3) {
             sched::fifo(p.parse().expect("priority")).expect("SCHED_FIFO for a ring member");
         }
-        RingMember::new(&domain, me, HOPS)
+        Member::new(&domain, shape, me)
             .expect("member")
             .forward()
             .expect("forward");
@@ -375,10 +508,14 @@ fn main() {
             ..plain
         });
     }
-    for &rate in &args.rates {
-        for &cfg in &configs {
-            measure(&dir, args.seconds, rate, cfg);
+    let mut rows = Vec::new();
+    for _ in 0..args.repeat {
+        for &rate in &args.rates {
+            for &cfg in &configs {
+                rows.push(measure(&dir, args.seconds, rate, cfg));
+            }
         }
     }
+    print_rows(&rows);
     let _ = std::fs::remove_dir_all(&dir);
 }

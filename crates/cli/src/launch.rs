@@ -229,19 +229,16 @@ struct Moved(Vec<usize>);
 
 impl Moved {
     fn to(cpus: &[usize]) -> Option<Self> {
-        use atitude_runtime::sched::{CpuSet, allowed_cpus, set_affinity_raw};
+        use atitude_runtime::sched::{allowed_cpus, pin_this_thread};
         let before = allowed_cpus().ok()?;
-        set_affinity_raw(&CpuSet::of(cpus)?).ok()?;
+        pin_this_thread(cpus).ok()?;
         Some(Self(before))
     }
 }
 
 impl Drop for Moved {
     fn drop(&mut self) {
-        use atitude_runtime::sched::{CpuSet, set_affinity_raw};
-        if let Some(set) = CpuSet::of(&self.0) {
-            let _ = set_affinity_raw(&set);
-        }
+        let _ = atitude_runtime::sched::pin_this_thread(&self.0);
     }
 }
 

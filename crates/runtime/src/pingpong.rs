@@ -1,7 +1,10 @@
 //! A raw iceoryx2 ping-pong between two processes, for benchmarks: the
 //! physical cost of one hop on this machine with the same wait primitive the
 //! loop uses (WaitSet on an event listener), without any of the loop's logic.
+//! [`Member`] builds raw forwarding graphs of several processes: a ring, or
+//! the loop's own fan-out and join.
 
+use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
@@ -167,47 +170,184 @@ impl Pinger {
     }
 }
 
-/// A ring of `n` processes, member i forwarding `bench/ring{i-1}` to
-/// `bench/ring{i}` with blocking WaitSet wake-ups: the raw cost of a chain of
-/// `n` hops, for comparison with the loop's end-to-end latency.
-pub struct RingMember {
-    end: End,
+/// The shape of a raw forwarding graph ([`Member`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Shape {
+    /// A ring of `n` processes, member i forwarding member i − 1's message:
+    /// `n` hops one after the other.
+    Ring(usize),
+    /// The loop's own shape: the driver (as the plant) publishes to three
+    /// members (as the sensors); a fourth (as the estimator) forwards once it
+    /// has the message from all three; a fifth (as the controller) passes it
+    /// back to the driver. Eight hops, four of them on the way round, as in
+    /// the loop's hop table.
+    Loop,
 }
 
-impl RingMember {
-    /// Member `i` of a ring of `n`.
-    pub fn new(domain: &Domain, i: usize, n: usize) -> Result<Self, String> {
-        let prev = (i + n - 1) % n;
+impl Shape {
+    /// The number of processes, the driver included.
+    pub fn members(self) -> usize {
+        match self {
+            Shape::Ring(n) => n,
+            Shape::Loop => 6,
+        }
+    }
+
+    /// Publish-subscribe hops in the graph.
+    pub fn hops(self) -> usize {
+        match self {
+            Shape::Ring(n) => n,
+            Shape::Loop => 8,
+        }
+    }
+
+    /// Member `i`'s name, output topic and input topics.
+    fn wiring(self, i: usize) -> (String, String, Vec<String>) {
+        match self {
+            Shape::Ring(n) => (
+                format!("ring{i}"),
+                format!("ring{i}"),
+                vec![format!("ring{}", (i + n - 1) % n)],
+            ),
+            Shape::Loop => {
+                let (me, input): (String, Vec<String>) = match i {
+                    0 => ("truth".into(), vec!["command".into()]),
+                    1..=3 => (format!("sensor{i}"), vec!["truth".into()]),
+                    4 => (
+                        "estimate".into(),
+                        (1..=3).map(|k| format!("sensor{k}")).collect(),
+                    ),
+                    _ => ("command".into(), vec!["estimate".into()]),
+                };
+                let input = input.into_iter().map(|t| format!("graph-{t}")).collect();
+                (format!("graph-{me}"), format!("graph-{me}"), input)
+            }
+        }
+    }
+}
+
+/// The join of the inputs' queues, as the estimator joins its sensors by
+/// step: once every queue has a message, drop those older than the newest
+/// front (their partners were lost, or never sent); when all fronts then
+/// have the same sequence number, take them and return one.
+fn join(pending: &mut [VecDeque<Ping>]) -> Option<Ping> {
+    loop {
+        let newest = pending
+            .iter()
+            .map(|q| q.front().map(|p| p.seq))
+            .collect::<Option<Vec<_>>>()?
+            .into_iter()
+            .max()?;
+        let mut all = true;
+        for q in pending.iter_mut() {
+            if q.front().is_some_and(|p| p.seq < newest) {
+                q.pop_front();
+                all = false;
+            }
+        }
+        if all {
+            return pending.iter_mut().filter_map(|q| q.pop_front()).last();
+        }
+    }
+}
+
+fn ping(seq: u64) -> Ping {
+    Ping { seq, body: [0; 31] }
+}
+
+/// One process of a raw forwarding graph of [`Shape`]: it blocks on a WaitSet
+/// for its inputs and, once it has a message from every input, publishes one
+/// (256 bytes, through iceoryx2 publish-subscribe plus an event, as the loop's
+/// roles do). Member 0 drives it ([`Member::drive`]); the others
+/// [`Member::forward`]. The raw cost of the loop's transport on this machine,
+/// without any of the loop's logic.
+pub struct Member {
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, Ping, ()>,
+    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    inputs: Vec<(
+        iceoryx2::port::subscriber::Subscriber<ipc::Service, Ping, ()>,
+        iceoryx2::port::listener::Listener<ipc::Service>,
+    )>,
+    _node: Node<ipc::Service>,
+}
+
+impl Member {
+    /// Member `i` of a graph of `shape` (0 is the driver).
+    pub fn new(domain: &Domain, shape: Shape, i: usize) -> Result<Self, String> {
+        let (me, out, inputs) = shape.wiring(i);
+        let node = domain
+            .node::<ipc::Service>(&me)
+            .map_err(|e| e.to_string())?;
+        let e = |x: &dyn std::fmt::Debug| format!("{x:?}");
+        let name = |t: &str| -> Result<ServiceName, String> {
+            format!("bench/{t}").as_str().try_into().map_err(|x| e(&x))
+        };
+        let svc = |t: &str| -> Result<_, String> {
+            node.service_builder(&name(t)?)
+                .publish_subscribe::<Ping>()
+                .subscriber_max_buffer_size(4)
+                .open_or_create()
+                .map_err(|x| e(&x))
+        };
+        let ev = |t: &str| -> Result<_, String> {
+            node.service_builder(&name(&format!("{t}.ev"))?)
+                .event()
+                .open_or_create()
+                .map_err(|x| e(&x))
+        };
+        let mut ins = Vec::with_capacity(inputs.len());
+        for t in &inputs {
+            ins.push((
+                svc(t)?.subscriber_builder().create().map_err(|x| e(&x))?,
+                ev(t)?.listener_builder().create().map_err(|x| e(&x))?,
+            ));
+        }
         Ok(Self {
-            end: end(
-                domain,
-                &format!("ring{i}"),
-                &format!("ring{i}"),
-                &format!("ring{prev}"),
-            )?,
+            publisher: svc(&out)?.publisher_builder().create().map_err(|x| e(&x))?,
+            notifier: ev(&out)?.notifier_builder().create().map_err(|x| e(&x))?,
+            inputs: ins,
+            _node: node,
         })
     }
 
     fn send(&self, p: Ping) -> Result<(), String> {
-        self.end
-            .publisher
-            .send_copy(p)
-            .map_err(|e| format!("{e:?}"))?;
-        self.end.notifier.notify().map_err(|e| format!("{e:?}"))?;
+        self.publisher.send_copy(p).map_err(|e| format!("{e:?}"))?;
+        self.notifier.notify().map_err(|e| format!("{e:?}"))?;
         Ok(())
     }
 
-    /// Block (WaitSet) for the next message, at most `timeout`.
-    fn recv(&self, ws: &WaitSet<ipc::Service>, timeout: Duration) -> Result<Option<Ping>, String> {
+    /// A WaitSet attached to every input's listener, for `body`.
+    fn with_waitset<R>(
+        &self,
+        body: impl FnOnce(&WaitSet<ipc::Service>) -> Result<R, String>,
+    ) -> Result<R, String> {
+        let ws = WaitSetBuilder::new()
+            .create::<ipc::Service>()
+            .map_err(|e| format!("{e:?}"))?;
+        let mut guards = Vec::with_capacity(self.inputs.len());
+        for (_, l) in &self.inputs {
+            guards.push(ws.attach_notification(l).map_err(|e| format!("{e:?}"))?);
+        }
+        body(&ws)
+    }
+
+    /// Block (WaitSet) until every input has a message of the same sequence
+    /// number ([`join`]), at most `timeout`.
+    fn recv(
+        &self,
+        pending: &mut [VecDeque<Ping>],
+        ws: &WaitSet<ipc::Service>,
+        timeout: Duration,
+    ) -> Result<Option<Ping>, String> {
         let until = Instant::now() + timeout;
         loop {
-            if let Some(s) = self
-                .end
-                .subscriber
-                .receive()
-                .map_err(|e| format!("{e:?}"))?
-            {
-                return Ok(Some(*s.payload()));
+            for ((sub, _), q) in self.inputs.iter().zip(pending.iter_mut()) {
+                while let Some(s) = sub.receive().map_err(|e| format!("{e:?}"))? {
+                    q.push_back(*s.payload());
+                }
+            }
+            if let Some(p) = join(pending) {
+                return Ok(Some(p));
             }
             let left = until.saturating_duration_since(Instant::now());
             if left.is_zero() {
@@ -219,75 +359,78 @@ impl RingMember {
             {
                 return Ok(None);
             }
-            let _ = self.end.listener.try_wait(|_| {});
+            for (_, l) in &self.inputs {
+                let _ = l.try_wait(|_| {});
+            }
         }
     }
 
     /// A forwarding member: pass messages on until one with `seq == u64::MAX − 1`
     /// (the end marker) went through, or nothing arrives for 10 s.
     pub fn forward(&self) -> Result<(), String> {
-        let ws = WaitSetBuilder::new()
-            .create::<ipc::Service>()
-            .map_err(|e| format!("{e:?}"))?;
-        let _g = ws
-            .attach_notification(&self.end.listener)
-            .map_err(|e| format!("{e:?}"))?;
-        while let Some(p) = self.recv(&ws, Duration::from_secs(10))? {
-            self.send(p)?;
-            if p.seq == u64::MAX - 1 {
-                break;
+        let mut pending = vec![VecDeque::new(); self.inputs.len()];
+        self.with_waitset(|ws| {
+            while let Some(p) = self.recv(&mut pending, ws, Duration::from_secs(10))? {
+                self.send(p)?;
+                if p.seq == u64::MAX - 1 {
+                    break;
+                }
             }
-        }
-        Ok(())
+            Ok(())
+        })
     }
 
-    /// The driving member (0): once the ring is closed (a warm-up message
-    /// came back), send one message every `period` on CLOCK_MONOTONIC and
+    /// The driving member (0): send a warm-up message every 200 ms until one
+    /// comes back (every member is up and connected), at most `within`; then
+    /// drain the warm-up's stragglers.
+    pub fn close(&self, within: Duration) -> Result<(), String> {
+        let mut pending = vec![VecDeque::new(); self.inputs.len()];
+        self.with_waitset(|ws| {
+            let t0 = Instant::now();
+            // distinct sequence numbers, all above the measured ones and
+            // below the end marker, so that the joins match them up
+            for attempt in 0u64.. {
+                self.send(ping(u64::MAX - 2 - attempt))?;
+                let wait = Duration::from_millis(200).min(within.saturating_sub(t0.elapsed()));
+                if self.recv(&mut pending, ws, wait)?.is_some() {
+                    break;
+                }
+                if t0.elapsed() >= within {
+                    return Err(format!("the graph did not close within {within:?}"));
+                }
+            }
+            while self
+                .recv(&mut pending, ws, Duration::from_millis(20))?
+                .is_some()
+            {}
+            Ok(())
+        })
+    }
+
+    /// The driving member (0): once the graph is closed ([`Member::close`],
+    /// 20 s at most), send one message every `period` on CLOCK_MONOTONIC and
     /// time its way round, `n` times. Returns the latencies, ns.
     /// Each send is waited for as the plant waits for its tick
     /// ([`crate::wait_until`], spinning the last `spin`).
     pub fn drive(&self, n: usize, period: Duration, spin: Duration) -> Result<Vec<u64>, String> {
-        let ws = WaitSetBuilder::new()
-            .create::<ipc::Service>()
-            .map_err(|e| format!("{e:?}"))?;
-        let _g = ws
-            .attach_notification(&self.end.listener)
-            .map_err(|e| format!("{e:?}"))?;
-        let t0 = Instant::now();
-        loop {
-            self.send(Ping {
-                seq: u64::MAX - 2,
-                body: [0; 31],
-            })?;
-            if self.recv(&ws, Duration::from_millis(200))?.is_some() {
-                break;
+        self.close(Duration::from_secs(20))?;
+        let mut pending = vec![VecDeque::new(); self.inputs.len()];
+        self.with_waitset(|ws| {
+            let p = period.as_nanos() as u64;
+            let start = crate::monotonic_ns() + p;
+            let mut lat = Vec::with_capacity(n);
+            for i in 0..n {
+                crate::wait_until(start + i as u64 * p, spin.as_nanos() as u64);
+                let sent = crate::monotonic_ns();
+                self.send(ping(i as u64))?;
+                match self.recv(&mut pending, ws, Duration::from_secs(2))? {
+                    Some(_) => lat.push(crate::monotonic_ns() - sent),
+                    None => return Err(format!("message {i} did not come round")),
+                }
             }
-            if t0.elapsed() > Duration::from_secs(20) {
-                return Err("the ring did not close".into());
-            }
-        }
-        // drain stragglers of the warm-up
-        while self.recv(&ws, Duration::from_millis(20))?.is_some() {}
-        let p = period.as_nanos() as u64;
-        let start = crate::monotonic_ns() + p;
-        let mut lat = Vec::with_capacity(n);
-        for i in 0..n {
-            crate::wait_until(start + i as u64 * p, spin.as_nanos() as u64);
-            let sent = crate::monotonic_ns();
-            self.send(Ping {
-                seq: i as u64,
-                body: [0; 31],
-            })?;
-            match self.recv(&ws, Duration::from_secs(2))? {
-                Some(_) => lat.push(crate::monotonic_ns() - sent),
-                None => return Err(format!("message {i} did not come round")),
-            }
-        }
-        self.send(Ping {
-            seq: u64::MAX - 1,
-            body: [0; 31],
-        })?;
-        Ok(lat)
+            self.send(ping(u64::MAX - 1))?;
+            Ok(lat)
+        })
     }
 }
 
@@ -324,5 +467,81 @@ pub fn timer_jitter(period: Duration, n: usize, spin: Duration) -> TimerRun {
         jitter_ns,
         late,
         ticks: wake.len(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Members 1.. of `shape` but `skip`, each forwarding in a thread.
+    fn members(
+        domain: &Domain,
+        shape: Shape,
+        skip: Option<usize>,
+    ) -> Vec<std::thread::JoinHandle<Result<(), String>>> {
+        (1..shape.members())
+            .filter(|&i| Some(i) != skip)
+            .map(|i| {
+                let d = domain.clone();
+                // iceoryx2's ipc ports stay in the thread that made them
+                std::thread::spawn(move || Member::new(&d, shape, i)?.forward())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_loop_shaped_graph_has_the_loops_eight_hops_and_carries_every_message_round() {
+        assert_eq!((Shape::Loop.members(), Shape::Loop.hops()), (6, 8));
+        assert_eq!((Shape::Ring(4).members(), Shape::Ring(4).hops()), (4, 4));
+        let domain = Domain::unique();
+        let driver = Member::new(&domain, Shape::Loop, 0).expect("driver");
+        let kids = members(&domain, Shape::Loop, None);
+        let lat = driver
+            .drive(50, Duration::from_millis(1), Duration::ZERO)
+            .expect("drive");
+        assert_eq!(lat.len(), 50);
+        // a way round is at least eight publish-receive hops: not 0, and
+        // (on any machine that runs the tests) far below the 2 s it may take
+        assert!(lat.iter().all(|&l| l > 0 && l < 2_000_000_000), "{lat:?}");
+        for k in kids {
+            k.join().expect("member thread").expect("member");
+        }
+        drop(driver);
+        domain.remove_all();
+    }
+
+    #[test]
+    fn the_join_waits_for_all_three_sensors() {
+        let domain = Domain::unique();
+        let driver = Member::new(&domain, Shape::Loop, 0).expect("driver");
+        // sensor 2 is missing: the estimator never has all three inputs
+        let kids = members(&domain, Shape::Loop, Some(2));
+        let e = driver
+            .close(Duration::from_millis(600))
+            .expect_err("nothing may come round without sensor 2");
+        assert!(e.contains("did not close"), "{e}");
+        // once sensor 2 is up the graph closes (the warm-ups the other two
+        // sensors forwarded alone are dropped as stale by the join) and
+        // carries messages round
+        let (up_tx, up) = std::sync::mpsc::channel();
+        let d = domain.clone();
+        let s = std::thread::spawn(move || {
+            let sensor = Member::new(&d, Shape::Loop, 2)?;
+            up_tx.send(()).map_err(|e| e.to_string())?;
+            sensor.forward()
+        });
+        up.recv_timeout(Duration::from_secs(10))
+            .expect("sensor 2 up");
+        let lat = driver
+            .drive(10, Duration::from_millis(1), Duration::ZERO)
+            .expect("drive with all three sensors");
+        assert_eq!(lat.len(), 10);
+        s.join().expect("sensor thread").expect("sensor");
+        for k in kids {
+            k.join().expect("member thread").expect("member");
+        }
+        drop(driver);
+        domain.remove_all();
     }
 }

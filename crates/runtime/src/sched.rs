@@ -173,6 +173,19 @@ impl CpuSet {
     }
 }
 
+/// Restrict the calling thread (and what it starts later) to `cpus`
+/// ([`set_affinity_raw`] of [`CpuSet::of`]); `InvalidInput` when a CPU
+/// number is [`MAX_CPUS`] or above.
+pub fn pin_this_thread(cpus: &[usize]) -> io::Result<()> {
+    let set = CpuSet::of(cpus).ok_or_else(|| {
+        io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!("CPUs {cpus:?}: CPU numbers must be below {MAX_CPUS}"),
+        )
+    })?;
+    set_affinity_raw(&set)
+}
+
 /// The CPUs the calling thread may run on (`sched_getaffinity`).
 pub fn allowed_cpus() -> io::Result<Vec<usize>> {
     // SAFETY: as in CpuSet::of.
@@ -234,7 +247,7 @@ mod tests {
     fn a_thread_pinned_to_one_of_its_cpus_reports_that_cpu() {
         let first = allowed_cpus().expect("affinity")[0];
         let got = std::thread::spawn(move || {
-            set_affinity_raw(&CpuSet::of(&[first]).expect("set"))?;
+            pin_this_thread(&[first])?;
             allowed_cpus()
         })
         .join()
