@@ -461,7 +461,11 @@ fn print_rows(rows: &[Row]) {
 fn main() {
     let args = <Args as clap::Parser>::parse();
     if let Some(m) = &args.member {
-        let shape = if m[0] == "loop" { Shape::Loop } else { CHAIN };
+        let shape = match m[0].as_str() {
+            "loop" => Shape::Loop,
+            "ring" => CHAIN,
+            other => panic!("--member: unknown shape `{other}` (ring or loop)"),
+        };
         let domain = Domain::new(&m[1]).expect("domain");
         let me: usize = m[2].parse().expect("index");
         if let Some(p) = m.get(3) {

@@ -268,8 +268,15 @@ pub struct Member {
         iceoryx2::port::subscriber::Subscriber<ipc::Service, Ping, ()>,
         iceoryx2::port::listener::Listener<ipc::Service>,
     )>,
+    /// The driver's next sequence number: warm-ups and measured messages
+    /// alike, increasing, so that a straggler is always older than what
+    /// follows it (and a join drops it).
+    next_seq: std::cell::Cell<u64>,
     _node: Node<ipc::Service>,
 }
+
+/// The end marker's sequence number, above every other.
+const END: u64 = u64::MAX - 1;
 
 impl Member {
     /// Member `i` of a graph of `shape` (0 is the driver).
@@ -306,6 +313,7 @@ impl Member {
             publisher: svc(&out)?.publisher_builder().create().map_err(|x| e(&x))?,
             notifier: ev(&out)?.notifier_builder().create().map_err(|x| e(&x))?,
             inputs: ins,
+            next_seq: std::cell::Cell::new(0),
             _node: node,
         })
     }
@@ -366,13 +374,14 @@ impl Member {
     }
 
     /// A forwarding member: pass messages on until one with `seq == u64::MAX − 1`
-    /// (the end marker) went through, or nothing arrives for 10 s.
+    /// (the end marker) went through, or no message completed a join
+    /// ([`join`]) for 10 s.
     pub fn forward(&self) -> Result<(), String> {
         let mut pending = vec![VecDeque::new(); self.inputs.len()];
         self.with_waitset(|ws| {
             while let Some(p) = self.recv(&mut pending, ws, Duration::from_secs(10))? {
                 self.send(p)?;
-                if p.seq == u64::MAX - 1 {
+                if p.seq == END {
                     break;
                 }
             }
@@ -380,38 +389,52 @@ impl Member {
         })
     }
 
-    /// The driving member (0): send a warm-up message every 200 ms until one
-    /// comes back (every member is up and connected), at most `within`; then
-    /// drain the warm-up's stragglers.
+    /// The driver: send the next sequence number and wait, at most `timeout`,
+    /// for it to come round; whatever else comes back (a straggler of an
+    /// earlier message) is dropped. `Ok(false)` if it did not come round.
+    fn round_trip(
+        &self,
+        pending: &mut [VecDeque<Ping>],
+        ws: &WaitSet<ipc::Service>,
+        timeout: Duration,
+    ) -> Result<bool, String> {
+        let seq = self.next_seq.get();
+        self.next_seq.set(seq + 1);
+        self.send(ping(seq))?;
+        let until = Instant::now() + timeout;
+        loop {
+            let left = until.saturating_duration_since(Instant::now());
+            match self.recv(pending, ws, left)? {
+                Some(p) if p.seq == seq => return Ok(true),
+                Some(_) if !left.is_zero() => {}
+                _ => return Ok(false),
+            }
+        }
+    }
+
+    /// The driver: send a warm-up message every 200 ms until one comes back
+    /// (every member is up and connected), at most `within`.
     pub fn close(&self, within: Duration) -> Result<(), String> {
         let mut pending = vec![VecDeque::new(); self.inputs.len()];
         self.with_waitset(|ws| {
             let t0 = Instant::now();
-            // distinct sequence numbers, all above the measured ones and
-            // below the end marker, so that the joins match them up
-            for attempt in 0u64.. {
-                self.send(ping(u64::MAX - 2 - attempt))?;
+            loop {
                 let wait = Duration::from_millis(200).min(within.saturating_sub(t0.elapsed()));
-                if self.recv(&mut pending, ws, wait)?.is_some() {
-                    break;
+                if self.round_trip(&mut pending, ws, wait)? {
+                    return Ok(());
                 }
                 if t0.elapsed() >= within {
                     return Err(format!("the graph did not close within {within:?}"));
                 }
             }
-            while self
-                .recv(&mut pending, ws, Duration::from_millis(20))?
-                .is_some()
-            {}
-            Ok(())
         })
     }
 
-    /// The driving member (0): once the graph is closed ([`Member::close`],
-    /// 20 s at most), send one message every `period` on CLOCK_MONOTONIC and
-    /// time its way round, `n` times. Returns the latencies, ns.
-    /// Each send is waited for as the plant waits for its tick
-    /// ([`crate::wait_until`], spinning the last `spin`).
+    /// The driver: once the graph is closed ([`Member::close`], 20 s at
+    /// most), send one message every `period` on CLOCK_MONOTONIC and time
+    /// its way round, `n` times; then send the end marker. Returns the
+    /// latencies, ns. Each send is waited for as the plant waits for its
+    /// tick ([`crate::wait_until`], spinning the last `spin`).
     pub fn drive(&self, n: usize, period: Duration, spin: Duration) -> Result<Vec<u64>, String> {
         self.close(Duration::from_secs(20))?;
         let mut pending = vec![VecDeque::new(); self.inputs.len()];
@@ -422,13 +445,12 @@ impl Member {
             for i in 0..n {
                 crate::wait_until(start + i as u64 * p, spin.as_nanos() as u64);
                 let sent = crate::monotonic_ns();
-                self.send(ping(i as u64))?;
-                match self.recv(&mut pending, ws, Duration::from_secs(2))? {
-                    Some(_) => lat.push(crate::monotonic_ns() - sent),
-                    None => return Err(format!("message {i} did not come round")),
+                if !self.round_trip(&mut pending, ws, Duration::from_secs(2))? {
+                    return Err(format!("message {i} did not come round within 2 s"));
                 }
+                lat.push(crate::monotonic_ns() - sent);
             }
-            self.send(ping(u64::MAX - 1))?;
+            self.send(ping(END))?;
             Ok(lat)
         })
     }
@@ -500,15 +522,31 @@ mod tests {
         let lat = driver
             .drive(50, Duration::from_millis(1), Duration::ZERO)
             .expect("drive");
+        // drive checks that each message came round, by sequence number
         assert_eq!(lat.len(), 50);
-        // a way round is at least eight publish-receive hops: not 0, and
-        // (on any machine that runs the tests) far below the 2 s it may take
-        assert!(lat.iter().all(|&l| l > 0 && l < 2_000_000_000), "{lat:?}");
         for k in kids {
             k.join().expect("member thread").expect("member");
         }
         drop(driver);
         domain.remove_all();
+    }
+
+    fn q(seqs: &[u64]) -> VecDeque<Ping> {
+        seqs.iter().map(|&s| ping(s)).collect()
+    }
+
+    #[test]
+    fn a_join_takes_matching_messages_and_drops_those_whose_partners_never_came() {
+        // nothing until every input has something
+        assert!(join(&mut [q(&[3]), q(&[3]), q(&[])]).is_none());
+        // 3 and 4 reached two inputs only (the third was not up yet): dropped
+        // once 5 is everywhere; 6 waits
+        let mut p = [q(&[3, 4, 5, 6]), q(&[3, 5]), q(&[5, 6])];
+        assert_eq!(join(&mut p).map(|m| m.seq), Some(5));
+        assert_eq!(p.iter().map(VecDeque::len).collect::<Vec<_>>(), [1, 0, 1]);
+        assert!(join(&mut p).is_none());
+        // and the front that was not dropped stays for its partner
+        assert_eq!(p[0].front().map(|m| m.seq), Some(6));
     }
 
     #[test]
@@ -522,8 +560,8 @@ mod tests {
             .expect_err("nothing may come round without sensor 2");
         assert!(e.contains("did not close"), "{e}");
         // once sensor 2 is up the graph closes (the warm-ups the other two
-        // sensors forwarded alone are dropped as stale by the join) and
-        // carries messages round
+        // sensors forwarded alone are older than the next one: the join
+        // drops them) and carries messages round
         let (up_tx, up) = std::sync::mpsc::channel();
         let d = domain.clone();
         let s = std::thread::spawn(move || {
