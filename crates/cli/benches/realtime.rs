@@ -469,7 +469,7 @@ fn main() {
         let domain = Domain::new(&m[1]).expect("domain");
         let me: usize = m[2].parse().expect("index");
         if let Some(p) = m.get(3) {
-            sched::fifo(p.parse().expect("priority")).expect("SCHED_FIFO for a ring member");
+            sched::fifo(p.parse().expect("priority")).expect("SCHED_FIFO for a graph member");
         }
         Member::new(&domain, shape, me)
             .expect("member")

@@ -406,14 +406,16 @@ impl Member {
             let left = until.saturating_duration_since(Instant::now());
             match self.recv(pending, ws, left)? {
                 Some(p) if p.seq == seq => return Ok(true),
-                Some(_) if !left.is_zero() => {}
-                _ => return Ok(false),
+                // a straggler: each one is used up, so this ends
+                Some(_) => {}
+                None => return Ok(false),
             }
         }
     }
 
     /// The driver: send a warm-up message every 200 ms until one comes back
-    /// (every member is up and connected), at most `within`.
+    /// within its 200 ms (every member is up and connected), at most
+    /// `within`. A warm-up that takes longer counts as a straggler.
     pub fn close(&self, within: Duration) -> Result<(), String> {
         let mut pending = vec![VecDeque::new(); self.inputs.len()];
         self.with_waitset(|ws| {
@@ -496,7 +498,26 @@ pub fn timer_jitter(period: Duration, n: usize, spin: Duration) -> TimerRun {
 mod tests {
     use super::*;
 
-    /// Members 1.. of `shape` but `skip`, each forwarding in a thread.
+    /// Member `i` of `shape` forwarding in a thread, once its ports are up.
+    fn member(
+        domain: &Domain,
+        shape: Shape,
+        i: usize,
+    ) -> std::thread::JoinHandle<Result<(), String>> {
+        let (up_tx, up) = std::sync::mpsc::channel();
+        let d = domain.clone();
+        // iceoryx2's ipc ports stay in the thread that made them
+        let h = std::thread::spawn(move || {
+            let m = Member::new(&d, shape, i)?;
+            up_tx.send(()).map_err(|e| e.to_string())?;
+            m.forward()
+        });
+        up.recv_timeout(Duration::from_secs(10))
+            .expect("member ports up");
+        h
+    }
+
+    /// Members 1.. of `shape` but `skip` ([`member`]).
     fn members(
         domain: &Domain,
         shape: Shape,
@@ -504,11 +525,7 @@ mod tests {
     ) -> Vec<std::thread::JoinHandle<Result<(), String>>> {
         (1..shape.members())
             .filter(|&i| Some(i) != skip)
-            .map(|i| {
-                let d = domain.clone();
-                // iceoryx2's ipc ports stay in the thread that made them
-                std::thread::spawn(move || Member::new(&d, shape, i)?.forward())
-            })
+            .map(|i| member(domain, shape, i))
             .collect()
     }
 
@@ -539,7 +556,7 @@ mod tests {
     fn a_join_takes_matching_messages_and_drops_those_whose_partners_never_came() {
         // nothing until every input has something
         assert!(join(&mut [q(&[3]), q(&[3]), q(&[])]).is_none());
-        // 3 and 4 reached two inputs only (the third was not up yet): dropped
+        // 3 reached two inputs and 4 one only (the third was not up yet): dropped
         // once 5 is everywhere; 6 waits
         let mut p = [q(&[3, 4, 5, 6]), q(&[3, 5]), q(&[5, 6])];
         assert_eq!(join(&mut p).map(|m| m.seq), Some(5));
@@ -562,15 +579,7 @@ mod tests {
         // once sensor 2 is up the graph closes (the warm-ups the other two
         // sensors forwarded alone are older than the next one: the join
         // drops them) and carries messages round
-        let (up_tx, up) = std::sync::mpsc::channel();
-        let d = domain.clone();
-        let s = std::thread::spawn(move || {
-            let sensor = Member::new(&d, Shape::Loop, 2)?;
-            up_tx.send(()).map_err(|e| e.to_string())?;
-            sensor.forward()
-        });
-        up.recv_timeout(Duration::from_secs(10))
-            .expect("sensor 2 up");
+        let s = member(&domain, Shape::Loop, 2);
         let lat = driver
             .drive(10, Duration::from_millis(1), Duration::ZERO)
             .expect("drive with all three sensors");
