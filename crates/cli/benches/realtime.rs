@@ -31,9 +31,15 @@ fn pct(v: &[u64], q: f64) -> f64 {
     s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1] as f64 / 1e3
 }
 
-/// `--member` names of the shapes.
-fn shape_tag(s: Shape) -> &'static str {
-    if s == Shape::Loop { "loop" } else { "ring" }
+/// The shapes of the raw baselines by their `--member` names.
+const SHAPES: [(&str, Shape); 2] = [("ring", CHAIN), ("loop", Shape::Loop)];
+
+/// `shape`'s `--member` name.
+fn shape_tag(shape: Shape) -> &'static str {
+    SHAPES
+        .iter()
+        .find(|(_, s)| *s == shape)
+        .map_or("?", |(t, _)| t)
 }
 
 /// Member `i`'s SCHED_FIFO priority when the driver is at `p`: as the role it
@@ -461,10 +467,8 @@ fn print_rows(rows: &[Row]) {
 fn main() {
     let args = <Args as clap::Parser>::parse();
     if let Some(m) = &args.member {
-        let shape = match m[0].as_str() {
-            "loop" => Shape::Loop,
-            "ring" => CHAIN,
-            other => panic!("--member: unknown shape `{other}` (ring or loop)"),
+        let Some(&(_, shape)) = SHAPES.iter().find(|(t, _)| *t == m[0]) else {
+            panic!("--member: unknown shape `{}` (ring or loop)", m[0]);
         };
         let domain = Domain::new(&m[1]).expect("domain");
         let me: usize = m[2].parse().expect("index");

@@ -29,40 +29,67 @@ struct End {
     _node: Node<ipc::Service>,
 }
 
-/// A node `me` with a publisher (and notifier) on `bench/{out}` and a
-/// subscriber (and listener) on `bench/{input}`.
-fn end(domain: &Domain, me: &str, out: &str, input: &str) -> Result<End, String> {
-    let node = domain.node::<ipc::Service>(me).map_err(|e| e.to_string())?;
+type Input = (
+    iceoryx2::port::subscriber::Subscriber<ipc::Service, Ping, ()>,
+    iceoryx2::port::listener::Listener<ipc::Service>,
+);
+
+/// `node`'s publisher and notifier on `bench/{out}`, and a subscriber and
+/// listener on each `bench/{input}` (the services opened or created).
+fn ports(
+    node: &Node<ipc::Service>,
+    out: &str,
+    inputs: &[String],
+) -> Result<
+    (
+        iceoryx2::port::publisher::Publisher<ipc::Service, Ping, ()>,
+        iceoryx2::port::notifier::Notifier<ipc::Service>,
+        Vec<Input>,
+    ),
+    String,
+> {
     let e = |x: &dyn std::fmt::Debug| format!("{x:?}");
-    let svc = |name: &str| -> Result<_, String> {
-        let n: ServiceName = format!("bench/{name}")
-            .as_str()
-            .try_into()
-            .map_err(|x| e(&x))?;
-        node.service_builder(&n)
+    let name = |t: &str| -> Result<ServiceName, String> {
+        format!("bench/{t}").as_str().try_into().map_err(|x| e(&x))
+    };
+    let svc = |t: &str| -> Result<_, String> {
+        node.service_builder(&name(t)?)
             .publish_subscribe::<Ping>()
             .subscriber_max_buffer_size(4)
             .open_or_create()
             .map_err(|x| e(&x))
     };
-    let ev = |name: &str| -> Result<_, String> {
-        let n: ServiceName = format!("bench/{name}.ev")
-            .as_str()
-            .try_into()
-            .map_err(|x| e(&x))?;
-        node.service_builder(&n)
+    let ev = |t: &str| -> Result<_, String> {
+        node.service_builder(&name(&format!("{t}.ev"))?)
             .event()
             .open_or_create()
             .map_err(|x| e(&x))
     };
+    let mut ins = Vec::with_capacity(inputs.len());
+    for t in inputs {
+        ins.push((
+            svc(t)?.subscriber_builder().create().map_err(|x| e(&x))?,
+            ev(t)?.listener_builder().create().map_err(|x| e(&x))?,
+        ));
+    }
+    Ok((
+        svc(out)?.publisher_builder().create().map_err(|x| e(&x))?,
+        ev(out)?.notifier_builder().create().map_err(|x| e(&x))?,
+        ins,
+    ))
+}
+
+/// A node `me` with a publisher (and notifier) on `bench/{out}` and a
+/// subscriber (and listener) on `bench/{input}`.
+fn end(domain: &Domain, me: &str, out: &str, input: &str) -> Result<End, String> {
+    let node = domain.node::<ipc::Service>(me).map_err(|e| e.to_string())?;
+    let (publisher, notifier, mut ins) = ports(&node, out, &[input.to_string()])?;
+    let (subscriber, listener) = ins.pop().ok_or("no input port")?;
     Ok(End {
-        publisher: svc(out)?.publisher_builder().create().map_err(|x| e(&x))?,
-        subscriber: svc(input)?
-            .subscriber_builder()
-            .create()
-            .map_err(|x| e(&x))?,
-        notifier: ev(out)?.notifier_builder().create().map_err(|x| e(&x))?,
-        listener: ev(input)?.listener_builder().create().map_err(|x| e(&x))?,
+        publisher,
+        subscriber,
+        notifier,
+        listener,
         _node: node,
     })
 }
@@ -264,10 +291,7 @@ fn ping(seq: u64) -> Ping {
 pub struct Member {
     publisher: iceoryx2::port::publisher::Publisher<ipc::Service, Ping, ()>,
     notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
-    inputs: Vec<(
-        iceoryx2::port::subscriber::Subscriber<ipc::Service, Ping, ()>,
-        iceoryx2::port::listener::Listener<ipc::Service>,
-    )>,
+    inputs: Vec<Input>,
     /// The driver's next sequence number: warm-ups and measured messages
     /// alike, increasing, so that a straggler is always older than what
     /// follows it (and a join drops it).
@@ -285,34 +309,11 @@ impl Member {
         let node = domain
             .node::<ipc::Service>(&me)
             .map_err(|e| e.to_string())?;
-        let e = |x: &dyn std::fmt::Debug| format!("{x:?}");
-        let name = |t: &str| -> Result<ServiceName, String> {
-            format!("bench/{t}").as_str().try_into().map_err(|x| e(&x))
-        };
-        let svc = |t: &str| -> Result<_, String> {
-            node.service_builder(&name(t)?)
-                .publish_subscribe::<Ping>()
-                .subscriber_max_buffer_size(4)
-                .open_or_create()
-                .map_err(|x| e(&x))
-        };
-        let ev = |t: &str| -> Result<_, String> {
-            node.service_builder(&name(&format!("{t}.ev"))?)
-                .event()
-                .open_or_create()
-                .map_err(|x| e(&x))
-        };
-        let mut ins = Vec::with_capacity(inputs.len());
-        for t in &inputs {
-            ins.push((
-                svc(t)?.subscriber_builder().create().map_err(|x| e(&x))?,
-                ev(t)?.listener_builder().create().map_err(|x| e(&x))?,
-            ));
-        }
+        let (publisher, notifier, inputs) = ports(&node, &out, &inputs)?;
         Ok(Self {
-            publisher: svc(&out)?.publisher_builder().create().map_err(|x| e(&x))?,
-            notifier: ev(&out)?.notifier_builder().create().map_err(|x| e(&x))?,
-            inputs: ins,
+            publisher,
+            notifier,
+            inputs,
             next_seq: std::cell::Cell::new(0),
             _node: node,
         })
