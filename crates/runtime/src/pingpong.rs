@@ -34,20 +34,18 @@ type Input = (
     iceoryx2::port::listener::Listener<ipc::Service>,
 );
 
+type Output = (
+    iceoryx2::port::publisher::Publisher<ipc::Service, Ping, ()>,
+    iceoryx2::port::notifier::Notifier<ipc::Service>,
+);
+
 /// `node`'s publisher and notifier on `bench/{out}`, and a subscriber and
 /// listener on each `bench/{input}` (the services opened or created).
 fn ports(
     node: &Node<ipc::Service>,
     out: &str,
     inputs: &[String],
-) -> Result<
-    (
-        iceoryx2::port::publisher::Publisher<ipc::Service, Ping, ()>,
-        iceoryx2::port::notifier::Notifier<ipc::Service>,
-        Vec<Input>,
-    ),
-    String,
-> {
+) -> Result<(Output, Vec<Input>), String> {
     let e = |x: &dyn std::fmt::Debug| format!("{x:?}");
     let name = |t: &str| -> Result<ServiceName, String> {
         format!("bench/{t}").as_str().try_into().map_err(|x| e(&x))
@@ -72,18 +70,18 @@ fn ports(
             ev(t)?.listener_builder().create().map_err(|x| e(&x))?,
         ));
     }
-    Ok((
+    let output = (
         svc(out)?.publisher_builder().create().map_err(|x| e(&x))?,
         ev(out)?.notifier_builder().create().map_err(|x| e(&x))?,
-        ins,
-    ))
+    );
+    Ok((output, ins))
 }
 
 /// A node `me` with a publisher (and notifier) on `bench/{out}` and a
 /// subscriber (and listener) on `bench/{input}`.
 fn end(domain: &Domain, me: &str, out: &str, input: &str) -> Result<End, String> {
     let node = domain.node::<ipc::Service>(me).map_err(|e| e.to_string())?;
-    let (publisher, notifier, mut ins) = ports(&node, out, &[input.to_string()])?;
+    let ((publisher, notifier), mut ins) = ports(&node, out, &[input.to_string()])?;
     let (subscriber, listener) = ins.pop().ok_or("no input port")?;
     Ok(End {
         publisher,
@@ -309,7 +307,7 @@ impl Member {
         let node = domain
             .node::<ipc::Service>(&me)
             .map_err(|e| e.to_string())?;
-        let (publisher, notifier, inputs) = ports(&node, &out, &inputs)?;
+        let ((publisher, notifier), inputs) = ports(&node, &out, &inputs)?;
         Ok(Self {
             publisher,
             notifier,
