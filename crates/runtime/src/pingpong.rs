@@ -373,18 +373,23 @@ impl Member {
     }
 
     /// A forwarding member: pass messages on until one with `seq == u64::MAX − 1`
-    /// (the end marker) went through, or no message completed a join
-    /// ([`join`]) for 10 s.
+    /// (the end marker) went through. 10 s in which no message completes a
+    /// join ([`join`]) is an error: the driver is gone, or an input is.
     pub fn forward(&self) -> Result<(), String> {
         let mut pending = vec![VecDeque::new(); self.inputs.len()];
         self.with_waitset(|ws| {
-            while let Some(p) = self.recv(&mut pending, ws, Duration::from_secs(10))? {
+            loop {
+                let Some(p) = self.recv(&mut pending, ws, Duration::from_secs(10))? else {
+                    return Err(
+                        "no message completed a join for 10 s (is the driver or an input gone?)"
+                            .into(),
+                    );
+                };
                 self.send(p)?;
                 if p.seq == END {
-                    break;
+                    return Ok(());
                 }
             }
-            Ok(())
         })
     }
 
