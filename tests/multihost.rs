@@ -6,13 +6,12 @@
 
 mod common;
 
-use std::net::TcpListener;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
+use common::port::free_port;
 use common::{json, nothing_left, root, scratch};
 
 /// One multi-host loop at a time: each one is six to eight processes on
@@ -20,21 +19,6 @@ use common::{json, nothing_left, root, scratch};
 fn serial() -> std::sync::MutexGuard<'static, ()> {
     static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-/// A TCP port nobody listens on now, from 20000–31999: below the kernel's
-/// ephemeral range (32768 and up by default), so that no socket the kernel
-/// numbers itself, such as the other bridge's outgoing connection, can take
-/// it between this check and the bridge's bind. Each call starts from
-/// another port (the process id and a counter), so parallel test runs and
-/// successive tests do not try the same one first.
-fn free_port() -> u16 {
-    static CALLS: AtomicU32 = AtomicU32::new(0);
-    let start = std::process::id() * 37 + CALLS.fetch_add(1, Ordering::Relaxed) * 101;
-    (0..12_000)
-        .map(|k| 20_000 + ((start + k) % 12_000) as u16)
-        .find(|&port| TcpListener::bind(("127.0.0.1", port)).is_ok())
-        .expect("a free TCP port in 20000–31999")
 }
 
 /// The shipped two-host scenario with this test's own port and Zenoh key

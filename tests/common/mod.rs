@@ -1,6 +1,8 @@
 //! Helpers shared by the workspace-level tests.
 #![allow(dead_code)]
 
+pub mod port;
+
 use std::path::{Path, PathBuf};
 
 use atitude_sim::summary::Summary;

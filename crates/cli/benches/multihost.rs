@@ -14,6 +14,11 @@ use std::process::{Child, Command, Stdio};
 
 use serde_json::Value;
 
+// the bridges' TCP port, as in tests/multihost.rs
+#[path = "../../../tests/common/port.rs"]
+mod port;
+use port::free_port;
+
 const LOCKSTEP_S: f64 = 3000.0;
 const REPEATS: usize = 3;
 const REALTIME_S: f64 = 1000.0;
@@ -21,13 +26,6 @@ const PACE: f64 = 50.0;
 
 fn atitude() -> Command {
     Command::new(env!("CARGO_BIN_EXE_atitude"))
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .expect("a free port")
-        .port()
 }
 
 /// The scenario: nominal, one host or two, lockstep or realtime.
