@@ -157,10 +157,9 @@ fn panel(
             .draw_series(LineSeries::new(pts.iter().copied(), style))
             .map_err(err)?;
         if !name.is_empty() {
-            let c = *color;
-            s.label(name.as_str()).legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-            });
+            // the legend's line as thick as the series' own
+            s.label(name.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
         }
     }
     for (y, color) in hlines {
@@ -172,8 +171,11 @@ fn panel(
             .map_err(err)?;
     }
     if lines.iter().any(|l| !l.0.is_empty()) {
+        // upper right: the traces settle near zero, where the default
+        // (middle right) legend would hide them
         chart
             .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .label_font(("sans-serif", 14))
