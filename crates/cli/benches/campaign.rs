@@ -1,4 +1,4 @@
-//! `cargo bench -p atitude --bench campaign`: Monte Carlo throughput, runs
+//! `cargo bench --workspace --bench campaign`: Monte Carlo throughput, runs
 //! of one orbit (6180 s) per minute, in process with 1 and 2 jobs and as
 //! seven-process lockstep loops with 1 and 2 jobs; then how often a
 //! 20-run campaign of the (consistent) baseline filter passes each T4

@@ -1,4 +1,4 @@
-//! `cargo bench -p atitude --bench lockstep`: simulated seconds per wall
+//! `cargo bench --workspace --bench lockstep`: simulated seconds per wall
 //! second of the multi-process lockstep loop on the nominal scenario over
 //! one orbit, next to the in-process figure and to a raw iceoryx2 ping-pong
 //! measured in the same run.

@@ -1,4 +1,4 @@
-//! `cargo bench -p atitude --bench multihost` (after `cargo build --release
+//! `cargo bench --workspace --bench multihost` (after `cargo build --release
 //! --workspace --bins`, which builds `atitude-bridge`): the loop on one host
 //! next to the same loop split over two hosts (two iceoryx2 domains joined
 //! only by Zenoh on TCP loopback), in one run:

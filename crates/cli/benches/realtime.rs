@@ -1,4 +1,4 @@
-//! `cargo bench -p atitude --bench realtime`: the realtime loop at 100 Hz
+//! `cargo bench --workspace --bench realtime`: the realtime loop at 100 Hz
 //! and at 1 kHz for 30 s each, side by side with a raw iceoryx2 chain of the
 //! same number of hops (4, truth to command), a raw graph of the loop's own
 //! shape (8 hops: truth to three sensors, the three to the estimator, to the

@@ -1,4 +1,4 @@
-//! `cargo bench -p atitude-sim --bench sim`: simulated seconds per wall
+//! `cargo bench --workspace --bench sim`: simulated seconds per wall
 //! second of the in-process loop on the nominal scenario, one orbit
 //! (6180 s), with its summary; with and without the trajectory file; then
 //! where the time of a step goes, component by component. `-- breakdown`
@@ -31,7 +31,7 @@ fn main() {
         .expect("valid");
     let n = sc.n_steps();
     if std::env::args().any(|a| a == "breakdown") {
-        // `cargo bench -p atitude-sim --bench sim -- breakdown`: the profile
+        // `cargo bench --workspace --bench sim -- breakdown`: the profile
         // table alone (for `perf record`)
         breakdown(&sc, n);
         return;
