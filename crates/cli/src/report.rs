@@ -171,8 +171,9 @@ fn panel(
             .map_err(err)?;
     }
     if lines.iter().any(|l| !l.0.is_empty()) {
-        // upper right: the traces settle near zero, where the default
-        // (middle right) legend would hide them
+        // upper right: the transients are at the left, and at the right the
+        // settled traces are usually below the top of the range, where the
+        // default (middle right) legend would hide them
         chart
             .configure_series_labels()
             .position(SeriesLabelPosition::UpperRight)
