@@ -355,7 +355,7 @@ fn random_scenario_files_are_refused_with_a_reason() {
 
 /// SIGKILL of each role in turn (a `kill` fault at t ≥ 300 s of a 6000 s
 /// lockstep run, sent by the launcher): the run stops with the role's exit
-/// code (3 + its index) and an error naming it, never hangs, the recorder's
+/// code (its row of the loop's graph) and an error naming it, never hangs, the recorder's
 /// log stays readable up to its last complete record (`atitude export`
 /// succeeds, also when the recorder itself was killed), and no process or
 /// iceoryx2 file is left.
@@ -364,7 +364,8 @@ fn sigkill_of_each_role_stops_the_run_cleanly() {
     let dir = std::env::temp_dir().join(format!("atitude-kill-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("scratch");
-    for (i, role) in atitude_sim::scenario::ROLES.iter().enumerate() {
+    for spec in atitude_msgs::LOOP.roles() {
+        let role = spec.name;
         let sc = dir.join(format!("kill-{role}.toml"));
         std::fs::write(
             &sc,
@@ -384,7 +385,11 @@ fn sigkill_of_each_role_stops_the_run_cleanly() {
         let pid = child.id();
         let o = child.wait_with_output().expect("ends");
         let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(3 + i as i32), "{role}: {err}");
+        assert_eq!(
+            o.status.code(),
+            Some(i32::from(spec.exit_code)),
+            "{role}: {err}"
+        );
         assert!(
             err.contains(&format!("role `{role}` failed")),
             "{role}: {err}"

@@ -118,7 +118,7 @@ fn lockstep_loop_equals_the_in_process_run_bit_for_bit() {
     let s = summary(&out);
     assert_eq!(s["requirements_met"], true, "{stdout}");
     // every role wrote "finished" (exit 0 is checked by the launcher's status)
-    for role in atitude_sim::scenario::ROLES {
+    for role in atitude_msgs::LOOP.names() {
         let log = std::fs::read_to_string(out.join("logs").join(format!("{role}.log")))
             .expect("process log");
         assert!(log.contains("finished"), "{role}: {log}");

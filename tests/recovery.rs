@@ -387,7 +387,7 @@ fn a_hung_role_in_realtime_is_found_killed_and_restarted() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(
         o.status.code(),
-        Some(i32::from(atitude::launch::role_exit_code("gyro"))),
+        Some(i32::from(atitude_msgs::Role::Gyro.spec().exit_code)),
         "{err}"
     );
     assert!(

@@ -195,8 +195,9 @@ fn the_python_controller_rides_out_an_estimator_restart_in_realtime() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// `atitude replay`: the shipped estimator and controller fed their
-/// recorded inputs reproduce their recorded outputs bit for bit; the PD
+/// `atitude replay`: every role whose outputs the log holds (all six but
+/// the recorder, from the loop's graph), fed its recorded inputs by the
+/// shipped program, reproduces every recorded output bit for bit; the PD
 /// example in place of the controller gives a table of differences.
 #[test]
 fn replay_reproduces_the_recorded_outputs_bit_for_bit() {
@@ -211,7 +212,14 @@ fn replay_reproduces_the_recorded_outputs_bit_for_bit() {
         .expect("atitude run");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let log = out.join("record.log");
-    for role in ["estimator", "controller"] {
+    let roles: Vec<_> = atitude_msgs::LOOP
+        .roles()
+        .iter()
+        .filter(|r| r.kind != atitude_msgs::graph::Kind::Recorder)
+        .collect();
+    assert_eq!(roles.len(), 6);
+    for spec in roles {
+        let role = spec.name;
         let j = dir.join(format!("{role}.json"));
         let o = atitude()
             .arg("replay")
@@ -229,9 +237,26 @@ fn replay_reproduces_the_recorded_outputs_bit_for_bit() {
         );
         let r = json(&j);
         assert_eq!(r["identical"], true, "{r}");
-        let n = if role == "estimator" { 6001 } else { 601 };
-        assert_eq!(r["recorded"], n);
-        assert_eq!(r["replayed"], n);
+        // every logged output of the role: 6001 steps, commands at 601
+        // control instants
+        let outs = r["outputs"].as_array().expect("outputs");
+        let logged: Vec<_> = spec
+            .publishes
+            .iter()
+            .filter(|t| atitude_msgs::LOOP.logged().contains(t))
+            .collect();
+        assert_eq!(outs.len(), logged.len(), "{role}: {r}");
+        for (o, t) in outs.iter().zip(logged) {
+            let n = if t.spec().rate == atitude_msgs::graph::Rate::Control {
+                601
+            } else {
+                6001
+            };
+            assert_eq!(o["topic"], t.name(), "{role}");
+            assert_eq!(o["recorded"], n, "{role}: {o}");
+            assert_eq!(o["replayed"], n, "{role}: {o}");
+            assert_eq!(o["identical"], true, "{role}: {o}");
+        }
     }
     // another implementation: the differences, and exit 1 with --check
     let pd = root().join("target/release/pd-controller");
@@ -252,8 +277,9 @@ fn replay_reproduces_the_recorded_outputs_bit_for_bit() {
     assert_eq!(o.status.code(), Some(1), "{stdout}");
     let r = json(&j);
     assert_eq!(r["identical"], false);
-    assert_eq!(r["missing"], 0);
-    let fields: Vec<&str> = r["fields"]
+    let cmd = &r["outputs"][0];
+    assert_eq!(cmd["missing"], 0);
+    let fields: Vec<&str> = cmd["fields"]
         .as_array()
         .expect("fields")
         .iter()
@@ -264,14 +290,19 @@ fn replay_reproduces_the_recorded_outputs_bit_for_bit() {
         stdout.contains("torque_b_nm") && stdout.contains("max |Δ|"),
         "{stdout}"
     );
-    // an unknown role is refused
+    // a role with nothing in the log to compare is refused, naming those
+    // that can be replayed
     let o = atitude()
         .arg("replay")
         .arg(&log)
-        .args(["--role", "plant"])
+        .args(["--role", "recorder"])
         .output()
         .expect("atitude replay");
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("estimator"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("plant (→ truth)") && err.contains("gyro (→ gyro, gyro_truth)"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -10,6 +10,27 @@ import ctypes
 FLAG_LAST = 1
 FLAG_EMPTY = 2
 
+# Estimate.status
+STATUS_INITIALISED = 1  # The filter has been initialised from a first measurement.
+STATUS_HORIZON_USED = 2  # A horizon observation was used at this step.
+STATUS_SUN_USED = 4  # A Sun observation was used at this step.
+STATUS_GYRO_REJECTED = 8  # The gyro sample was rejected (non-finite or out of range); the filter propagated with the last good one.
+STATUS_HORIZON_REJECTED = 16  # A horizon observation was rejected (non-finite, out of range or outside the NIS gate).
+STATUS_SUN_REJECTED = 32  # A Sun observation was rejected.
+STATUS_HORIZON_STALE = 64  # No horizon observation used for longer than `estimator.stale_after_s`: roll and pitch run on the gyro alone.
+STATUS_SUN_STALE = 128  # No Sun observation used for that long (a dropout or an eclipse): yaw runs on the gyro alone.
+STATUS_GYRO_MISSING = 256  # Gyro samples were missing before this one (realtime, the gyro was down): the filter coasted on the last good rate over the gap.
+
+# Command.status
+CMD_SAFE = 1  # Safe mode: the estimate was not usable (not initialised, or not finite), so the command is zero torque.
+
+# Command.saturated
+SATURATED_X = 1  # Body x clamped.
+SATURATED_Y = 2  # Body y clamped.
+SATURATED_Z = 4  # Body z clamped.
+
+# Truth.cmd_step before the plant has applied a command
+NO_COMMAND = 18446744073709551615
 
 class Header(ctypes.Structure):
     """`atitude::Header.v1`, 48 bytes."""
@@ -213,6 +234,18 @@ TOPICS = {
     "atitude/command": dict(type=Command, max_publishers=2, max_subscribers=6, history=0, depth_periods=3, fixed_depth=0, event="atitude/command.ev", event_max_notifiers=6, event_max_listeners=8),
     "atitude/ready": dict(type=Ready, max_publishers=12, max_subscribers=12, history=16, depth_periods=0, fixed_depth=16, event="atitude/ready.ev", event_max_notifiers=14, event_max_listeners=14),
     "atitude/progress": dict(type=Progress, max_publishers=12, max_subscribers=12, history=1, depth_periods=0, fixed_depth=4, event="atitude/progress.ev", event_max_notifiers=14, event_max_listeners=14),
+}
+
+# The loop's roles in start order (docs/icd.md): what each publishes, the
+# inputs that drive it and those it samples, its exit code in `atitude run`.
+ROLES = {
+    "recorder": dict(publishes=["atitude/progress", "atitude/ready"], drives=["atitude/truth", "atitude/gyro", "atitude/gyro_truth", "atitude/horizon", "atitude/sun", "atitude/estimate", "atitude/command"], samples=[], restartable=False, exit_code=3),
+    "plant": dict(publishes=["atitude/truth"], drives=["atitude/command"], samples=["atitude/progress", "atitude/ready"], restartable=False, exit_code=4),
+    "gyro": dict(publishes=["atitude/gyro", "atitude/gyro_truth", "atitude/ready"], drives=["atitude/truth"], samples=[], restartable=True, exit_code=5),
+    "horizon": dict(publishes=["atitude/horizon", "atitude/ready"], drives=["atitude/truth"], samples=[], restartable=True, exit_code=6),
+    "sun": dict(publishes=["atitude/sun", "atitude/ready"], drives=["atitude/truth"], samples=[], restartable=True, exit_code=7),
+    "estimator": dict(publishes=["atitude/estimate", "atitude/ready"], drives=["atitude/gyro", "atitude/horizon", "atitude/sun"], samples=[], restartable=True, exit_code=8),
+    "controller": dict(publishes=["atitude/command", "atitude/ready"], drives=["atitude/estimate"], samples=[], restartable=True, exit_code=9),
 }
 
 # Settings shared by every topic.

@@ -24,15 +24,13 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use atitude::app::{CommonArgs, Ctx, Fail, Ipc, main_with};
-use atitude_msgs::topics::COMMAND;
-use atitude_msgs::{
-    Command, Estimate, FLAG_LAST, Gyro, GyroTruth, Horizon, Message, Progress, Ready, Sun, Truth,
-};
+use atitude_msgs::graph::{BRIDGE, LOOP, Rate, Visit};
+use atitude_msgs::{FLAG_LAST, Message, TopicId};
 use atitude_runtime::cycle::{CycleCfg, Flow, RunError, cycle};
-use atitude_runtime::domain::Domain;
+use atitude_runtime::domain::{Domain, DomainError};
 use atitude_runtime::monotonic_ns;
-use atitude_runtime::port::{Check, Input, Output};
+use atitude_runtime::port::{Check, Input, Output, PortError};
+use atitude_runtime::role::{self, CommonArgs, Ctx, Ipc, RoleError};
 use clap::Parser;
 use hdrhistogram::Histogram;
 use iceoryx2::port::listener::Listener;
@@ -60,35 +58,72 @@ struct Args {
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
     // Zenoh's own log is kept to warnings
-    atitude_runtime::init_tracing_with("bridge", "warn,atitude=info,atitude_bridge=info");
-    main_with("bridge", || {
-        let ctx = atitude::app::setup("bridge", &args.common)?;
-        run(ctx, &args.host, args.stats.as_deref())
+    atitude_runtime::init_tracing_with(BRIDGE.name, "warn,atitude=info,atitude_bridge=info");
+    role::main_with(&BRIDGE, || {
+        let ctx = role::setup(&BRIDGE, &args.common)?;
+        run(ctx, &args.host, args.stats.as_deref()).map_err(|e| match e {
+            BridgeError::Role(r) => r,
+            e => RoleError::Failed {
+                role: BRIDGE.name,
+                source: Box::new(e),
+            },
+        })
     })
 }
 
-fn other(reason: impl Into<String>) -> Fail {
-    Fail::Run(RunError::Component {
-        role: "bridge".into(),
-        reason: reason.into(),
-    })
+/// Why the bridge stopped.
+#[derive(Debug, thiserror::Error)]
+enum BridgeError {
+    #[error(transparent)]
+    Role(#[from] RoleError),
+    #[error("zenoh: {what}")]
+    Zenoh {
+        what: String,
+        #[source]
+        source: zenoh::Error,
+    },
+    #[error(transparent)]
+    Port(#[from] PortError),
+    #[error(transparent)]
+    Run(#[from] RunError),
+    #[error(transparent)]
+    Domain(#[from] DomainError),
+    #[error(
+        "topic `{topic}`: a message of {got} bytes came over Zenoh, the layout `{layout}` has {want} (is the other host built from the same atitude-msgs?)"
+    )]
+    Size {
+        topic: TopicId,
+        got: usize,
+        layout: &'static str,
+        want: usize,
+    },
+    /// The hosts' protocol: another bridge, other layouts, a peer gone,
+    /// silence.
+    #[error("{0}")]
+    Peers(String),
+    #[error("{0}")]
+    Thread(&'static str),
+    #[error("latency histogram")]
+    Histogram(#[from] hdrhistogram::CreationError),
+    #[error("writing {path}")]
+    Stats {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
 }
 
-fn zerr(what: &str, e: impl std::fmt::Display) -> Fail {
-    other(format!("zenoh: {what}: {e}"))
+fn zerr(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> BridgeError {
+    let what = what.into();
+    move |source| BridgeError::Zenoh { what, source }
 }
 
 /// How long a peer whose Zenoh token went away has to deliver its `done`.
 const GONE_GRACE: Duration = Duration::from_secs(1);
 
-/// Topics that end with a last-of-run message (all but the announcements).
-fn ends(topic: &str) -> bool {
-    topic != Ready::TOPIC.name && topic != Progress::TOPIC.name
-}
-
 /// The Zenoh configuration of `host`: peer mode, its endpoints, no
 /// multicast scouting unless the scenario asks for it.
-fn zenoh_config(ctx: &Ctx, host: &atitude_sim::scenario::Host) -> Result<zenoh::Config, Fail> {
+fn zenoh_config(ctx: &Ctx, host: &atitude_scenario::Host) -> Result<zenoh::Config, BridgeError> {
     let mut c = zenoh::Config::default();
     let list = |v: &[String]| {
         let quoted: Vec<String> = v.iter().map(|e| format!("\"{e}\"")).collect();
@@ -96,7 +131,7 @@ fn zenoh_config(ctx: &Ctx, host: &atitude_sim::scenario::Host) -> Result<zenoh::
     };
     let set = |c: &mut zenoh::Config, k: &str, v: &str| {
         c.insert_json5(k, v)
-            .map_err(|e| zerr(&format!("config `{k}` = {v}"), e))
+            .map_err(zerr(format!("config `{k}` = {v}")))
     };
     set(&mut c, "mode", "\"peer\"")?;
     set(&mut c, "listen/endpoints", &list(&host.listen))?;
@@ -114,11 +149,11 @@ fn zenoh_config(ctx: &Ctx, host: &atitude_sim::scenario::Host) -> Result<zenoh::
     Ok(c)
 }
 
-fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail> {
+fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), BridgeError> {
     let sc = &ctx.sc;
     let Some(h) = sc.hosts.get(host) else {
         let known: Vec<&str> = sc.hosts.keys().map(String::as_str).collect();
-        return Err(Fail::Config(format!(
+        return Err(BridgeError::Peers(format!(
             "--host {host}: the scenario has no [hosts.{host}] (hosts: {})",
             if known.is_empty() {
                 "none: it runs on one host".to_string()
@@ -127,7 +162,7 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
             }
         )));
     };
-    let crossing = sc.crossing(host);
+    let crossing = sc.crossing(&LOOP, host);
     let key = sc.bridge_key();
     let peers: BTreeSet<String> = sc.hosts.keys().filter(|n| *n != host).cloned().collect();
     tracing::info!(
@@ -139,13 +174,13 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
     );
     let session = zenoh::open(zenoh_config(&ctx, h)?)
         .wait()
-        .map_err(|e| zerr("opening the session", e))?;
+        .map_err(zerr("opening the session"))?;
     let fingerprint = format!("{:016x}", atitude_msgs::layout_fingerprint());
     let token = session
         .liveliness()
         .declare_token(format!("{key}/host/{host}/{fingerprint}/{}", session.zid()))
         .wait()
-        .map_err(|e| zerr("declaring the liveliness token", e))?;
+        .map_err(zerr("declaring the liveliness token"))?;
 
     // both sides' ports exist before anything crosses: the outbound
     // subscribers before the inbound side can let the other hosts'
@@ -155,13 +190,17 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
     let mut outs: Vec<Box<dyn Outbound>> = Vec::new();
     let mut listeners: Vec<Listener<Ipc>> = Vec::new();
     for t in &crossing.outbound {
-        let (o, l) = open_outbound(&ctx, &session, &key, t)?;
+        let (o, l) = t.visit(OpenOut {
+            ctx: &ctx,
+            session: &session,
+            key: &key,
+        })?;
         outs.push(o);
         listeners.push(l);
     }
     let outbound_done = Arc::new(AtomicBool::new(false));
     let failed = Arc::new(AtomicBool::new(false));
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), String>>();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), ()>>();
     let inbound = {
         let session = session.clone();
         let domain = ctx.domain.clone();
@@ -171,7 +210,7 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
         let topics = crossing.inbound.clone();
         let outbound_done = outbound_done.clone();
         let failed = failed.clone();
-        let ctl = ctx.ctl_steps;
+        let ctl = ctx.queue;
         let fingerprint = fingerprint.clone();
         std::thread::Builder::new()
             .name("inbound".into())
@@ -191,18 +230,22 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
                     let _ = ready_tx.send(Ok(()));
                     ib.run(&outbound_done, &failed).map(|()| ib.latency())
                 });
-                if let Err(e) = &r {
+                if r.is_err() {
                     failed.store(true, Ordering::SeqCst);
-                    let _ = ready_tx.send(Err(e.clone()));
+                    let _ = ready_tx.send(Err(()));
                 }
                 r
             })
-            .map_err(|e| other(format!("starting the inbound thread: {e}")))?
+            .map_err(|_| BridgeError::Thread("the inbound thread could not start"))?
     };
-    match ready_rx.recv() {
-        Ok(Ok(())) => {}
-        Ok(Err(e)) => return Err(other(e)),
-        Err(_) => return Err(other("the inbound thread ended before it was ready")),
+    if !matches!(ready_rx.recv(), Ok(Ok(()))) {
+        // its error is the one to report
+        return match inbound.join() {
+            Ok(Err(e)) => Err(e),
+            _ => Err(BridgeError::Thread(
+                "the inbound thread ended before it was ready",
+            )),
+        };
     }
 
     let lrefs: Vec<&Listener<Ipc>> = listeners.iter().collect();
@@ -230,7 +273,8 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
         let (waiting, step) = outs
             .iter()
             .find(|o| !o.done())
-            .map_or(("", 0), |o| (o.topic(), o.next_step()));
+            .or(outs.first())
+            .map_or((TopicId::Ready, 0), |o| (o.topic(), o.next_step()));
         Ok(Flow::Wait {
             topic: waiting,
             step,
@@ -241,24 +285,26 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
     if let Err(e) = res {
         failed.store(true, Ordering::SeqCst);
         let _ = inbound.join();
-        return Err(Fail::Run(e));
+        return Err(e.into());
     }
     let sent: Vec<String> = outs
         .iter()
-        .map(|o| format!("{} {}", atitude::app::short_topic(o.topic()), o.count()))
+        .map(|o| format!("{} {}", o.topic().short(), o.count()))
         .collect();
     tracing::info!(sent = sent.join(", "), "outbound side finished");
     drop(outs);
     let latency = match inbound.join() {
         Ok(Ok(l)) => l,
-        Ok(Err(e)) => return Err(other(e)),
-        Err(_) => return Err(other("the inbound thread panicked")),
+        Ok(Err(e)) => return Err(e),
+        Err(_) => return Err(BridgeError::Thread("the inbound thread panicked")),
     };
     print_latency(host, &latency);
     if let Some(p) = stats {
         let json = serde_json::to_string_pretty(&latency).unwrap_or_default();
-        std::fs::write(p, json + "\n")
-            .map_err(|e| other(format!("writing {}: {e}", p.display())))?;
+        std::fs::write(p, json + "\n").map_err(|source| BridgeError::Stats {
+            path: p.to_owned(),
+            source,
+        })?;
     }
     drop(token);
     let _ = session.close().wait();
@@ -267,7 +313,7 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Fail
 
 /// One outbound topic: a local subscriber and its Zenoh publisher.
 trait Outbound {
-    fn topic(&self) -> &'static str;
+    fn topic(&self) -> TopicId;
     /// Forward everything that has arrived; how many.
     fn pump(&mut self) -> Result<usize, RunError>;
     /// The last-of-run message has gone out (never, for announcements).
@@ -289,21 +335,21 @@ struct Out<T: Message> {
 }
 
 impl<T: Message> Outbound for Out<T> {
-    fn topic(&self) -> &'static str {
-        T::TOPIC.name
+    fn topic(&self) -> TopicId {
+        T::TOPIC
     }
 
     fn pump(&mut self) -> Result<usize, RunError> {
         let n = self
             .input
             .drain()
-            .map_err(|e| RunError::port("bridge", e))?;
+            .map_err(|e| RunError::port(BRIDGE.name, e))?;
         while let Some(m) = self.input.pop() {
             self.zpub
                 .put(m.as_bytes())
                 .wait()
                 .map_err(|e| RunError::Component {
-                    role: "bridge".into(),
+                    role: BRIDGE.name.into(),
                     reason: format!("zenoh: put on `{}`: {e}", self.zpub.key_expr()),
                 })?;
             self.sent += 1;
@@ -316,7 +362,7 @@ impl<T: Message> Outbound for Out<T> {
     }
 
     fn done(&self) -> bool {
-        self.last_sent || !ends(T::TOPIC.name)
+        self.last_sent || !T::spec().ends()
     }
 
     fn count(&self) -> u64 {
@@ -328,64 +374,52 @@ impl<T: Message> Outbound for Out<T> {
     }
 }
 
-fn out_of<T: Message>(
-    ctx: &Ctx,
-    session: &zenoh::Session,
-    key: &str,
-) -> Result<(Box<dyn Outbound>, Listener<Ipc>), Fail> {
-    let input = ctx.input::<T>(Check::Any)?;
-    let listener = ctx.listener::<T>()?;
-    let zkey = format!("{key}/t/{}", atitude::app::short_topic(T::TOPIC.name));
-    let zpub = session
-        .declare_publisher(zkey.clone())
-        .congestion_control(CongestionControl::Block)
-        .express(true)
-        .wait()
-        .map_err(|e| zerr(&format!("declaring the publisher of `{zkey}`"), e))?;
-    Ok((
-        Box::new(Out::<T> {
-            input,
-            zpub,
-            last_sent: false,
-            sent: 0,
-            stride: if T::TOPIC == COMMAND {
-                ctx.sc.ctl_steps()
-            } else {
-                1
-            },
-            next_step: 0,
-        }),
-        listener,
-    ))
+/// Opens the outbound side of one topic: a local subscriber and its Zenoh
+/// publisher on `<key>/t/<topic>`.
+struct OpenOut<'a> {
+    ctx: &'a Ctx,
+    session: &'a zenoh::Session,
+    key: &'a str,
 }
 
-fn open_outbound(
-    ctx: &Ctx,
-    session: &zenoh::Session,
-    key: &str,
-    topic: &str,
-) -> Result<(Box<dyn Outbound>, Listener<Ipc>), Fail> {
-    match topic {
-        t if t == Truth::TOPIC.name => out_of::<Truth>(ctx, session, key),
-        t if t == Gyro::TOPIC.name => out_of::<Gyro>(ctx, session, key),
-        t if t == GyroTruth::TOPIC.name => out_of::<GyroTruth>(ctx, session, key),
-        t if t == Horizon::TOPIC.name => out_of::<Horizon>(ctx, session, key),
-        t if t == Sun::TOPIC.name => out_of::<Sun>(ctx, session, key),
-        t if t == Estimate::TOPIC.name => out_of::<Estimate>(ctx, session, key),
-        t if t == Command::TOPIC.name => out_of::<Command>(ctx, session, key),
-        t if t == Ready::TOPIC.name => out_of::<Ready>(ctx, session, key),
-        t if t == Progress::TOPIC.name => out_of::<Progress>(ctx, session, key),
-        t => Err(other(format!("no topic `{t}`"))),
+impl Visit for OpenOut<'_> {
+    type Out = Result<(Box<dyn Outbound>, Listener<Ipc>), BridgeError>;
+    fn visit<T: Message>(self) -> Self::Out {
+        let input = self.ctx.input::<T>(Check::Any)?;
+        let listener = self.ctx.listener::<T>()?;
+        let zkey = format!("{}/t/{}", self.key, T::TOPIC.short());
+        let zpub = self
+            .session
+            .declare_publisher(zkey.clone())
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+            .wait()
+            .map_err(zerr(format!("declaring the publisher of `{zkey}`")))?;
+        Ok((
+            Box::new(Out::<T> {
+                input,
+                zpub,
+                last_sent: false,
+                sent: 0,
+                stride: if T::spec().rate == Rate::Control {
+                    self.ctx.sc.ctl_steps()
+                } else {
+                    1
+                },
+                next_step: 0,
+            }),
+            listener,
+        ))
     }
 }
 
 /// One inbound topic: its local publisher.
 trait Deliver {
-    fn topic(&self) -> &'static str;
+    fn topic(&self) -> TopicId;
     /// Publish one message received from Zenoh; the receive time (ns) goes
     /// into the latency histogram.
-    fn deliver(&mut self, bytes: &[u8], now_ns: u64) -> Result<(), String>;
-    fn flush(&mut self) -> Result<(), String>;
+    fn deliver(&mut self, bytes: &[u8], now_ns: u64) -> Result<(), BridgeError>;
+    fn flush(&mut self) -> Result<(), BridgeError>;
     fn done(&self) -> bool;
     fn latency(&self) -> TopicLatency;
 }
@@ -398,19 +432,18 @@ struct In<T: Message> {
 }
 
 impl<T: Message> Deliver for In<T> {
-    fn topic(&self) -> &'static str {
-        T::TOPIC.name
+    fn topic(&self) -> TopicId {
+        T::TOPIC
     }
 
-    fn deliver(&mut self, bytes: &[u8], now_ns: u64) -> Result<(), String> {
+    fn deliver(&mut self, bytes: &[u8], now_ns: u64) -> Result<(), BridgeError> {
         let Some(m) = T::from_bytes(bytes) else {
-            return Err(format!(
-                "topic `{}`: a message of {} bytes came over Zenoh, the layout `{}` has {} (is the other host built from the same atitude-msgs?)",
-                T::TOPIC.name,
-                bytes.len(),
-                T::TYPE_NAME,
-                T::size()
-            ));
+            return Err(BridgeError::Size {
+                topic: T::TOPIC,
+                got: bytes.len(),
+                layout: T::TYPE_NAME,
+                want: T::size(),
+            });
         };
         let h = m.header();
         let _ = self
@@ -420,22 +453,22 @@ impl<T: Message> Deliver for In<T> {
             self.last_seen = true;
         }
         self.received += 1;
-        self.out.forward(m).map_err(|e| e.to_string())
+        Ok(self.out.forward(m)?)
     }
 
-    fn flush(&mut self) -> Result<(), String> {
-        self.out.flush().map_err(|e| e.to_string())
+    fn flush(&mut self) -> Result<(), BridgeError> {
+        Ok(self.out.flush()?)
     }
 
     fn done(&self) -> bool {
-        self.last_seen || !ends(T::TOPIC.name)
+        self.last_seen || !T::spec().ends()
     }
 
     fn latency(&self) -> TopicLatency {
         let h = &self.hist;
         let us = |q: f64| h.value_at_quantile(q) as f64 / 1e3;
         TopicLatency {
-            topic: T::TOPIC.name.to_string(),
+            topic: T::TOPIC.name().to_string(),
             count: self.received,
             min_us: h.min() as f64 / 1e3,
             p50_us: us(0.5),
@@ -447,36 +480,18 @@ impl<T: Message> Deliver for In<T> {
     }
 }
 
-fn in_of<T: Message>(
-    node: &iceoryx2::prelude::Node<Ipc>,
-    ctl: usize,
-) -> Result<Box<dyn Deliver>, String> {
-    let out = Output::<Ipc, T>::open(node, ctl).map_err(|e| e.to_string())?;
-    let hist = Histogram::new_with_bounds(1, 60_000_000_000, 3).map_err(|e| e.to_string())?;
-    Ok(Box::new(In::<T> {
-        out,
-        last_seen: false,
-        received: 0,
-        hist,
-    }))
-}
+/// Opens the inbound side of one topic: its local publisher.
+struct OpenIn<'a>(&'a iceoryx2::prelude::Node<Ipc>, usize);
 
-fn open_inbound(
-    node: &iceoryx2::prelude::Node<Ipc>,
-    topic: &str,
-    ctl: usize,
-) -> Result<Box<dyn Deliver>, String> {
-    match topic {
-        t if t == Truth::TOPIC.name => in_of::<Truth>(node, ctl),
-        t if t == Gyro::TOPIC.name => in_of::<Gyro>(node, ctl),
-        t if t == GyroTruth::TOPIC.name => in_of::<GyroTruth>(node, ctl),
-        t if t == Horizon::TOPIC.name => in_of::<Horizon>(node, ctl),
-        t if t == Sun::TOPIC.name => in_of::<Sun>(node, ctl),
-        t if t == Estimate::TOPIC.name => in_of::<Estimate>(node, ctl),
-        t if t == Command::TOPIC.name => in_of::<Command>(node, ctl),
-        t if t == Ready::TOPIC.name => in_of::<Ready>(node, ctl),
-        t if t == Progress::TOPIC.name => in_of::<Progress>(node, ctl),
-        t => Err(format!("no topic `{t}`")),
+impl Visit for OpenIn<'_> {
+    type Out = Result<Box<dyn Deliver>, BridgeError>;
+    fn visit<T: Message>(self) -> Self::Out {
+        Ok(Box::new(In::<T> {
+            out: Output::<Ipc, T>::open(self.0, self.1)?,
+            last_seen: false,
+            received: 0,
+            hist: Histogram::new_with_bounds(1, 60_000_000_000, 3)?,
+        }))
     }
 }
 
@@ -544,21 +559,18 @@ impl Inbound {
     fn new(
         session: &zenoh::Session,
         domain: &Domain,
-        sc: &atitude_sim::Scenario,
+        sc: &atitude_scenario::Scenario,
         key: &str,
         host: &str,
-        topics: &[&'static str],
+        topics: &[TopicId],
         peers: BTreeSet<String>,
         ctl: usize,
         fingerprint: String,
-    ) -> Result<Self, String> {
-        let node = domain.node::<Ipc>("bridge-in").map_err(|e| e.to_string())?;
+    ) -> Result<Self, BridgeError> {
+        let node = domain.node::<Ipc>("bridge-in")?;
         let mut delivers = BTreeMap::new();
         for t in topics {
-            delivers.insert(
-                atitude::app::short_topic(t).to_string(),
-                open_inbound(&node, t, ctl)?,
-            );
+            delivers.insert(t.short().to_string(), t.visit(OpenIn(&node, ctl))?);
         }
         let data = session
             .declare_subscriber(format!("{key}/**"))
@@ -566,14 +578,14 @@ impl Inbound {
             .allowed_origin(zenoh::sample::Locality::Remote)
             .with(zenoh::handlers::FifoChannel::new(4096))
             .wait()
-            .map_err(|e| format!("zenoh: declaring the subscriber of `{key}/**`: {e}"))?;
+            .map_err(zerr(format!("declaring the subscriber of `{key}/**`")))?;
         let alive = session
             .liveliness()
             .declare_subscriber(format!("{key}/host/**"))
             .history(true)
             .with(zenoh::handlers::FifoChannel::new(64))
             .wait()
-            .map_err(|e| format!("zenoh: declaring the liveliness subscriber: {e}"))?;
+            .map_err(zerr("declaring the liveliness subscriber"))?;
         Ok(Self {
             _node: node,
             host: host.to_string(),
@@ -593,7 +605,7 @@ impl Inbound {
     }
 
     /// Peers coming and going: the peers whose token went away.
-    fn watch(&mut self) -> Result<Vec<String>, String> {
+    fn watch(&mut self) -> Result<Vec<String>, BridgeError> {
         let mut gone = Vec::new();
         while let Ok(Some(s)) = self.alive.try_recv() {
             let rest = s
@@ -611,20 +623,20 @@ impl Inbound {
             );
             if name == self.host {
                 if s.kind() == SampleKind::Put && id != self.instance {
-                    return Err(format!(
+                    return Err(BridgeError::Peers(format!(
                         "another bridge already serves host `{name}` under key `{}` (two `atitude run --host {name}` on one Zenoh network?)",
                         self.key
-                    ));
+                    )));
                 }
                 continue;
             }
             match s.kind() {
                 SampleKind::Put => {
                     if fp != self.fingerprint {
-                        return Err(format!(
+                        return Err(BridgeError::Peers(format!(
                             "host `{name}` carries other message layouts (fingerprint {fp}, here {}): build every host from the same atitude-msgs (docs/icd.md)",
                             self.fingerprint
-                        ));
+                        )));
                     }
                     if self.seen.insert(name.to_string()) {
                         tracing::info!(peer = name, "host joined");
@@ -638,7 +650,7 @@ impl Inbound {
 
     /// Deliver a batch of samples (topics and `done` markers), then wake
     /// the readers once. Returns whether any topic message was among them.
-    fn take(&mut self, batch: Vec<zenoh::sample::Sample>) -> Result<bool, String> {
+    fn take(&mut self, batch: Vec<zenoh::sample::Sample>) -> Result<bool, BridgeError> {
         let now = monotonic_ns();
         let mut data = false;
         for s in batch {
@@ -673,7 +685,7 @@ impl Inbound {
         batch
     }
 
-    fn run(&mut self, outbound_done: &AtomicBool, stop: &AtomicBool) -> Result<(), String> {
+    fn run(&mut self, outbound_done: &AtomicBool, stop: &AtomicBool) -> Result<(), BridgeError> {
         let t0 = Instant::now();
         let mut last_data = Instant::now();
         let mut any = false;
@@ -685,19 +697,22 @@ impl Inbound {
         let mut gone_since: BTreeMap<String, Instant> = BTreeMap::new();
         loop {
             if stop.load(Ordering::SeqCst) {
-                return Err("stopped: the outbound side failed".into());
+                return Err(BridgeError::Thread("stopped: the outbound side failed"));
             }
             if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
-                return Err("stopped by a termination request (SIGINT/SIGTERM)".into());
+                return Err(RunError::Terminated {
+                    role: BRIDGE.name.into(),
+                }
+                .into());
             }
             for g in self.watch()? {
                 gone_since.entry(g).or_insert_with(Instant::now);
             }
             gone_since.retain(|g, _| !self.done.contains(g));
             if let Some((g, _)) = gone_since.iter().find(|(_, t)| t.elapsed() >= GONE_GRACE) {
-                return Err(format!(
+                return Err(BridgeError::Peers(format!(
                     "host `{g}` is gone: its bridge's Zenoh session closed before the run ended (its launcher stopped, it crashed, or the network between the hosts failed)"
-                ));
+                )));
             }
             let mine_done = self.delivers.values().all(|d| d.done());
             if mine_done && outbound_done.load(Ordering::SeqCst) && !said_done {
@@ -706,7 +721,7 @@ impl Inbound {
                     .congestion_control(CongestionControl::Block)
                     .express(true)
                     .wait()
-                    .map_err(|e| format!("zenoh: put done: {e}"))?;
+                    .map_err(zerr("put done"))?;
                 said_done = true;
             }
             if said_done && self.peers.iter().all(|p| self.done.contains(p)) {
@@ -725,7 +740,7 @@ impl Inbound {
                     .filter(|p| !self.seen.contains(*p))
                     .map(String::as_str)
                     .collect();
-                return Err(if !missing.is_empty() {
+                return Err(BridgeError::Peers(if !missing.is_empty() {
                     format!(
                         "host(s) {} never joined within {:.1} s: is `atitude run --host …` running there, and can the bridges reach each other (hosts.*.listen / connect)?",
                         missing.join(", "),
@@ -736,7 +751,7 @@ impl Inbound {
                         .delivers
                         .values()
                         .filter(|d| !d.done())
-                        .map(|d| d.topic())
+                        .map(|d| d.topic().name())
                         .collect();
                     format!(
                         "nothing came over Zenoh for {:.1} s (waiting for {}; the other host may be stalled)",
@@ -747,12 +762,12 @@ impl Inbound {
                             waiting.join(", ")
                         }
                     )
-                });
+                }));
             }
             let first = match self
                 .data
                 .recv_timeout(Duration::from_millis(50))
-                .map_err(|e| format!("zenoh: receive: {e}"))?
+                .map_err(zerr("receive"))?
             {
                 Some(s) => s,
                 None => continue,
@@ -776,7 +791,7 @@ impl Inbound {
             inbound: self
                 .delivers
                 .values()
-                .filter(|d| ends(d.topic()))
+                .filter(|d| d.topic().spec().ends())
                 .map(|d| d.latency())
                 .collect(),
         }

@@ -7,7 +7,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use atitude::mc::{Plan, run_campaign};
+use atitude_launch::campaign::{Plan, run_campaign};
 use atitude_sim::Scenario;
 use atitude_sim::campaign::{InProcess, campaign};
 

@@ -5,9 +5,12 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
-use atitude::launch::{self, Outcome};
-use atitude::runlog;
-use atitude_sim::{Components, Scenario, ScenarioError};
+use atitude_analysis::runlog;
+use atitude_launch::Outcome;
+use atitude_msgs::graph::{BRIDGE, LOOP};
+use atitude_runtime::exit;
+use atitude_scenario::{Scenario, ScenarioError};
+use atitude_sim::Components;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
@@ -194,12 +197,38 @@ struct CleanArgs {
     all: bool,
 }
 
-/// How a command ended.
+/// How a command ended; [`End::code`] is the one place that turns it into
+/// an exit code (the numbers are `atitude_runtime::exit`'s and the loop's
+/// graph's).
 enum End {
     Ok,
     RequirementsNotMet,
     Config(String),
-    Code(u8),
+    /// A role (or a host's bridge) failed first: its exit code.
+    RoleFailed(u8),
+    Interrupted,
+    Failed,
+}
+
+impl End {
+    fn code(&self) -> u8 {
+        match self {
+            End::Ok => exit::DONE,
+            End::RequirementsNotMet | End::Failed => exit::FAILED,
+            End::Config(_) => exit::CONFIG,
+            End::RoleFailed(c) => *c,
+            End::Interrupted => exit::INTERRUPTED,
+        }
+    }
+}
+
+/// The exit code of a failure of `role` in `atitude run`.
+fn role_failed(role: &str) -> End {
+    match LOOP.role(role) {
+        Some(r) => End::RoleFailed(exit::role_failed(r)),
+        None if role == BRIDGE.name => End::RoleFailed(exit::role_failed(&BRIDGE)),
+        None => End::Failed,
+    }
 }
 
 fn load(c: &Common) -> Result<Scenario, End> {
@@ -236,9 +265,9 @@ fn sim(a: SimArgs) -> anyhow::Result<End> {
     };
     let t0 = Instant::now();
     let n = sc.n_steps();
-    let bar = atitude::progress::Bar::new(n, sc.duration_s);
+    let bar = atitude_launch::progress::Bar::new(n, sc.duration_s);
     let summary = runlog::outputs(&sc, a.out.as_deref(), |obs| {
-        let mut both = Both(obs, atitude::progress::Follow(&bar));
+        let mut both = Both(obs, atitude_launch::progress::Follow(&bar));
         atitude_sim::run(&mut comps, n, &mut both);
         Ok(())
     })?;
@@ -251,7 +280,7 @@ fn sim(a: SimArgs) -> anyhow::Result<End> {
         sc.duration_s / wall
     );
     if let Some(dir) = &a.out {
-        std::fs::write(dir.join("scenario.toml"), launch::resolved(&sc)?)?;
+        std::fs::write(dir.join("scenario.toml"), sc.resolved_toml()?)?;
         println!(
             "wrote {}/{{scenario.toml,trajectory.csv,summary.txt,summary.json}}",
             dir.display()
@@ -276,20 +305,20 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
         Ok(s) => s,
         Err(e) => return Ok(e),
     };
-    let here = match launch::roles_here(&sc, a.host.as_deref()) {
+    let here = match atitude_launch::specs::roles_here(&LOOP, &sc, a.host.as_deref()) {
         Ok(r) => r,
-        Err(e) => return Ok(End::Config(e)),
+        Err(e) => return Ok(End::Config(e.to_string())),
     };
-    if let Err(e) = launch::check_scheduling(&sc, &here) {
+    if let Err(e) = atitude_launch::specs::check_scheduling(&sc, &here) {
         return Ok(End::Config(format!("{}: {e}", a.common.scenario.display())));
     }
-    let primary = here.contains(&"plant");
+    let primary = LOOP.clock().is_some_and(|c| here.contains(&c));
     let dir = a.out.clone().unwrap_or_else(|| match &a.host {
         Some(h) if !primary => Path::new("runs").join(format!("{}-{h}", sc.name)),
         _ => Path::new("runs").join(&sc.name),
     });
     let what = match &a.host {
-        None => "seven processes".to_string(),
+        None => format!("{} processes", here.len()),
         Some(h) => format!(
             "host `{h}` of {}: {} processes and the bridge",
             sc.hosts.len(),
@@ -302,7 +331,9 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
         sc.clock,
         dir.display()
     );
-    let outcome = launch::run(&sc, &dir, a.host.as_deref(), |line| println!("  {line}"))?;
+    let outcome = atitude_launch::run(&LOOP, &sc, &dir, a.host.as_deref(), |line| {
+        println!("  {line}")
+    })?;
     match outcome {
         Outcome::Ok(out) => {
             let (summary, latency) = *out;
@@ -323,15 +354,15 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
                     dir.join("record.log").display()
                 );
             }
-            Ok(End::Code(launch::role_exit_code(&role)))
+            Ok(role_failed(&role))
         }
         Outcome::Interrupted => {
             eprintln!("interrupted: every process stopped, shared memory removed");
-            Ok(End::Code(130))
+            Ok(End::Interrupted)
         }
         Outcome::TimedOut => {
             eprintln!("error: the run exceeded runtime.run_timeout_s; every process stopped");
-            Ok(End::Code(1))
+            Ok(End::Failed)
         }
         Outcome::Served {
             host,
@@ -340,7 +371,7 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
         } => {
             println!(
                 "host `{host}`: done, {processes} processes, {wall_s:.2} s wall; the log, summary and plots are on host `{}`. Process logs: {}",
-                sc.primary_host().unwrap_or_default(),
+                sc.primary_host(&LOOP).unwrap_or_default(),
                 dir.join("logs").display()
             );
             Ok(End::Ok)
@@ -382,7 +413,7 @@ fn latency(a: LatencyArgs) -> anyhow::Result<End> {
         Ok(c) => c,
         Err(e) => return Ok(End::Config(e.to_string())),
     };
-    let report = launch::latency_of(&sc, &contents.records);
+    let report = atitude_analysis::latency::of_run(&sc, &contents.records);
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
@@ -392,7 +423,7 @@ fn latency(a: LatencyArgs) -> anyhow::Result<End> {
 }
 
 fn report(a: ReportArgs) -> anyhow::Result<End> {
-    let files = atitude::report::report(&a.run_dir)?;
+    let files = atitude_analysis::report::report(&a.run_dir)?;
     println!(
         "wrote {} ({} plots)",
         a.run_dir.join("report.md").display(),
@@ -403,7 +434,7 @@ fn report(a: ReportArgs) -> anyhow::Result<End> {
 
 /// The report at the end of a run; a failure to plot is reported, not fatal.
 fn auto_report(dir: &Path) {
-    match atitude::report::report(dir) {
+    match atitude_analysis::report::report(dir) {
         Ok(files) => println!(
             "wrote {} and {} plots",
             dir.join("report.md").display(),
@@ -414,7 +445,8 @@ fn auto_report(dir: &Path) {
 }
 
 fn mc(a: McArgs) -> anyhow::Result<End> {
-    use atitude::mc;
+    use atitude_launch::campaign::{Plan, run_campaign};
+    use atitude_launch::matrix;
     let jobs = a
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -425,14 +457,14 @@ fn mc(a: McArgs) -> anyhow::Result<End> {
         sc.with_overrides(a.seed, a.duration)
             .map_err(|e| End::Config(format!("{}: command line: {e}", label.display())))
     };
-    let plan = |runs: usize, dir: &Path| mc::Plan {
+    let plan = |runs: usize, dir: &Path| Plan {
         runs,
         jobs,
         multiprocess: a.multiprocess.then(|| dir.join("runs")),
         verbose: a.verbose,
     };
     if let Some(path) = &a.matrix {
-        let (file, scs) = match mc::load_matrix(path) {
+        let (file, scs) = match matrix::load_matrix(path) {
             Ok(x) => x,
             Err(e) => return Ok(End::Config(e.to_string())),
         };
@@ -441,9 +473,8 @@ fn mc(a: McArgs) -> anyhow::Result<End> {
             .out
             .clone()
             .unwrap_or_else(|| Path::new("runs").join("matrix"));
-        let mut rows = Vec::new();
-        let t0 = Instant::now();
-        for (i, (case, sc)) in file.cases.iter().zip(scs).enumerate() {
+        let mut prepared = Vec::new();
+        for (case, sc) in file.cases.iter().zip(scs) {
             let mut sc = match prepare(sc, &case.scenario) {
                 Ok(s) => s,
                 Err(e) => return Ok(e),
@@ -453,34 +484,19 @@ fn mc(a: McArgs) -> anyhow::Result<End> {
             {
                 sc.seed = s;
             }
-            let case_dir = dir.join(format!("{i:02}-{}", sc.name));
-            println!(
-                "[{}/{}] {} ({}, {runs} runs)",
-                i + 1,
-                file.cases.len(),
-                case.name,
-                case.scenario.display()
-            );
-            let ran = mc::run_campaign(&sc, &plan(runs, &case_dir));
-            if ran.interrupted {
-                eprintln!("interrupted: every process stopped, shared memory removed");
-                return Ok(End::Code(130));
-            }
-            mc::write_outputs(&case_dir, &sc, &ran.campaign)?;
-            rows.push(mc::matrix_row(case, &sc, &ran.campaign));
+            prepared.push(sc);
         }
-        let table = mc::matrix_table(&rows, runs);
-        println!("\n{table}");
-        std::fs::write(dir.join("matrix.md"), &table)?;
-        std::fs::write(
-            dir.join("matrix.json"),
-            serde_json::to_string_pretty(&rows)? + "\n",
-        )?;
-        let bad = rows.iter().filter(|r| !r.as_expected).count();
+        let m = matrix::run_matrix(&file, prepared, &dir, runs, &plan, &mut |l| println!("{l}"))?;
+        if m.interrupted {
+            eprintln!("interrupted: every process stopped, shared memory removed");
+            return Ok(End::Interrupted);
+        }
+        println!("\n{}", matrix::matrix_table(&m.rows, runs));
+        let bad = m.rows.iter().filter(|r| !r.as_expected).count();
         println!(
             "{} cases in {:.1} s; {bad} not as expected; wrote {}/{{matrix.md,matrix.json}} and one folder per case",
-            rows.len(),
-            t0.elapsed().as_secs_f64(),
+            m.rows.len(),
+            m.wall_s,
             dir.display()
         );
         return Ok(if a.check && bad > 0 {
@@ -510,13 +526,13 @@ fn mc(a: McArgs) -> anyhow::Result<End> {
         "{} — campaign of {runs} runs on {jobs} jobs{}, folder {}",
         runlog::header(&sc),
         if a.multiprocess {
-            ", each run seven processes"
+            ", each run the multi-process loop"
         } else {
             ", in process"
         },
         dir.display()
     );
-    let ran = mc::run_campaign(&sc, &plan(runs, &dir));
+    let ran = run_campaign(&sc, &plan(runs, &dir));
     let c = &ran.campaign;
     print!("{c}");
     println!(
@@ -525,11 +541,11 @@ fn mc(a: McArgs) -> anyhow::Result<End> {
         ran.wall_s,
         runs as f64 / ran.wall_s * 60.0
     );
-    let files = mc::write_outputs(&dir, &sc, c)?;
+    let files = atitude_analysis::campaign::write_outputs(&dir, &sc, c)?;
     println!("wrote {} files to {}", files.len(), dir.display());
     if ran.interrupted {
         eprintln!("interrupted: every process stopped, shared memory removed");
-        return Ok(End::Code(130));
+        return Ok(End::Interrupted);
     }
     Ok(if a.check && !c.passed() {
         End::RequirementsNotMet
@@ -539,21 +555,32 @@ fn mc(a: McArgs) -> anyhow::Result<End> {
 }
 
 fn replay(a: ReplayArgs) -> anyhow::Result<End> {
-    use atitude::replay;
-    if !replay::ROLES.iter().any(|r| r.0 == a.role) {
+    use atitude_launch::replay;
+    let can = replay::replayable(&LOOP);
+    if !can.iter().any(|r| r.name == a.role) {
+        let list: Vec<String> = can
+            .iter()
+            .map(|r| {
+                let outs: Vec<&str> = r
+                    .publishes
+                    .iter()
+                    .filter(|t| LOOP.logged().contains(t))
+                    .map(|t| t.short())
+                    .collect();
+                format!("{} (→ {})", r.name, outs.join(", "))
+            })
+            .collect();
         return Ok(End::Config(format!(
             "--role {}: replay supports {}",
             a.role,
-            replay::ROLES
-                .map(|r| format!("{} ({} → {})", r.0, r.1, r.2))
-                .join(", ")
+            list.join(", ")
         )));
     }
     if !a.log.exists() {
         return Ok(End::Config(format!("{}: no such log", a.log.display())));
     }
     let _ = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
-    let r = replay::replay(&a.log, &a.role, a.with.as_deref(), &a.args)?;
+    let r = replay::replay(&LOOP, &a.log, &a.role, a.with.as_deref(), &a.args)?;
     print!("{r}");
     if let Some(p) = &a.json {
         std::fs::write(p, serde_json::to_string_pretty(&r)? + "\n")?;
@@ -595,17 +622,12 @@ fn main() -> ExitCode {
         Cmd::Mc(a) => mc(a),
         Cmd::Replay(a) => replay(a),
     };
-    match r {
-        Ok(End::Ok) => ExitCode::SUCCESS,
-        Ok(End::RequirementsNotMet) => ExitCode::from(1),
-        Ok(End::Config(msg)) => {
-            eprintln!("error: {msg}");
-            ExitCode::from(2)
-        }
-        Ok(End::Code(c)) => ExitCode::from(c),
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::from(1)
-        }
+    let end = r.unwrap_or_else(|e| {
+        eprintln!("error: {e:#}");
+        End::Failed
+    });
+    if let End::Config(msg) = &end {
+        eprintln!("error: {msg}");
     }
+    ExitCode::from(end.code())
 }

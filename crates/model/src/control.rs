@@ -149,7 +149,7 @@ impl ControllerModel {
         let i_nom = Matrix3::from_diagonal(&Vector3::from(p.spacecraft.nominal_inertia_kgm2));
         Self {
             law: ControlLaw::new(p),
-            instants: Instants::new((p.controller.period_s * 1e9).round() as u64),
+            instants: Instants::new(crate::s_to_ns(p.controller.period_s)),
             base_dt_s: ns_to_s(p.base_step_ns()),
             tau_max: p.spacecraft.max_torque_nm,
             k_nom: i_nom.try_inverse().expect("validated positive inertia"),

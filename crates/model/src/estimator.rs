@@ -105,7 +105,7 @@ impl EstimatorModel {
             last_gyro: None,
             last_k: None,
             nis_gate: e.nis_gate,
-            stale_after_ns: (e.stale_after_s * 1e9).round() as u64,
+            stale_after_ns: crate::s_to_ns(e.stale_after_s),
             last_horizon_ns: 0,
             last_sun_ns: 0,
             gated_in_row: [0; 3],

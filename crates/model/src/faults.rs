@@ -89,10 +89,6 @@ pub enum Fault {
     },
 }
 
-/// Topics a delay fault can act on (the outputs of the shipped roles that
-/// answer their inputs; the plant's truth is paced by its own clock).
-pub const DELAYABLE: [&str; 5] = ["gyro", "horizon", "sun", "estimate", "command"];
-
 /// A delay of wall time on one topic, for a window of simulated time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct TopicDelay {
@@ -111,17 +107,13 @@ pub fn topic_delays(list: &[Fault], topic: &str) -> Vec<TopicDelay> {
                 start_s,
                 end_s,
             } if t == topic => Some(TopicDelay {
-                delay_ns: (delay_ms * 1e6).round() as u64,
-                start_ns: ns(*start_s),
-                end_ns: ns(*end_s),
+                delay_ns: crate::Nanos::from_ms(*delay_ms).get(),
+                start_ns: crate::s_to_ns(*start_s),
+                end_ns: crate::s_to_ns(*end_s),
             }),
             _ => None,
         })
         .collect()
-}
-
-fn ns(s: f64) -> u64 {
-    (s * 1e9).round() as u64
 }
 
 fn bad(i: usize, key: &str, v: f64, reason: &str) -> ParamError {
@@ -227,19 +219,13 @@ impl Fault {
             }
             Fault::GyroFreeze { start_s, end_s, .. } => window(*start_s, *end_s),
             Fault::Kill { at_s, .. } | Fault::Hang { at_s, .. } => time("at_s", *at_s),
+            // the topic is checked against the loop's graph by the scenario
             Fault::Delay {
-                topic,
                 delay_ms,
                 start_s,
                 end_s,
+                ..
             } => {
-                if !DELAYABLE.contains(&topic.as_str()) {
-                    return Err(ParamError {
-                        key: format!("faults[{i}].topic"),
-                        value: topic.clone(),
-                        reason: format!("a delay applies to one of {}", DELAYABLE.join(", ")),
-                    });
-                }
                 window(*start_s, *end_s)?;
                 if delay_ms.is_finite() && *delay_ms > 0.0 && *delay_ms <= 10_000.0 {
                     Ok(())
@@ -285,7 +271,7 @@ impl Injector {
         for (f, fired) in &mut self.faults {
             match f {
                 Fault::Dropout { start_s, end_s, .. } => {
-                    if (ns(*start_s)..ns(*end_s)).contains(&t_ns) {
+                    if (crate::s_to_ns(*start_s)..crate::s_to_ns(*end_s)).contains(&t_ns) {
                         keep = false;
                     }
                 }
@@ -296,8 +282,10 @@ impl Injector {
                     magnitude_deg,
                     ..
                 } => {
-                    let (s, e) = (ns(*start_s), ns(*end_s));
-                    if (s..e).contains(&t_ns) && (t_ns - s).is_multiple_of(ns(*every_s).max(1)) {
+                    let (s, e) = (crate::s_to_ns(*start_s), crate::s_to_ns(*end_s));
+                    if (s..e).contains(&t_ns)
+                        && (t_ns - s).is_multiple_of(crate::s_to_ns(*every_s).max(1))
+                    {
                         for a in angles.iter_mut() {
                             *a += magnitude_deg.to_radians();
                         }
@@ -305,7 +293,7 @@ impl Injector {
                     }
                 }
                 Fault::Nan { at_s, .. } => {
-                    if !*fired && t_ns >= ns(*at_s) {
+                    if !*fired && t_ns >= crate::s_to_ns(*at_s) {
                         *fired = true;
                         angles[0] = f64::NAN;
                         self.injected += 1;
@@ -331,7 +319,7 @@ impl Injector {
                 bias_deg_h,
                 start_s,
             } = f
-                && t_ns >= ns(*start_s)
+                && t_ns >= crate::s_to_ns(*start_s)
             {
                 b[axis.index()] += *bias_deg_h * crate::DEG_PER_H;
             }
@@ -349,18 +337,18 @@ impl Injector {
                     end_s,
                 } => {
                     let i = axis.index();
-                    if (ns(*start_s)..ns(*end_s)).contains(&t_ns) {
+                    if (crate::s_to_ns(*start_s)..crate::s_to_ns(*end_s)).contains(&t_ns) {
                         let held = *self.frozen[i].get_or_insert(rate[i]);
                         rate[i] = held;
                         self.injected += 1;
-                    } else if t_ns < ns(*start_s) {
+                    } else if t_ns < crate::s_to_ns(*start_s) {
                         // remember the last output before the window
                         self.frozen[i] = None;
                         *fired = false;
                     }
                 }
                 Fault::Nan { at_s, .. } => {
-                    if !*fired && t_ns >= ns(*at_s) {
+                    if !*fired && t_ns >= crate::s_to_ns(*at_s) {
                         *fired = true;
                         rate[0] = f64::NAN;
                         self.injected += 1;

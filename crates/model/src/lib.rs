@@ -24,17 +24,14 @@ pub mod rng;
 pub mod rot;
 pub mod schedule;
 pub mod sensors;
+pub mod time;
 pub mod types;
+
+pub use time::{Nanos, ns_to_s, s_to_ns};
 
 /// Degrees to radians.
 pub const DEG: f64 = std::f64::consts::PI / 180.0;
 /// One degree per hour in rad/s.
 pub const DEG_PER_H: f64 = DEG / 3600.0;
 /// Nanoseconds per second.
-pub const NS_PER_S: u64 = 1_000_000_000;
-
-/// Integer nanoseconds to seconds.
-#[inline]
-pub fn ns_to_s(t_ns: u64) -> f64 {
-    t_ns as f64 * 1e-9
-}
+pub const NS_PER_S: u64 = Nanos::PER_S;

@@ -352,7 +352,7 @@ fn check(key: &str, v: f64, ok: bool, reason: &str) -> Result<(), ParamError> {
 impl Params {
     /// Base step of the loop, ns.
     pub fn base_step_ns(&self) -> u64 {
-        (1e9 / self.plant.rate_hz).round() as u64
+        crate::Nanos::period_of_hz(self.plant.rate_hz).get()
     }
 
     /// Check every value; the error names the key.
@@ -498,7 +498,7 @@ impl Params {
                 hz > 0.0 && hz <= p.plant.rate_hz,
                 "must be > 0 and at most plant.rate_hz",
             )?;
-            let period = (1e9 / hz).round() as u64;
+            let period = crate::Nanos::period_of_hz(hz).get();
             if !period.is_multiple_of(step) {
                 return Err(ParamError {
                     key: key.into(),
@@ -516,7 +516,7 @@ impl Params {
             (0.001..=100.0).contains(&p.controller.period_s),
             "must be between 0.001 and 100 s",
         )?;
-        let period = (p.controller.period_s * 1e9).round() as u64;
+        let period = crate::s_to_ns(p.controller.period_s);
         if !period.is_multiple_of(step) {
             return Err(ParamError {
                 key: "controller.period_s".into(),

@@ -23,7 +23,7 @@ fn n3(rng: &mut Stream) -> [f64; 3] {
 
 /// Period in ns of a rate in Hz.
 pub fn period_ns(rate_hz: f64) -> u64 {
-    (1e9 / rate_hz).round() as u64
+    crate::Nanos::period_of_hz(rate_hz).get()
 }
 
 /// Gyro: `w̄ = ω + b + n`, `n` white with density σv (std σv/√δt per

@@ -72,39 +72,10 @@ pub struct SunSample {
     pub valid: bool,
 }
 
-/// Command status bits.
-pub mod cmd_status {
-    /// Safe mode: the estimate was not usable (not initialised, or not
-    /// finite), so the command is zero torque.
-    pub const SAFE: u32 = 1;
-}
-
-/// Estimator status bits.
-pub mod status {
-    /// The filter has been initialised from a first measurement.
-    pub const INITIALISED: u32 = 1;
-    /// A horizon observation was used at this step.
-    pub const HORIZON_USED: u32 = 2;
-    /// A Sun observation was used at this step.
-    pub const SUN_USED: u32 = 4;
-    /// The gyro sample was rejected (non-finite or out of range); the
-    /// filter propagated with the last good one.
-    pub const GYRO_REJECTED: u32 = 8;
-    /// A horizon observation was rejected (non-finite, out of range or
-    /// outside the NIS gate).
-    pub const HORIZON_REJECTED: u32 = 16;
-    /// A Sun observation was rejected.
-    pub const SUN_REJECTED: u32 = 32;
-    /// No horizon observation used for longer than `estimator.stale_after_s`:
-    /// roll and pitch run on the gyro alone.
-    pub const HORIZON_STALE: u32 = 64;
-    /// No Sun observation used for that long (a dropout or an eclipse): yaw
-    /// runs on the gyro alone.
-    pub const SUN_STALE: u32 = 128;
-    /// Gyro samples were missing before this one (realtime, the gyro was
-    /// down): the filter coasted on the last good rate over the gap.
-    pub const GYRO_MISSING: u32 = 256;
-}
+/// Command status bits (defined with the messages: they cross processes).
+pub use atitude_msgs::bits::command_status as cmd_status;
+/// Estimator status bits (defined with the messages: they cross processes).
+pub use atitude_msgs::bits::estimate_status as status;
 
 /// Estimator output at one base step.
 #[derive(Debug, Clone, Copy, PartialEq)]

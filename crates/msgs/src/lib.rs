@@ -1,5 +1,5 @@
-//! Every message of the atitude loop, and the table that binds each topic
-//! to its payload type and queue settings.
+//! Every message of the atitude loop, the bit fields they carry, and the
+//! loop's graph: which role publishes and reads which topic ([`graph`]).
 //!
 //! Each payload is `#[repr(C)]`, fixed size, plain numbers and arrays, with
 //! no implicit padding (padding is an explicit `_pad` field), an explicit
@@ -12,18 +12,39 @@
 
 use iceoryx2::prelude::*;
 
+pub mod bits;
+pub mod graph;
 pub mod layout;
 pub mod python;
-pub mod topics;
 
+use core::fmt::Debug;
+
+pub use graph::{LOOP, Role, RoleSpec, TopicId, TopicSpec};
 pub use layout::{Field, Layout, Scalar};
-pub use topics::{Message, Topic};
 
 /// Header flag: the last message of the run on this topic.
-pub const FLAG_LAST: u32 = 1;
+pub const FLAG_LAST: u32 = bits::header_flags::LAST;
 /// Header flag: a step marker that carries no data (e.g. a 1 Hz sensor
 /// between its samples); every payload field is zero.
-pub const FLAG_EMPTY: u32 = 2;
+pub const FLAG_EMPTY: u32 = bits::header_flags::EMPTY;
+
+/// A payload bound to its topic ([`graph`] binds every type to one).
+pub trait Message:
+    Layout + Copy + Debug + ZeroCopySend + bincode::Encode + bincode::Decode<()> + 'static
+{
+    /// The one topic this type travels on.
+    const TOPIC: TopicId;
+    /// The header.
+    fn header(&self) -> &Header;
+    /// The header, mutably.
+    fn header_mut(&mut self) -> &mut Header;
+    /// Every field zero (the payload of an empty step marker).
+    fn zeroed() -> Self;
+    /// This type's topic row.
+    fn spec() -> &'static TopicSpec {
+        Self::TOPIC.spec()
+    }
+}
 
 /// The header every message starts with.
 #[derive(
@@ -183,7 +204,7 @@ messages! {
         nis: f64 => "1",
         /// Number of scalar observations used at this step.
         n_obs: u32 => "1",
-        /// Status bits: 1 initialised, 2 horizon used, 4 Sun used.
+        /// Status bits (`bits::estimate_status`, listed below).
         status: u32 => "bits",
     }
 
@@ -193,9 +214,9 @@ messages! {
         torque_b_nm: [f64; 3] => "N m",
         /// The law's torque before saturation, in B.
         torque_unsat_b_nm: [f64; 3] => "N m",
-        /// Bit i: axis i clamped to the torque limit.
+        /// Bit i: axis i clamped to the torque limit (`bits::command_saturated`).
         saturated: u32 => "bits",
-        /// 1: safe mode, the estimate was not usable (not initialised or not finite) and the torque is zero.
+        /// Status bits (`bits::command_status`): safe mode, the estimate was not usable and the torque is zero.
         status: u32 => "bits",
     }
 
@@ -214,6 +235,15 @@ messages! {
     Progress = "atitude::Progress.v1" {
         /// Messages written so far.
         records: u64 => "1",
+    }
+}
+
+// SAFETY: #[repr(C)], five u64 and two u32 (the second explicit padding):
+// every byte is a field.
+unsafe impl Layout for Header {
+    const TYPE_NAME: &'static str = "atitude::Header.v1";
+    fn fields() -> Vec<Field> {
+        Header::fields_at(0)
     }
 }
 
@@ -290,36 +320,35 @@ pub struct TypeLayout {
     /// Versioned iceoryx2 type name.
     pub type_name: &'static str,
     /// Topic.
-    pub topic: Topic,
+    pub topic: &'static TopicSpec,
     pub size: usize,
     pub align: usize,
     pub fields: Vec<Field>,
 }
 
-fn type_layout<T: Message>(rust_name: &'static str) -> TypeLayout {
-    TypeLayout {
-        rust_name,
-        type_name: T::TYPE_NAME,
-        topic: T::TOPIC,
-        size: T::size(),
-        align: T::align(),
-        fields: T::fields(),
+/// The layout of `topic`'s message type.
+pub fn layout_of(topic: TopicId) -> TypeLayout {
+    struct V;
+    impl graph::Visit for V {
+        type Out = TypeLayout;
+        fn visit<T: Message>(self) -> TypeLayout {
+            let full = core::any::type_name::<T>();
+            TypeLayout {
+                rust_name: full.rsplit("::").next().unwrap_or(full),
+                type_name: T::TYPE_NAME,
+                topic: T::spec(),
+                size: T::size(),
+                align: T::align(),
+                fields: T::fields(),
+            }
+        }
     }
+    topic.visit(V)
 }
 
 /// Every message type, in topic-table order.
 pub fn layouts() -> Vec<TypeLayout> {
-    vec![
-        type_layout::<Truth>("Truth"),
-        type_layout::<Gyro>("Gyro"),
-        type_layout::<GyroTruth>("GyroTruth"),
-        type_layout::<Horizon>("Horizon"),
-        type_layout::<Sun>("Sun"),
-        type_layout::<Estimate>("Estimate"),
-        type_layout::<Command>("Command"),
-        type_layout::<Ready>("Ready"),
-        type_layout::<Progress>("Progress"),
-    ]
+    TopicId::ALL.iter().map(|t| layout_of(*t)).collect()
 }
 
 /// A fingerprint of every message layout (type names with their version,
@@ -352,34 +381,86 @@ pub fn layout_fingerprint() -> u64 {
     h
 }
 
-/// The generated part of `docs/icd.md`: the topic table and one table per
-/// message (name, offset, type, size, unit, meaning).
+/// The generated part of `docs/icd.md`: the topic table, the role table
+/// (the loop's graph), one table per message (name, offset, type, size,
+/// unit, meaning), the bit fields and the special values.
 pub fn icd_markdown() -> String {
     use core::fmt::Write;
+    use graph::{Depth, Rate, Use};
     let mut s = String::new();
+    let names = |v: Vec<&str>| {
+        if v.is_empty() {
+            "—".to_string()
+        } else {
+            v.join(", ")
+        }
+    };
     let _ = writeln!(
         s,
-        "| topic | payload type (iceoryx2 type name) | size [B] | align [B] | max publishers | max subscribers | history | queue depth |"
+        "| topic | payload type (iceoryx2 type name) | size [B] | align [B] | rate | published by | read by | max publishers | max subscribers | history | queue depth |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
     for l in layouts() {
         let t = l.topic;
-        let depth = if t.fixed_depth > 0 {
-            format!("{}", t.fixed_depth)
-        } else {
-            format!("{}·(Δt/δt) + 4", t.depth_periods)
+        let depth = match t.depth {
+            Depth::Fixed(n) => format!("{n}"),
+            Depth::Periods(n) => format!("{n}·Q + 4"),
+        };
+        let rate = match t.rate {
+            Rate::Step => "every base step",
+            Rate::Control => "control instants",
+            Rate::Signal => "signal",
         };
         let _ = writeln!(
             s,
-            "| `{}` | `{}` | {} | {} | {} | {} | {} | {} |",
+            "| `{}` | `{}` | {} | {} | {rate} | {} | {} | {} | {} | {} | {} |",
             t.name,
             l.type_name,
             l.size,
             l.align,
+            names(LOOP.publishers(t.id).map(|r| r.name).collect()),
+            names(LOOP.readers(t.id).map(|r| r.name).collect()),
             t.max_publishers,
             t.max_subscribers,
             t.history,
             depth
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nThe roles, in start order (`atitude_msgs::graph::ROLES`). An input that *drives* a role decides when it steps; a *sampled* one is read as it comes.\n"
+    );
+    let _ = writeln!(
+        s,
+        "| role | what it does | publishes | reads (drives) | reads (sampled) | restartable | exit code of `atitude run` | realtime priority |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    for r in LOOP.roles() {
+        let reads = |u: Use| {
+            names(
+                r.reads
+                    .iter()
+                    .filter(|(_, x)| *x == u)
+                    .map(|(t, _)| t.short())
+                    .collect(),
+            )
+        };
+        let _ = writeln!(
+            s,
+            "| `{}` | {} | {} | {} | {} | {} | {} | {} |",
+            r.name,
+            r.doc.trim_ascii(),
+            names(r.publishes.iter().map(|t| t.short()).collect()),
+            reads(Use::Drives),
+            reads(Use::Sampled),
+            if r.restartable { "yes" } else { "no" },
+            r.exit_code,
+            r.priority_below
+                .map_or("default policy".to_string(), |d| if d == 0 {
+                    "P".to_string()
+                } else {
+                    format!("P − {d}")
+                })
         );
     }
     for l in layouts() {
@@ -402,6 +483,32 @@ pub fn icd_markdown() -> String {
             );
         }
     }
+    let _ = writeln!(s, "\n### Bit fields\n");
+    let _ = writeln!(s, "| field | bit | value | meaning |");
+    let _ = writeln!(s, "|---|---|---|---|");
+    for b in bits::BIT_FIELDS {
+        for bit in b.bits {
+            let _ = writeln!(
+                s,
+                "| `{}` | `{}` | {} | {} |",
+                b.field,
+                bit.name,
+                bit.value,
+                bit.doc.trim_ascii()
+            );
+        }
+    }
+    let _ = writeln!(s, "\n### Special values\n");
+    let _ = writeln!(s, "| field | value | meaning |");
+    let _ = writeln!(s, "|---|---|---|");
+    for v in bits::VALUES {
+        let _ = writeln!(s, "| `{}` | {} | {} |", v.field, v.value, v.meaning);
+    }
+    let _ = writeln!(
+        s,
+        "| `Ready.role` | {} | the role names |",
+        names(LOOP.awaited().map(|r| r.name).collect())
+    );
     s
 }
 

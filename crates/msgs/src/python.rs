@@ -6,8 +6,9 @@
 
 use core::fmt::Write;
 
+use crate::graph::{Depth, LOOP, Use};
 use crate::layout::Kind;
-use crate::{FLAG_EMPTY, FLAG_LAST, layouts};
+use crate::{FLAG_EMPTY, FLAG_LAST, bits, layouts};
 
 fn ctype(k: Kind) -> &'static str {
     match k {
@@ -35,6 +36,26 @@ import ctypes
 FLAG_LAST = {FLAG_LAST}
 FLAG_EMPTY = {FLAG_EMPTY}
 "#
+    );
+    // every bit field, as PREFIX_NAME constants (FLAG_LAST above is one)
+    for b in bits::BIT_FIELDS.iter().filter(|b| b.prefix != "FLAG") {
+        let _ = writeln!(s, "# {}", b.field);
+        for bit in b.bits {
+            let _ = writeln!(
+                s,
+                "{}_{} = {}  # {}",
+                b.prefix,
+                bit.name,
+                bit.value,
+                bit.doc.trim_ascii().replace('\n', " ")
+            );
+        }
+        let _ = writeln!(s);
+    }
+    let _ = writeln!(
+        s,
+        "# Truth.cmd_step before the plant has applied a command\nNO_COMMAND = {}",
+        bits::NO_COMMAND
     );
     // the header, from the first message's header fields
     let all = layouts();
@@ -90,6 +111,10 @@ FLAG_EMPTY = {FLAG_EMPTY}
     );
     for l in &all {
         let t = l.topic;
+        let (depth_periods, fixed_depth) = match t.depth {
+            Depth::Periods(n) => (n, 0),
+            Depth::Fixed(n) => (0, n),
+        };
         let _ = writeln!(
             s,
             "    \"{}\": dict(type={}, max_publishers={}, max_subscribers={}, history={}, depth_periods={}, fixed_depth={}, event=\"{}\", event_max_notifiers={}, event_max_listeners={}),",
@@ -98,11 +123,47 @@ FLAG_EMPTY = {FLAG_EMPTY}
             t.max_publishers,
             t.max_subscribers,
             t.history,
-            t.depth_periods,
-            t.fixed_depth,
+            depth_periods,
+            fixed_depth,
             t.event_name(),
             t.event_max_notifiers(),
             t.event_max_listeners()
+        );
+    }
+    let _ = writeln!(s, "}}\n");
+    // the graph: who publishes and reads what
+    let _ = writeln!(
+        s,
+        "# The loop's roles in start order (docs/icd.md): what each publishes, the\n\
+         # inputs that drive it and those it samples, its exit code in `atitude run`.\n\
+         ROLES = {{"
+    );
+    for r in LOOP.roles() {
+        let list = |u: Option<Use>| {
+            let v: Vec<String> = match u {
+                None => r
+                    .publishes
+                    .iter()
+                    .map(|t| format!("\"{}\"", t.name()))
+                    .collect(),
+                Some(u) => r
+                    .reads
+                    .iter()
+                    .filter(|(_, x)| *x == u)
+                    .map(|(t, _)| format!("\"{}\"", t.name()))
+                    .collect(),
+            };
+            format!("[{}]", v.join(", "))
+        };
+        let _ = writeln!(
+            s,
+            "    \"{}\": dict(publishes={}, drives={}, samples={}, restartable={}, exit_code={}),",
+            r.name,
+            list(None),
+            list(Some(Use::Drives)),
+            list(Some(Use::Sampled)),
+            if r.restartable { "True" } else { "False" },
+            r.exit_code
         );
     }
     let _ = writeln!(s, "}}\n");

@@ -18,7 +18,9 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 
-use crate::port::PortError;
+use atitude_msgs::TopicId;
+
+use crate::port::{Cause, PortError};
 
 /// Loop settings of one role.
 #[derive(Debug, Clone)]
@@ -39,7 +41,7 @@ pub enum Flow {
     /// Waiting for `topic` at `step`; `progressed` if this poll consumed or
     /// produced anything.
     Wait {
-        topic: &'static str,
+        topic: TopicId,
         step: u64,
         progressed: bool,
     },
@@ -55,7 +57,7 @@ pub enum RunError {
     )]
     Timeout {
         role: String,
-        topic: &'static str,
+        topic: TopicId,
         step: u64,
         waited_s: f64,
     },
@@ -67,8 +69,13 @@ pub enum RunError {
         #[source]
         source: PortError,
     },
-    #[error("{role}: waiting failed: {reason}")]
-    Wait { role: String, reason: String },
+    #[error("{role}: waiting failed: {what}")]
+    Wait {
+        role: String,
+        what: &'static str,
+        #[source]
+        source: Cause,
+    },
     #[error("{role}: {reason}")]
     Component { role: String, reason: String },
 }
@@ -92,25 +99,26 @@ pub fn cycle<S: Service>(
 where
     Listener<S>: SynchronousMultiplexing,
 {
-    let werr = |reason: String| RunError::Wait {
+    let werr = |what: &'static str, source: Cause| RunError::Wait {
         role: cfg.role.clone(),
-        reason,
+        what,
+        source,
     };
     let ws = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<S>()
-        .map_err(|e| werr(format!("WaitSet: {e:?}")))?;
+        .map_err(|e| werr("creating the WaitSet", Box::new(e)))?;
     let mut guards = Vec::with_capacity(listeners.len());
     for l in listeners {
         guards.push(
             ws.attach_notification(*l)
-                .map_err(|e| werr(format!("attach: {e:?}")))?,
+                .map_err(|e| werr("attaching a listener", Box::new(e)))?,
         );
     }
     let _tick = match cfg.tick {
         Some(t) => Some(
             ws.attach_interval(t)
-                .map_err(|e| werr(format!("attach interval: {e:?}")))?,
+                .map_err(|e| werr("attaching the tick", Box::new(e)))?,
         ),
         None => None,
     };
@@ -149,11 +157,11 @@ where
                 });
             }
             Ok(_) => {}
-            Err(e) => return Err(werr(format!("{e:?}"))),
+            Err(e) => return Err(werr("the WaitSet", Box::new(e))),
         }
         for l in listeners {
             l.try_wait(|_| {})
-                .map_err(|e| werr(format!("listener: {e:?}")))?;
+                .map_err(|e| werr("taking the events", Box::new(e)))?;
         }
     }
 }

@@ -25,11 +25,12 @@ pub struct Domain {
 pub enum DomainError {
     #[error("domain name `{0}`: use 1 to 40 characters of [A-Za-z0-9_-]")]
     BadName(String),
-    #[error("creating iceoryx2 node `{role}` in domain `{domain}`: {reason}")]
+    #[error("creating iceoryx2 node `{role}` in domain `{domain}`")]
     Node {
         role: String,
         domain: String,
-        reason: String,
+        #[source]
+        source: crate::port::Cause,
     },
 }
 
@@ -107,18 +108,18 @@ impl Domain {
     /// warnings (`IOX2_LOG_LEVEL` overrides).
     pub fn node<S: Service>(&self, role: &str) -> Result<Node<S>, DomainError> {
         set_log_level_from_env_or(LogLevel::Warn);
-        let err = |reason: String| DomainError::Node {
+        let err = |source: crate::port::Cause| DomainError::Node {
             role: role.to_string(),
             domain: self.name.clone(),
-            reason,
+            source,
         };
-        let name: NodeName = role.try_into().map_err(|e| err(format!("{e:?}")))?;
+        let name: NodeName = role.try_into().map_err(|e| err(Box::new(e)))?;
         NodeBuilder::new()
             .name(&name)
             .config(&self.config())
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
             .create::<S>()
-            .map_err(|e| err(format!("{e:?}")))
+            .map_err(|e| err(Box::new(e)))
     }
 
     /// Files of this domain in `/dev/shm`.

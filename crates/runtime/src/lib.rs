@@ -9,17 +9,21 @@
 //!   iceoryx2 service type;
 //! - [`convert`]: model values ↔ messages (lossless copies);
 //! - [`log`]: the recorder's crash-tolerant log;
-//! - [`supervisor`]: starting, watching and stopping the processes of a run;
-//! - [`sched`]: realtime scheduling (`SCHED_FIFO`, locked memory) of a role.
+//! - [`role`]: the role toolkit every process of the loop is written on
+//!   (start-up, the relay, join, clock and recorder loops);
+//! - [`exit`]: exit codes, decided in one place;
+//! - [`sched`]: realtime scheduling (`SCHED_FIFO`, locked memory) of a role;
+//! - [`pingpong`]: the benchmarks' raw baselines.
 
 pub mod convert;
 pub mod cycle;
 pub mod domain;
+pub mod exit;
 pub mod log;
 pub mod pingpong;
 pub mod port;
+pub mod role;
 pub mod sched;
-pub mod supervisor;
 
 pub use cycle::{CycleCfg, Flow, RunError};
 pub use domain::Domain;

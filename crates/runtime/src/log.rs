@@ -11,52 +11,54 @@ use std::io::{self, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 use atitude_msgs as w;
+use atitude_msgs::graph::Visit;
+use atitude_msgs::{Header, Layout, Message, TopicId};
 
 /// Magic bytes at the start of a log.
 pub const MAGIC: &[u8; 8] = b"ATTLOG01";
 
-/// One logged message.
-#[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
-pub enum Record {
-    Truth(w::Truth),
-    Gyro(w::Gyro),
-    GyroTruth(w::GyroTruth),
-    Horizon(w::Horizon),
-    Sun(w::Sun),
-    Estimate(w::Estimate),
-    Command(w::Command),
+/// One logged message: its topic and its raw bytes (the `#[repr(C)]`
+/// payload, native endian).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Record {
+    pub topic: TopicId,
+    bytes: Vec<u8>,
 }
 
 impl Record {
-    /// The header.
-    pub fn header(&self) -> &w::Header {
-        match self {
-            Record::Truth(m) => &m.header,
-            Record::Gyro(m) => &m.header,
-            Record::GyroTruth(m) => &m.header,
-            Record::Horizon(m) => &m.header,
-            Record::Sun(m) => &m.header,
-            Record::Estimate(m) => &m.header,
-            Record::Command(m) => &m.header,
+    /// The record of message `m`.
+    pub fn of<T: Message>(m: &T) -> Self {
+        Self {
+            topic: T::TOPIC,
+            bytes: m.as_bytes().to_vec(),
         }
     }
 
-    /// Topic name without the `atitude/` prefix, its fields and raw bytes.
-    pub fn parts(&self) -> (&'static str, Vec<w::Field>, &[u8]) {
-        fn p<T: atitude_msgs::Message>(m: &T) -> (&'static str, Vec<w::Field>, &[u8]) {
-            let name = T::TOPIC.name.trim_start_matches("atitude/");
-            (name, T::fields(), m.as_bytes())
-        }
-        match self {
-            Record::Truth(m) => p(m),
-            Record::Gyro(m) => p(m),
-            Record::GyroTruth(m) => p(m),
-            Record::Horizon(m) => p(m),
-            Record::Sun(m) => p(m),
-            Record::Estimate(m) => p(m),
-            Record::Command(m) => p(m),
+    /// The header.
+    pub fn header(&self) -> Header {
+        // every payload starts with the 48-byte header
+        Header::from_bytes(&self.bytes[..core::mem::size_of::<Header>()])
+            .expect("a record holds at least a header")
+    }
+
+    /// The message, if the record is of `T`'s topic.
+    pub fn get<T: Message>(&self) -> Option<T> {
+        if self.topic == T::TOPIC {
+            T::from_bytes(&self.bytes)
+        } else {
+            None
         }
     }
+
+    /// The raw bytes.
+    pub fn bytes(&self) -> &[u8] {
+        &self.bytes
+    }
+}
+
+/// Every record of `T`'s topic, as messages.
+pub fn messages<T: Message>(records: &[Record]) -> impl Iterator<Item = T> + '_ {
+    records.iter().filter_map(Record::get::<T>)
 }
 
 fn cfg() -> impl bincode::config::Config {
@@ -84,10 +86,13 @@ impl LogWriter {
         })
     }
 
-    /// Append one record (buffered).
-    pub fn append(&mut self, rec: &Record) -> io::Result<()> {
+    /// Append one message (buffered). The record is the bincode 2
+    /// encoding of the topic's index (u32) and of the message.
+    pub fn append<T: Message>(&mut self, m: &T) -> io::Result<()> {
         self.buf.clear();
-        bincode::encode_into_std_write(rec, &mut self.buf, cfg()).map_err(io::Error::other)?;
+        bincode::encode_into_std_write(T::TOPIC as u32, &mut self.buf, cfg())
+            .and_then(|_| bincode::encode_into_std_write(m, &mut self.buf, cfg()))
+            .map_err(io::Error::other)?;
         let len = self.buf.len() as u32;
         let crc = crc32fast::hash(&self.buf);
         self.out.write_all(&len.to_le_bytes())?;
@@ -180,8 +185,8 @@ pub fn read(path: &Path) -> Result<LogContents, LogError> {
             tail = Some((at as u64, "record checksum mismatch".into()));
             break;
         }
-        match bincode::decode_from_slice::<Record, _>(payload, cfg()) {
-            Ok((r, _)) => records.push(r),
+        match decode(payload) {
+            Ok(r) => records.push(r),
             Err(e) => {
                 tail = Some((at as u64, format!("undecodable record: {e}")));
                 break;
@@ -192,36 +197,60 @@ pub fn read(path: &Path) -> Result<LogContents, LogError> {
     Ok(LogContents { records, tail })
 }
 
+/// One record from its bincode bytes: the topic index, then the message.
+fn decode(payload: &[u8]) -> Result<Record, String> {
+    let (index, n): (u32, usize) =
+        bincode::decode_from_slice(payload, cfg()).map_err(|e| e.to_string())?;
+    let topic = *TopicId::ALL
+        .get(index as usize)
+        .ok_or_else(|| format!("no topic {index}"))?;
+    struct Decode<'a>(&'a [u8]);
+    impl Visit for Decode<'_> {
+        type Out = Result<Record, String>;
+        fn visit<T: Message>(self) -> Self::Out {
+            let (m, _): (T, usize) =
+                bincode::decode_from_slice(self.0, cfg()).map_err(|e| e.to_string())?;
+            Ok(Record::of(&m))
+        }
+    }
+    topic.visit(Decode(&payload[n..]))
+}
+
 /// Write one CSV per topic into `dir` (`truth.csv`, `gyro.csv`, …): a column
 /// per scalar (`q_bi_0` … for arrays), integers as integers, floats in
 /// shortest round-trip form. Returns the files written with their row counts.
 pub fn export_csv(records: &[Record], dir: &Path) -> io::Result<Vec<(PathBuf, usize)>> {
     use std::collections::BTreeMap;
     std::fs::create_dir_all(dir)?;
-    let mut files: BTreeMap<&'static str, (BufWriter<File>, usize, PathBuf)> = BTreeMap::new();
+    type Open = (BufWriter<File>, usize, PathBuf, Vec<w::Field>);
+    let mut files: BTreeMap<TopicId, Open> = BTreeMap::new();
     let mut line = String::with_capacity(4096);
     for r in records {
-        let (topic, fields, bytes) = r.parts();
-        if !files.contains_key(topic) {
-            let path = dir.join(format!("{topic}.csv"));
-            let mut f = BufWriter::new(File::create(&path)?);
-            let mut cols = Vec::new();
-            for fd in &fields {
-                if fd.name.ends_with("_pad") {
-                    continue;
+        let topic = r.topic;
+        let bytes = r.bytes();
+        let (f, rows, _, fields) = match files.entry(topic) {
+            std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::btree_map::Entry::Vacant(e) => {
+                let fields = w::layout_of(topic).fields;
+                let path = dir.join(format!("{}.csv", topic.short()));
+                let mut f = BufWriter::new(File::create(&path)?);
+                let mut cols = Vec::new();
+                for fd in &fields {
+                    if fd.name.ends_with("_pad") {
+                        continue;
+                    }
+                    if fd.count == 1 {
+                        cols.push(fd.name.replace('.', "_"));
+                    } else {
+                        cols.extend((0..fd.count).map(|i| format!("{}_{i}", fd.name)));
+                    }
                 }
-                if fd.count == 1 {
-                    cols.push(fd.name.replace('.', "_"));
-                } else {
-                    cols.extend((0..fd.count).map(|i| format!("{}_{i}", fd.name)));
-                }
+                writeln!(f, "{}", cols.join(","))?;
+                e.insert((f, 0, path, fields))
             }
-            writeln!(f, "{}", cols.join(","))?;
-            files.insert(topic, (f, 0, path));
-        }
-        let (f, rows, _) = files.get_mut(topic).expect("inserted above");
+        };
         line.clear();
-        for fd in &fields {
+        for fd in fields.iter() {
             if fd.name.ends_with("_pad") {
                 continue;
             }
@@ -242,7 +271,7 @@ pub fn export_csv(records: &[Record], dir: &Path) -> io::Result<Vec<(PathBuf, us
         *rows += 1;
     }
     let mut out = Vec::new();
-    for (_, (mut f, rows, path)) in files {
+    for (_, (mut f, rows, path, _)) in files {
         f.flush()?;
         out.push((path, rows));
     }
@@ -263,7 +292,7 @@ mod tests {
             let mut g = w::Gyro::zeroed();
             g.header.step = k;
             g.rate_b_rps = [k as f64, 0.5, -1.0];
-            wtr.append(&Record::Gyro(g)).unwrap();
+            wtr.append(&g).unwrap();
         }
         wtr.sync().unwrap();
         let full = std::fs::read(&path).unwrap();

@@ -4,7 +4,8 @@
 
 use std::collections::VecDeque;
 
-use atitude_msgs::{FLAG_EMPTY, FLAG_LAST, Message};
+use atitude_msgs::graph::Rate;
+use atitude_msgs::{FLAG_EMPTY, FLAG_LAST, Message, TopicId, TopicSpec};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -14,52 +15,68 @@ use iceoryx2::service::builder::publish_subscribe::{
     PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
 };
 use iceoryx2::service::messaging_pattern::MessagingPattern;
+use iceoryx2::service::service_name::ServiceNameError;
 
 use atitude_model::faults::TopicDelay;
 
 use crate::monotonic_ns;
 
+/// The cause of a failed iceoryx2 operation, kept for the error chain.
+pub type Cause = Box<dyn std::error::Error + Send + Sync + 'static>;
+
 /// A port operation that failed, naming the topic.
 #[derive(Debug, thiserror::Error)]
 pub enum PortError {
-    #[error("topic `{topic}`: cannot open the service: {reason}")]
-    Open { topic: &'static str, reason: String },
-    #[error("topic `{topic}`: cannot create the {what}: {reason}")]
-    Create {
-        topic: &'static str,
+    #[error("topic `{topic}`: cannot open the {what}")]
+    Open {
+        topic: TopicId,
         what: &'static str,
-        reason: String,
+        #[source]
+        source: Cause,
     },
-    #[error("topic `{topic}`: send failed at step {step}: {reason}")]
+    #[error("topic `{topic}`: cannot create the {what}")]
+    Create {
+        topic: TopicId,
+        what: &'static str,
+        #[source]
+        source: Cause,
+    },
+    #[error("topic `{topic}`: {what} failed at step {step}")]
     Send {
-        topic: &'static str,
+        topic: TopicId,
+        what: &'static str,
         step: u64,
-        reason: String,
+        #[source]
+        source: Cause,
     },
     #[error(
         "topic `{topic}`: layout version mismatch: this component is built for `{expected}` ({expected_size} bytes), the running loop carries `{found}` ({found_size} bytes); rebuild it against the same atitude-msgs (docs/icd.md)"
     )]
     Version {
-        topic: &'static str,
+        topic: TopicId,
         expected: &'static str,
         expected_size: usize,
         found: String,
         found_size: usize,
     },
-    #[error("topic `{topic}`: receive failed: {reason}")]
-    Receive { topic: &'static str, reason: String },
+    #[error("topic `{topic}`: receive failed")]
+    Receive {
+        topic: TopicId,
+        #[source]
+        source: Cause,
+    },
     #[error(
         "topic `{topic}`: message out of order: expected step {expected}, got step {got} (seq {seq})"
     )]
     Order {
-        topic: &'static str,
+        topic: TopicId,
         expected: u64,
         got: u64,
         seq: u64,
     },
     #[error("topic `{topic}`: {}", gap_text(*expected, *got))]
     Gap {
-        topic: &'static str,
+        topic: TopicId,
         expected: u64,
         got: u64,
     },
@@ -78,21 +95,28 @@ fn gap_text(expected: u64, got: u64) -> String {
     }
 }
 
+/// The service name of `name`.
+fn service_name(topic: TopicId, name: &str) -> Result<ServiceName, PortError> {
+    name.try_into()
+        .map_err(|e: ServiceNameError| PortError::Open {
+            topic,
+            what: "service name",
+            source: Box::new(e),
+        })
+}
+
 fn service<S: Service, T: Message>(
     node: &Node<S>,
     ctl_steps: usize,
 ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>, PortError> {
-    let t = T::TOPIC;
-    let name: ServiceName = t.name.try_into().map_err(|e| PortError::Open {
-        topic: t.name,
-        reason: format!("{e:?}"),
-    })?;
+    let t = T::spec();
+    let name = service_name(t.id, t.name)?;
     node.service_builder(&name)
         .publish_subscribe::<T>()
         .max_publishers(t.max_publishers)
         .max_subscribers(t.max_subscribers)
         .history_size(t.history)
-        .subscriber_max_buffer_size(t.depth(ctl_steps))
+        .subscriber_max_buffer_size(t.queue_depth(ctl_steps))
         .subscriber_max_borrowed_samples(2)
         .enable_safe_overflow(true)
         .max_nodes(32)
@@ -102,20 +126,22 @@ fn service<S: Service, T: Message>(
                 PublishSubscribeOpenError::IncompatibleTypes,
             ) => match found_type(node, &name) {
                 Some((found, size)) => PortError::Version {
-                    topic: t.name,
+                    topic: t.id,
                     expected: T::TYPE_NAME,
                     expected_size: T::size(),
                     found,
                     found_size: size,
                 },
                 None => PortError::Open {
-                    topic: t.name,
-                    reason: format!("{e:?}"),
+                    topic: t.id,
+                    what: "service",
+                    source: Box::new(e),
                 },
             },
             e => PortError::Open {
-                topic: t.name,
-                reason: format!("{e:?}"),
+                topic: t.id,
+                what: "service",
+                source: Box::new(e),
             },
         })
 }
@@ -135,15 +161,8 @@ fn found_type<S: Service>(node: &Node<S>, name: &ServiceName) -> Option<(String,
 fn event<S: Service, T: Message>(
     node: &Node<S>,
 ) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>, PortError> {
-    let t = T::TOPIC;
-    let name: ServiceName = t
-        .event_name()
-        .as_str()
-        .try_into()
-        .map_err(|e| PortError::Open {
-            topic: t.name,
-            reason: format!("{e:?}"),
-        })?;
+    let t = T::spec();
+    let name = service_name(t.id, &t.event_name())?;
     node.service_builder(&name)
         .event()
         .max_notifiers(t.event_max_notifiers())
@@ -151,8 +170,9 @@ fn event<S: Service, T: Message>(
         .max_nodes(32)
         .open_or_create()
         .map_err(|e| PortError::Open {
-            topic: t.name,
-            reason: format!("event service: {e:?}"),
+            topic: t.id,
+            what: "event service",
+            source: Box::new(e),
         })
 }
 
@@ -171,7 +191,7 @@ pub struct Output<S: Service, T: Message> {
 impl<S: Service, T: Message> Output<S, T> {
     /// Open the topic of `T` and create a publisher and its notifier.
     pub fn open(node: &Node<S>, ctl_steps: usize) -> Result<Self, PortError> {
-        let topic = T::TOPIC.name;
+        let topic = T::TOPIC;
         let svc = service::<S, T>(node, ctl_steps)?;
         let publisher = svc
             .publisher_builder()
@@ -180,7 +200,7 @@ impl<S: Service, T: Message> Output<S, T> {
             .map_err(|e| PortError::Create {
                 topic,
                 what: "publisher",
-                reason: format!("{e:?}"),
+                source: Box::new(e),
             })?;
         let notifier = event::<S, T>(node)?
             .notifier_builder()
@@ -188,7 +208,7 @@ impl<S: Service, T: Message> Output<S, T> {
             .map_err(|e| PortError::Create {
                 topic,
                 what: "notifier",
-                reason: format!("{e:?}"),
+                source: Box::new(e),
             })?;
         Ok(Self {
             publisher,
@@ -253,19 +273,20 @@ impl<S: Service, T: Message> Output<S, T> {
 
     fn put(&mut self, msg: T) -> Result<(), PortError> {
         let step = msg.header().step;
-        let err = |reason: String| PortError::Send {
-            topic: T::TOPIC.name,
+        let err = |what, source: Cause| PortError::Send {
+            topic: T::TOPIC,
+            what,
             step,
-            reason,
+            source,
         };
         let sample = self
             .publisher
             .loan_uninit()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|e| err("loan", Box::new(e)))?;
         sample
             .write_payload(msg)
             .send()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|e| err("send", Box::new(e)))?;
         self.seq += 1;
         self.dirty = true;
         Ok(())
@@ -292,9 +313,10 @@ impl<S: Service, T: Message> Output<S, T> {
         }
         if self.dirty {
             self.notifier.notify().map_err(|e| PortError::Send {
-                topic: T::TOPIC.name,
+                topic: T::TOPIC,
+                what: "notify",
                 step: self.seq,
-                reason: format!("notify: {e:?}"),
+                source: Box::new(e),
             })?;
             self.dirty = false;
         }
@@ -318,6 +340,18 @@ pub enum Check {
     Any,
 }
 
+impl Check {
+    /// The check a topic's rate calls for: a stream (one message per base
+    /// step, in order), sparse (control instants) or none (signals).
+    pub fn of(t: &TopicSpec) -> Self {
+        match t.rate {
+            Rate::Step => Check::Stream,
+            Rate::Control => Check::Sparse,
+            Rate::Signal => Check::Any,
+        }
+    }
+}
+
 /// A typed input with its queue.
 pub struct Input<S: Service, T: Message> {
     subscriber: Subscriber<S, T, ()>,
@@ -335,16 +369,16 @@ pub struct Input<S: Service, T: Message> {
 impl<S: Service, T: Message> Input<S, T> {
     /// Open the topic of `T` and subscribe, checking messages as `check` says.
     pub fn open(node: &Node<S>, ctl_steps: usize, check: Check) -> Result<Self, PortError> {
-        let t = T::TOPIC;
+        let t = T::spec();
         let svc = service::<S, T>(node, ctl_steps)?;
         let subscriber = svc
             .subscriber_builder()
-            .buffer_size(t.depth(ctl_steps))
+            .buffer_size(t.queue_depth(ctl_steps))
             .create()
             .map_err(|e| PortError::Create {
-                topic: t.name,
+                topic: t.id,
                 what: "subscriber",
-                reason: format!("{e:?}"),
+                source: Box::new(e),
             })?;
         Ok(Self {
             subscriber,
@@ -366,9 +400,9 @@ impl<S: Service, T: Message> Input<S, T> {
             .listener_builder()
             .create()
             .map_err(|e| PortError::Create {
-                topic: T::TOPIC.name,
+                topic: T::TOPIC,
                 what: "listener",
-                reason: format!("{e:?}"),
+                source: Box::new(e),
             })
     }
 
@@ -376,12 +410,12 @@ impl<S: Service, T: Message> Input<S, T> {
     /// sequence (no gap) and, for streams, the step order. Returns how many
     /// messages arrived.
     pub fn drain(&mut self) -> Result<usize, PortError> {
-        let topic = T::TOPIC.name;
+        let topic = T::TOPIC;
         let mut n = 0;
         loop {
             let s = self.subscriber.receive().map_err(|e| PortError::Receive {
                 topic,
-                reason: format!("{e:?}"),
+                source: Box::new(e),
             })?;
             let Some(s) = s else { break };
             let msg: T = *s.payload();
@@ -403,7 +437,7 @@ impl<S: Service, T: Message> Input<S, T> {
                 // restarted component rejoining the loop (realtime)
                 self.restarts += 1;
                 tracing::warn!(
-                    topic,
+                    topic = topic.name(),
                     seq = h.seq,
                     step = h.step,
                     "publisher restarted: sequence starts again"
@@ -514,7 +548,7 @@ impl<S: Service, T: Message> Input<S, T> {
 mod tests {
     use super::*;
     use crate::domain::Domain;
-    use atitude_msgs::{Estimate, Header, Layout, Topic};
+    use atitude_msgs::{Estimate, Header, Layout};
 
     /// An estimate as an older build would have had it: the same topic, a
     /// shorter layout and an older version in the type name.
@@ -535,7 +569,7 @@ mod tests {
     }
 
     impl Message for EstimateV0 {
-        const TOPIC: Topic = atitude_msgs::topics::ESTIMATE;
+        const TOPIC: TopicId = TopicId::Estimate;
         fn header(&self) -> &Header {
             &self.header
         }

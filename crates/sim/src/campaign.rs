@@ -31,8 +31,8 @@ use atitude_model::{DEG, DEG_PER_H};
 use serde::{Deserialize, Serialize};
 
 use crate::harness::{Observer, StepRecord};
-use crate::scenario::Scenario;
 use crate::summary::{Accumulator, Summary, quad_form_inv};
+use atitude_scenario::Scenario;
 
 /// State names, in the order of the filter state.
 pub const STATES: [&str; 6] = ["roll", "pitch", "yaw", "drift_x", "drift_y", "drift_z"];
@@ -85,11 +85,11 @@ impl EpochSeries {
     pub fn new(sc: &Scenario) -> Self {
         Self {
             epochs: Vec::with_capacity((sc.duration_s * sc.horizon.rate_hz.max(1.0)) as usize + 1),
-            start_ns: (sc.summary.steady_state_start_s * 1e9).round() as u64,
+            start_ns: atitude_model::s_to_ns(sc.summary.steady_state_start_s),
             end_ns: sc
                 .summary
                 .steady_state_end_s
-                .map_or(u64::MAX, |e| (e * 1e9).round() as u64),
+                .map_or(u64::MAX, atitude_model::s_to_ns),
             diverged: None,
         }
     }

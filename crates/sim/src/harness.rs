@@ -21,7 +21,7 @@ use atitude_model::types::{
 };
 
 use crate::profile::{ProfileError, TorqueProfile};
-use crate::scenario::Scenario;
+use atitude_scenario::Scenario;
 
 /// Everything that happened at one base step.
 #[derive(Debug, Clone, Copy)]

@@ -19,7 +19,7 @@ use atitude_model::{DEG, DEG_PER_H, NS_PER_S};
 use serde::{Deserialize, Serialize};
 
 use crate::harness::{Observer, StepRecord};
-use crate::scenario::SummaryCfg;
+use atitude_scenario::SummaryCfg;
 
 /// Accumulates the statistics of one or more runs.
 #[derive(Debug, Clone)]
@@ -109,10 +109,10 @@ impl Accumulator {
         let v = || Vec::with_capacity(expected_samples);
         Self {
             cfg: cfg.clone(),
-            start_ns: (cfg.steady_state_start_s * 1e9).round() as u64,
+            start_ns: atitude_model::s_to_ns(cfg.steady_state_start_s),
             end_ns: cfg
                 .steady_state_end_s
-                .map_or(u64::MAX, |e| (e * 1e9).round() as u64),
+                .map_or(u64::MAX, atitude_model::s_to_ns),
             angle_rad: [v(), v(), v()],
             rate_rps: [v(), v(), v()],
             est_err_sq_rad2: [0.0; 3],

@@ -11,10 +11,12 @@
 //! Selected by a scenario (`launch/rust-pd-controller.toml`):
 //! `[roles.controller] exec = "../target/release/pd-controller"`. The
 //! lockstep protocol (what to wait for, what to publish, how to end) is
-//! `atitude::app::controller_role`; the law is all this file has to say.
+//! `atitude_runtime::role::controller_role`; the law is all this file has
+//! to say. It links the runtime and the messages, not the command.
 
-use atitude::app::{CommonArgs, Fail, controller_role, main_with, setup};
 use atitude_model::types::{Estimate, TorqueCmd};
+use atitude_msgs::Role;
+use atitude_runtime::role::{CommonArgs, RoleError, controller_role, main_with, setup};
 use clap::Parser;
 
 /// A PD controller for the atitude loop (the controller role). The
@@ -74,13 +76,14 @@ impl Pd {
 
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
-    main_with("controller", || {
+    let me = Role::Controller.spec();
+    main_with(me, || {
         if !(args.bandwidth_rad_s > 0.0 && args.damping > 0.0) {
-            return Err(Fail::Config(
+            return Err(RoleError::Usage(
                 "--bandwidth-rad-s and --damping must be positive".into(),
             ));
         }
-        let ctx = setup("controller", &args.common)?;
+        let ctx = setup(me, &args.common)?;
         let p = ctx.sc.params();
         let pd = Pd {
             inertia_kgm2: p.spacecraft.nominal_inertia_kgm2,

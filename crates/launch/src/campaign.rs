@@ -1,0 +1,129 @@
+//! `atitude mc`: Monte Carlo campaigns, in one process per job or each run
+//! a full multi-process loop in its own iceoryx2 domain, with a progress
+//! bar. The statistics are those of [`atitude_sim::campaign`]; the
+//! campaign folder is written by [`atitude_analysis::campaign`].
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use atitude_msgs::LOOP;
+use atitude_scenario::Scenario;
+use atitude_sim::campaign::{Campaign, InProcess, RunOne, RunRow, campaign};
+use atitude_sim::harness::Observer;
+
+use crate::run::{Options, Outcome, run_observed};
+use crate::specs::check_scheduling;
+
+/// Each run as seven processes, in its own domain and run folder
+/// (`<dir>/run-NNNN`).
+pub struct MultiProcess {
+    pub dir: PathBuf,
+    /// Set on Ctrl-C: the remaining runs are not started.
+    pub interrupted: AtomicBool,
+}
+
+impl RunOne for MultiProcess {
+    fn run(&self, index: usize, sc: &Scenario, obs: &mut dyn Observer) -> Result<(), String> {
+        if self.interrupted.load(Ordering::Relaxed) {
+            return Err("not started: the campaign was interrupted".into());
+        }
+        check_scheduling(sc, &sc.roles_on(&LOOP, None)).map_err(|e| e.to_string())?;
+        let dir = self.dir.join(format!("run-{index:04}"));
+        let opts = Options {
+            graph: &LOOP,
+            host: None,
+            progress: false,
+        };
+        match run_observed(&opts, sc, &dir, obs, |_| {}) {
+            Ok(Outcome::Ok(_)) => Ok(()),
+            Ok(Outcome::Failed { message, .. }) => Err(message.replace('\n', " ")),
+            Ok(Outcome::Interrupted) => {
+                self.interrupted.store(true, Ordering::Relaxed);
+                Err("interrupted".into())
+            }
+            Ok(Outcome::TimedOut) => Err("the run exceeded runtime.run_timeout_s".into()),
+            Ok(Outcome::Served { .. }) => {
+                Err("a multi-host scenario is not a campaign member".into())
+            }
+            Err(e) => Err(format!("{e:#}")),
+        }
+    }
+}
+
+/// How to run a campaign.
+pub struct Plan {
+    pub runs: usize,
+    pub jobs: usize,
+    /// Each run as a multi-process loop, its folder under this one.
+    pub multiprocess: Option<PathBuf>,
+    /// Print one line per finished run (else only failures).
+    pub verbose: bool,
+}
+
+/// Outcome of [`run_campaign`].
+pub struct Ran {
+    pub campaign: Campaign,
+    pub interrupted: bool,
+    pub wall_s: f64,
+}
+
+/// Run the campaign of `sc` with a progress bar.
+pub fn run_campaign(sc: &Scenario, plan: &Plan) -> Ran {
+    let bar = crate::progress::RunsBar::new(plan.runs);
+    let failed = AtomicUsize::new(0);
+    let done = |_: usize, row: &RunRow| {
+        if let Some(e) = &row.error {
+            let n = failed.fetch_add(1, Ordering::Relaxed) + 1;
+            bar.println(&format!(
+                "  run {} (seed {}) failed: {e}",
+                row.index, row.seed
+            ));
+            bar.done(n);
+        } else {
+            if plan.verbose
+                && let Some(s) = &row.summary
+            {
+                bar.println(&format!(
+                    "  run {:>4} seed {:>6}: pointing p99.7 {:.4}/{:.4}/{:.4} deg, rate p99.7 {:.2e}/{:.2e}/{:.2e} deg/s, NEES {:.2}",
+                    row.index,
+                    row.seed,
+                    s.pointing_p997_deg[0],
+                    s.pointing_p997_deg[1],
+                    s.pointing_p997_deg[2],
+                    s.rate_p997_deg_s[0],
+                    s.rate_p997_deg_s[1],
+                    s.rate_p997_deg_s[2],
+                    s.nees_mean
+                ));
+            }
+            bar.done(failed.load(Ordering::Relaxed));
+        }
+    };
+    if plan.multiprocess.is_some()
+        && plan.jobs > 1
+        && let Some(cpus) = &sc.runtime.cpus
+    {
+        bar.println(&format!(
+            "warning: runtime.cpus = {cpus:?} with {} jobs: the loops running side by side share those CPUs, so their timing figures disturb each other (--jobs 1 keeps them apart)",
+            plan.jobs
+        ));
+    }
+    let t0 = std::time::Instant::now();
+    let (campaign, interrupted) = match &plan.multiprocess {
+        None => (campaign(sc, plan.runs, plan.jobs, &InProcess, &done), false),
+        Some(dir) => {
+            let mp = MultiProcess {
+                dir: dir.clone(),
+                interrupted: AtomicBool::new(false),
+            };
+            let c = campaign(sc, plan.runs, plan.jobs, &mp, &done);
+            (c, mp.interrupted.load(Ordering::Relaxed))
+        }
+    };
+    bar.finish();
+    Ran {
+        campaign,
+        interrupted,
+        wall_s: t0.elapsed().as_secs_f64(),
+    }
+}

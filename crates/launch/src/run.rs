@@ -1,0 +1,283 @@
+//! `atitude run`: the multi-process loop. Starts every role of the graph
+//! that runs on this host in a fresh iceoryx2 domain, supervises them,
+//! stops them all on the first failure or on Ctrl-C, removes the domain's
+//! shared memory, and writes the run folder (the recorder's log, each
+//! process's log, the same summary and trajectory as `atitude sim`).
+
+use std::fs;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use atitude_analysis::latency::LatencyReport;
+use atitude_analysis::runlog;
+use atitude_msgs::graph::{Graph, Rate};
+use atitude_runtime::domain::{self, Domain};
+use atitude_runtime::log::Record;
+use atitude_scenario::{Clock, Scenario};
+use atitude_sim::harness::Observer;
+use atitude_sim::summary::Summary;
+
+use crate::rundir::RunDir;
+use crate::session::Session;
+use crate::specs::{Moved, off_loop_cpus, process_specs, roles_here};
+use crate::supervisor::{self, Exit, Report};
+use crate::watchdog::{Stride, watched};
+
+/// How a run ended.
+pub enum Outcome {
+    /// Every process exited 0; the outputs are written.
+    Ok(Box<(Summary, LatencyReport)>),
+    /// A role failed first.
+    Failed { role: String, message: String },
+    /// Ctrl-C or SIGTERM.
+    Interrupted,
+    /// The run deadline passed.
+    TimedOut,
+    /// This host of a multi-host run did its part; the log and the summary
+    /// are on the plant's host.
+    Served {
+        host: String,
+        processes: usize,
+        wall_s: f64,
+    },
+}
+
+/// What to run and how.
+pub struct Options<'a> {
+    /// The loop's graph ([`atitude_msgs::LOOP`], or it with roles of your own).
+    pub graph: &'a Graph,
+    /// In a multi-host scenario, the host this is: only its roles and its
+    /// bridge run here.
+    pub host: Option<&'a str>,
+    /// Show the progress bar.
+    pub progress: bool,
+}
+
+/// Run the loop of `sc` into `dir`; `say` receives one line per event.
+pub fn run(
+    graph: &Graph,
+    sc: &Scenario,
+    dir: &Path,
+    host: Option<&str>,
+    say: impl FnMut(&str),
+) -> anyhow::Result<Outcome> {
+    let opts = Options {
+        graph,
+        host,
+        progress: true,
+    };
+    run_observed(&opts, sc, dir, &mut (), say)
+}
+
+/// [`run`], with one more observer fed from the log (a campaign's
+/// statistics).
+pub fn run_observed(
+    opts: &Options<'_>,
+    sc: &Scenario,
+    dir: &Path,
+    extra: &mut dyn Observer,
+    mut say_out: impl FnMut(&str),
+) -> anyhow::Result<Outcome> {
+    let graph = opts.graph;
+    let rd = RunDir::new(dir);
+    fs::create_dir_all(rd.logs()).with_context(|| format!("creating {}", rd.dir.display()))?;
+    // every event line also goes to events.log, written as it happens
+    let mut events_file = fs::File::create(rd.events())
+        .with_context(|| format!("creating {}", rd.events().display()))?;
+    let mut say = |line: &str| {
+        use std::io::Write as _;
+        let _ = writeln!(events_file, "{line}");
+        say_out(line);
+    };
+    fs::write(rd.scenario(), sc.resolved_toml()?)
+        .with_context(|| format!("writing {}", rd.scenario().display()))?;
+    for d in domain::clean_stale(false) {
+        say(&format!(
+            "removed stale iceoryx2 resources of an earlier run (domain {})",
+            d.name()
+        ));
+    }
+    let here = roles_here(graph, sc, opts.host)?;
+    let names: Vec<&'static str> = here.iter().map(|r| r.name).collect();
+    let primary = graph.clock().is_some_and(|c| names.contains(&c.name));
+    // the launcher's own thread (its taps, its reaper threads) off the
+    // loop's CPUs too, until the processes are gone
+    let moved = off_loop_cpus(sc, &here).as_deref().and_then(Moved::to);
+    let dom = Domain::unique();
+    let specs = process_specs(sc, &here, opts.host, &rd, &dom)?;
+    if let Some(h) = opts.host {
+        let c = sc.crossing(graph, h);
+        let list = |v: &[atitude_msgs::TopicId]| {
+            v.iter().map(|t| t.short()).collect::<Vec<_>>().join(", ")
+        };
+        say(&format!(
+            "host `{h}` runs {}; its bridge (Zenoh key `{}`) carries out: {}; in: {}",
+            names.join(", "),
+            sc.bridge_key(),
+            list(&c.outbound),
+            list(&c.inbound)
+        ));
+    }
+    let t0 = Instant::now();
+    let deadline = sc.runtime.run_timeout_s.map(Duration::from_secs_f64);
+    let (report, hung_notes) = {
+        let mut session = Session::new(graph, sc, names, &dom, opts.progress, &mut say);
+        let report = supervisor::run(&specs, deadline, Duration::from_secs(2), &mut session);
+        session.bar.finish();
+        (report, std::mem::take(&mut session.hung_notes))
+    };
+    // the summary and the report are not the loop's: back to every CPU
+    drop(moved);
+    let removed = dom.remove_all();
+    tracing::debug!(removed, "domain resources removed");
+    let report = report?;
+    let wall = t0.elapsed().as_secs_f64();
+    if report.interrupted {
+        return Ok(Outcome::Interrupted);
+    }
+    if let Some((role, e)) = &report.first_failure {
+        return Ok(Outcome::Failed {
+            role: role.clone(),
+            message: failure(graph, &rd, &report, role, e, &hung_notes),
+        });
+    }
+    if report.timed_out {
+        return Ok(Outcome::TimedOut);
+    }
+    if !primary {
+        return Ok(Outcome::Served {
+            host: opts.host.unwrap_or_default().to_string(),
+            processes: specs.len(),
+            wall_s: wall,
+        });
+    }
+    let (summary, latency) = outputs(sc, &rd, &report, extra, &mut say)?;
+    say(&format!(
+        "{} processes, {} messages logged, {:.2} s wall ({:.0} simulated s per wall s)",
+        specs.len(),
+        latency.1,
+        wall,
+        sc.duration_s / wall
+    ));
+    Ok(Outcome::Ok(Box::new((summary, latency.0))))
+}
+
+/// The summary, trajectory and latency of a finished run, from the
+/// recorder's log; and the number of messages logged.
+fn outputs(
+    sc: &Scenario,
+    rd: &RunDir,
+    report: &Report,
+    extra: &mut dyn Observer,
+    say: &mut dyn FnMut(&str),
+) -> anyhow::Result<(Summary, (LatencyReport, usize))> {
+    let realtime = sc.clock == Clock::Realtime;
+    let contents = atitude_runtime::log::read(&rd.log())?;
+    if let Some((at, why)) = &contents.tail {
+        say(&format!(
+            "warning: {}: {why} at byte {at}",
+            rd.log().display()
+        ));
+    }
+    let mut left_out = 0;
+    let summary = runlog::outputs(sc, Some(&rd.dir), |obs| {
+        left_out = runlog::replay(
+            &contents.records,
+            sc.n_steps(),
+            realtime,
+            &mut runlog::Tee(obs, extra),
+        )?;
+        Ok(())
+    })?;
+    if left_out > 0 {
+        say(&format!(
+            "{left_out} of {} steps lack a truth, gyro or estimate message in the log (a role was down): left out of the summary and trajectory",
+            sc.n_steps() + 1
+        ));
+    }
+    if !report.restarts.is_empty() {
+        let list: Vec<String> = report
+            .restarts
+            .iter()
+            .map(|(r, e)| format!("{r} ({e})"))
+            .collect();
+        say(&format!(
+            "{} restart(s): {}",
+            report.restarts.len(),
+            list.join(", ")
+        ));
+    }
+    let latency = atitude_analysis::latency::of_run(sc, &contents.records);
+    runlog::write_summary(&rd.dir, sc, &summary, Some(&latency))?;
+    Ok((summary, (latency, contents.records.len())))
+}
+
+/// What to tell a user whose run failed: the role, how, its last error
+/// line, why the launcher killed it, where the loop stalled, the logs.
+fn failure(
+    graph: &Graph,
+    rd: &RunDir,
+    report: &Report,
+    role: &str,
+    e: &Exit,
+    hung_notes: &[(String, String)],
+) -> String {
+    let detail = last_error(&rd.process_log(role)).unwrap_or_default();
+    let mut message = format!("role `{role}` failed: {e}");
+    if !detail.is_empty() {
+        message += &format!("\n  {detail}");
+    }
+    if let Some((_, why)) = hung_notes.iter().rev().find(|(r, _)| r == role) {
+        message += &format!("\n  {why}; the launcher killed it");
+    }
+    if let Some(stall) = stalled(graph, rd, &report.exits, role) {
+        message += &format!("\n  {stall}");
+    }
+    message += &format!("\n  process logs: {}", rd.logs().display());
+    message
+}
+
+/// The last error line of a process log.
+fn last_error(path: &Path) -> Option<String> {
+    let text = fs::read_to_string(path).ok()?;
+    text.lines()
+        .rev()
+        .find(|l| l.contains("error"))
+        .map(|l| l.trim().to_string())
+}
+
+/// Where the loop stalled, from the recorder's log: the stream (a role's
+/// output at every base step) whose last logged step is the earliest, the
+/// most upstream one on a tie, if its publisher was still running when the
+/// run was stopped and is not the role that failed. That publisher had
+/// stopped answering.
+fn stalled(graph: &Graph, rd: &RunDir, exits: &[(String, Exit)], failed: &str) -> Option<String> {
+    let contents = atitude_runtime::log::read(&rd.log()).ok()?;
+    // commands come once per control period: compare the streams only
+    let streams: Vec<_> = watched(graph)
+        .into_iter()
+        .filter(|w| w.stride == Stride::Base && w.topic.spec().rate == Rate::Step)
+        .collect();
+    let mut last: Vec<Option<u64>> = vec![None; streams.len()];
+    for r in &contents.records {
+        if let Some(i) = streams.iter().position(|w| w.topic == r.topic) {
+            let k = Record::header(r).step;
+            last[i] = Some(last[i].map_or(k, |l: u64| l.max(k)));
+        }
+    }
+    let (i, k) = last
+        .iter()
+        .enumerate()
+        .filter_map(|(i, l)| l.map(|k| (i, k)))
+        .min_by_key(|&(i, k)| (k, i))?;
+    let (topic, role) = (streams[i].topic, streams[i].role);
+    let alive = exits
+        .iter()
+        .any(|(r, e)| r == role && matches!(e, Exit::Stopped(_)));
+    (alive && role != failed && last.iter().flatten().any(|&l| l > k)).then(|| {
+        format!(
+            "the loop stalled at `{role}`: it was still running but published nothing on `{topic}` after step {k} (it had stopped answering)"
+        )
+    })
+}

@@ -1,0 +1,42 @@
+//! The folder of a run and its files (docs/architecture.md §4).
+
+use std::path::{Path, PathBuf};
+
+/// The folder of a run.
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    pub dir: PathBuf,
+}
+
+impl RunDir {
+    pub fn new(dir: &Path) -> Self {
+        Self {
+            dir: dir.to_owned(),
+        }
+    }
+    /// The recorder's log.
+    pub fn log(&self) -> PathBuf {
+        self.dir.join("record.log")
+    }
+    /// The scenario as every process reads it.
+    pub fn scenario(&self) -> PathBuf {
+        self.dir.join("scenario.toml")
+    }
+    /// The folder of the process logs.
+    pub fn logs(&self) -> PathBuf {
+        self.dir.join("logs")
+    }
+    /// The stdout and stderr of `role`'s process.
+    pub fn process_log(&self, role: &str) -> PathBuf {
+        self.logs().join(format!("{role}.log"))
+    }
+    /// The bridge's latency across hosts (multi-host runs).
+    pub fn bridge_latency(&self) -> PathBuf {
+        self.logs().join("bridge-latency.json")
+    }
+    /// Every line the launcher said during the run (exits, restarts,
+    /// injected faults, cleanups), as it said them.
+    pub fn events(&self) -> PathBuf {
+        self.dir.join("events.log")
+    }
+}

@@ -1,0 +1,59 @@
+//! atitude-estimator: the 6-state kinematic Kalman filter. Handles step k
+//! when it has the gyro, horizon and Sun messages of step k (the runtime's
+//! join, `atitude_runtime::role::join`); publishes the estimate of step k.
+
+use atitude_model::estimator::EstimatorModel;
+use atitude_model::types::status;
+use atitude_msgs::{Gyro, Horizon, Message, Role, Sun};
+use atitude_runtime::role;
+
+/// The log line of each rejected input: its status bit, its topic, why.
+const REJECTED: [(u32, atitude_msgs::TopicId, &str); 3] = [
+    (
+        status::GYRO_REJECTED,
+        Gyro::TOPIC,
+        "not a finite rate within ±1 rad/s: propagated with the last good sample",
+    ),
+    (
+        status::HORIZON_REJECTED,
+        Horizon::TOPIC,
+        "not finite, out of range, or outside the NIS gate",
+    ),
+    (
+        status::SUN_REJECTED,
+        Sun::TOPIC,
+        "not finite, out of range, or outside the NIS gate",
+    ),
+];
+
+fn main() -> std::process::ExitCode {
+    role::main(Role::Estimator.spec(), |ctx| {
+        let mut est = EstimatorModel::new(&ctx.sc.params());
+        role::estimator_role(ctx, |g, h, s| {
+            let e = est.step(g, h, s);
+            for (bit, topic, what) in REJECTED.iter().filter(|r| e.status & r.0 != 0) {
+                tracing::warn!(
+                    topic = topic.name(),
+                    step = e.k,
+                    bit,
+                    "input rejected: {what}"
+                );
+            }
+            e
+        })?;
+        let r = est.rejected;
+        tracing::info!(
+            gyro_invalid = r.gyro_invalid,
+            horizon_invalid = r.horizon_invalid,
+            sun_invalid = r.sun_invalid,
+            horizon_gated = r.horizon_gated,
+            sun_gated = r.sun_gated,
+            reacquired = r.reacquired,
+            gyro_missing_steps = r.gyro_missing_steps,
+            restarted = r.restarted,
+            "inputs rejected: {}",
+            r.total()
+        );
+        Ok(())
+    })
+}

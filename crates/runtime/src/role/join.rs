@@ -1,0 +1,144 @@
+//! A role that answers several inputs of the same step: the estimator,
+//! which steps when it has the gyro sample of step k and the horizon and
+//! Sun messages (samples or empty markers) of the same step.
+//!
+//! The input-alignment policy:
+//! - lockstep: every input at the same step, in order; anything else is an
+//!   error naming the topic and both steps;
+//! - realtime: the gyro drives; observations of steps whose gyro sample
+//!   never came are dropped, and once the gyro has moved a step on, a
+//!   horizon or Sun message that has not come (its process is late or
+//!   down) is no observation.
+
+use atitude_model::types::{Estimate as EstimateV, GyroSample, HorizonSample, SunSample};
+use atitude_msgs::{Estimate, FLAG_LAST, Gyro, Horizon, Message, Sun, TopicId};
+
+use super::relay::answer;
+use super::{Ctx, Ipc, RoleError};
+use crate::convert::Wire;
+use crate::cycle::{Flow, cycle};
+use crate::port::Input;
+
+/// What the estimator's loop counted.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct JoinStats {
+    /// Horizon and Sun messages dropped because they came after the gyro
+    /// sample of a later step (realtime).
+    pub late: u64,
+}
+
+/// The estimator's loop: `step(gyro, horizon, sun)` for every step, in
+/// order, its estimate published for that step.
+pub fn estimator_role(
+    ctx: Ctx,
+    mut step: impl FnMut(&GyroSample, Option<&HorizonSample>, Option<&SunSample>) -> EstimateV,
+) -> Result<JoinStats, RoleError> {
+    let mut gyro_in = ctx.reader::<Gyro>()?;
+    let mut hor_in = ctx.reader::<Horizon>()?;
+    let mut sun_in = ctx.reader::<Sun>()?;
+    let mut out = ctx.output::<Estimate>()?;
+    let (lg, lh, ls) = (
+        ctx.listener::<Gyro>()?,
+        ctx.listener::<Horizon>()?,
+        ctx.listener::<Sun>()?,
+    );
+    let all = [&lg, &lh, &ls];
+    ctx.announce_until(Gyro::TOPIC, &all, || {
+        let n = gyro_in.drain().map_err(|e| ctx.port(e))?
+            + hor_in.drain().map_err(|e| ctx.port(e))?
+            + sun_in.drain().map_err(|e| ctx.port(e))?;
+        Ok(n > 0)
+    })?;
+    let realtime = ctx.realtime();
+    let mut k = 0u64;
+    let mut stats = JoinStats::default();
+    cycle(&ctx.cfg, &all, || {
+        let mut progressed = gyro_in.drain().map_err(|e| ctx.port(e))? > 0;
+        progressed |= hor_in.drain().map_err(|e| ctx.port(e))? > 0;
+        progressed |= sun_in.drain().map_err(|e| ctx.port(e))? > 0;
+        loop {
+            let missing = if realtime {
+                if let Some(g) = gyro_in.front() {
+                    k = g.header.step;
+                    stats.late += drop_before(&mut hor_in, k) + drop_before(&mut sun_in, k);
+                }
+                if gyro_in.front().is_none() {
+                    Some(Gyro::TOPIC)
+                } else if gyro_in.queued() >= 2 {
+                    None
+                } else {
+                    first_missing(&hor_in, &sun_in)
+                }
+            } else if gyro_in.front().is_none() {
+                Some(Gyro::TOPIC)
+            } else {
+                first_missing(&hor_in, &sun_in)
+            };
+            if let Some(topic) = missing {
+                out.flush().map_err(|e| ctx.port(e))?;
+                return Ok(Flow::Wait {
+                    topic,
+                    step: k,
+                    progressed,
+                });
+            }
+            if !realtime {
+                for (topic, got) in [
+                    (Gyro::TOPIC, gyro_in.next_step()),
+                    (Horizon::TOPIC, hor_in.next_step()),
+                    (Sun::TOPIC, sun_in.next_step()),
+                ] {
+                    if got != k {
+                        return Err(ctx.fail(format!(
+                            "topic `{topic}`: expected step {k}, got step {got}"
+                        )));
+                    }
+                }
+            }
+            let g = gyro_in.pop().expect("front checked");
+            let h = hor_in.take_step(k).flatten();
+            let s = sun_in.take_step(k).flatten();
+            let e = step(
+                &GyroSample::from_msg(&g),
+                h.map(|m| HorizonSample::from_msg(&m)).as_ref(),
+                s.map(|m| SunSample::from_msg(&m)).as_ref(),
+            );
+            out.publish(e.to_msg(answer(&g.header)))
+                .map_err(|e| ctx.port(e))?;
+            progressed = true;
+            k += 1;
+            if g.header.flags & FLAG_LAST != 0 {
+                out.flush().map_err(|e| ctx.port(e))?;
+                return Ok(Flow::Done);
+            }
+        }
+    })?;
+    if stats.late > 0 {
+        tracing::warn!(
+            late = stats.late,
+            "horizon/Sun messages dropped: they came after the gyro sample of a later step"
+        );
+    }
+    Ok(stats)
+}
+
+/// The first of the horizon and Sun inputs with nothing queued.
+fn first_missing(h: &Input<Ipc, Horizon>, s: &Input<Ipc, Sun>) -> Option<TopicId> {
+    if h.front().is_none() {
+        Some(Horizon::TOPIC)
+    } else if s.front().is_none() {
+        Some(Sun::TOPIC)
+    } else {
+        None
+    }
+}
+
+/// Drop the queued messages of steps before `k`; how many.
+fn drop_before<T: Message>(inp: &mut Input<Ipc, T>, k: u64) -> u64 {
+    let mut n = 0;
+    while inp.front().is_some_and(|m| m.header().step < k) {
+        inp.pop();
+        n += 1;
+    }
+    n
+}

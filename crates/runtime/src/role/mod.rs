@@ -1,0 +1,393 @@
+//! The role toolkit: what every process of the loop shares. Each role
+//! binary is its model component wired to one of the loops here:
+//!
+//! - [`setup`]: arguments, the scenario, the domain, the node, the loop
+//!   settings, the realtime policy;
+//! - [`relay`]: a role that answers one stream input (the sensors, the
+//!   controller), [`join`]: one that answers several inputs of the same
+//!   step (the estimator);
+//! - [`clock`]: the clock role's start-up barrier and its two drivers,
+//!   lockstep and realtime;
+//! - [`record`]: the recorder's streams, one per logged topic of the graph;
+//! - [`main_with`]: the outcome as an exit code.
+//!
+//! Lockstep protocol (docs/runtime.md): every stream topic carries one
+//! message per base step k, in order (a sensor slower than the base step
+//! sends empty step markers in between); the command topic carries one
+//! message per control instant. A role handles step k when it has step k
+//! from every input that drives it, marks its outputs of the last step with
+//! FLAG_LAST, then exits.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Duration;
+
+use atitude_model::faults::topic_delays;
+use atitude_model::params::ParamError;
+use atitude_model::types::Truth as TruthV;
+use atitude_msgs::graph::{Kind, RoleSpec};
+use atitude_msgs::{Message, Ready, TopicId};
+use atitude_scenario::{Clock, Scenario, ScenarioError};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::*;
+
+use crate::cycle::{CycleCfg, Flow, RunError, cycle};
+use crate::domain::{Domain, DomainError};
+use crate::exit;
+use crate::port::{Check, Input, Output, PortError};
+use crate::sched::SchedError;
+
+pub mod clock;
+pub mod join;
+pub mod record;
+pub mod relay;
+
+pub use join::estimator_role;
+pub use relay::{Steps, controller_role, relay_role, sensor_role};
+
+/// The service type of the processes.
+pub type Ipc = ipc::Service;
+
+/// Arguments every process takes.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CommonArgs {
+    /// Scenario file (the launcher passes the run's resolved copy).
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// iceoryx2 domain of the run [default: $ATITUDE_DOMAIN, else "default"].
+    #[arg(long)]
+    pub domain: Option<String>,
+    /// Override the scenario's seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override the scenario's duration, s.
+    #[arg(long)]
+    pub duration: Option<f64>,
+}
+
+/// Why a role could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum RoleError {
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// A bad argument of the role's own.
+    #[error("{0}")]
+    Usage(String),
+    #[error("{file}: command line: {source}")]
+    Override {
+        file: PathBuf,
+        #[source]
+        source: ParamError,
+    },
+    #[error(
+        "{file}: runtime.realtime_priority = {top} ({role} at {priority}); without the key the loop runs at the default policy"
+    )]
+    Priority {
+        file: PathBuf,
+        top: i32,
+        role: &'static str,
+        priority: i32,
+        #[source]
+        source: SchedError,
+    },
+    #[error(transparent)]
+    Domain(#[from] DomainError),
+    #[error(transparent)]
+    Run(#[from] RunError),
+    /// A failure of a process's own work (the bridge's Zenoh side, say).
+    #[error("{role}")]
+    Failed {
+        role: &'static str,
+        #[source]
+        source: crate::port::Cause,
+    },
+    #[error("{role}: {what}")]
+    Setup {
+        role: &'static str,
+        what: String,
+        #[source]
+        source: Option<crate::port::Cause>,
+    },
+}
+
+impl RoleError {
+    /// The process exit code of this error ([`exit`]).
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            RoleError::Scenario(_)
+            | RoleError::Usage(_)
+            | RoleError::Override { .. }
+            | RoleError::Priority { .. } => exit::CONFIG,
+            RoleError::Domain(DomainError::BadName(_)) => exit::CONFIG,
+            RoleError::Run(RunError::Terminated { .. }) => exit::INTERRUPTED,
+            _ => exit::FAILED,
+        }
+    }
+}
+
+/// Everything a role needs after start-up.
+pub struct Ctx {
+    pub role: &'static RoleSpec,
+    pub sc: Scenario,
+    pub domain: Domain,
+    pub node: Node<Ipc>,
+    /// Base steps the queues are sized for (see [`queue_steps`]).
+    pub queue: usize,
+    /// Index of the last base step.
+    pub n_steps: u64,
+    /// Loop settings while running.
+    pub cfg: CycleCfg,
+    /// Loop settings while waiting for the first input.
+    pub startup: CycleCfg,
+}
+
+/// The unit of queue depth, in base steps: a control period in lockstep
+/// (no producer runs further ahead than that); in realtime, where nobody
+/// waits, at least a quarter of a wall second of messages, so that a
+/// consumer descheduled that long loses nothing.
+pub fn queue_steps(sc: &Scenario) -> usize {
+    let ctl = sc.ctl_steps() as usize;
+    match sc.clock {
+        Clock::Lockstep => ctl,
+        Clock::Realtime => {
+            let ticks_per_wall_s = sc.plant.rate_hz * sc.runtime.pace;
+            ctl.max((0.25 * ticks_per_wall_s).ceil() as usize)
+        }
+    }
+}
+
+/// Load the scenario and create the node of `role`.
+pub fn setup(role: &'static RoleSpec, a: &CommonArgs) -> Result<Ctx, RoleError> {
+    crate::init_tracing(role.name);
+    let sc = Scenario::load(&a.scenario)?;
+    let sc = sc
+        .with_overrides(a.seed, a.duration)
+        .map_err(|source| RoleError::Override {
+            file: a.scenario.clone(),
+            source,
+        })?;
+    let domain = Domain::from_arg_or_env(a.domain.as_deref())?;
+    let node = domain.node::<Ipc>(role.name)?;
+    let rt = &sc.runtime;
+    // a role whose output is delayed wakes every millisecond to send what
+    // has become due
+    let delayed = role
+        .output()
+        .is_some_and(|t| !topic_delays(&sc.faults, t.short()).is_empty());
+    let cfg = CycleCfg {
+        role: role.name.to_string(),
+        timeout: Duration::from_secs_f64(rt.timeout_s),
+        spin: Duration::from_micros(sc.spin_us()),
+        tick: delayed.then(|| Duration::from_millis(1)),
+    };
+    // the clock judges whether every role came up within startup_timeout_s
+    // and names the missing ones; the others wait a loop timeout longer for
+    // their first input, so that the clock's message is the one a user sees
+    let first_input_s = if role.kind == Kind::Clock {
+        rt.startup_timeout_s
+    } else {
+        rt.startup_timeout_s + rt.timeout_s
+    };
+    let startup = CycleCfg {
+        timeout: Duration::from_secs_f64(first_input_s),
+        spin: Duration::ZERO,
+        tick: Some(Duration::from_millis(20)),
+        ..cfg.clone()
+    };
+    // the policy the launcher gave this process before exec, then its own
+    let (exec_policy, exec_priority) = crate::sched::current();
+    if let Some(priority) = sc.role_priority(role) {
+        realtime(&sc, &a.scenario, role.name, priority)?;
+    }
+    let (policy, priority) = crate::sched::current();
+    let cpus =
+        crate::sched::allowed_cpus().map_or_else(|e| e.to_string(), |c| crate::sched::cpu_list(&c));
+    tracing::info!(role = role.name, domain = domain.name(), scenario = %a.scenario.display(), seed = sc.seed, policy, priority, exec_policy, exec_priority, cpus, "started");
+    Ok(Ctx {
+        role,
+        queue: queue_steps(&sc),
+        n_steps: sc.n_steps(),
+        sc,
+        domain,
+        node,
+        cfg,
+        startup,
+    })
+}
+
+/// `runtime.realtime_priority`: this process at `SCHED_FIFO` `priority`
+/// with its memory locked. A refused priority fails the role (the figures
+/// of a run would not be what the scenario asked for); memory that cannot
+/// be locked is only warned about.
+fn realtime(
+    sc: &Scenario,
+    file: &Path,
+    role: &'static str,
+    priority: i32,
+) -> Result<(), RoleError> {
+    crate::sched::fifo(priority).map_err(|source| RoleError::Priority {
+        file: file.to_owned(),
+        top: sc.runtime.realtime_priority.unwrap_or(priority),
+        role,
+        priority,
+        source,
+    })?;
+    if let Err(e) = crate::sched::lock_memory() {
+        tracing::warn!(role, "{e}; page faults may add latency");
+    }
+    Ok(())
+}
+
+impl Ctx {
+    /// Open an output of this role, with the scenario's delay faults on its
+    /// topic.
+    pub fn output<T: Message>(&self) -> Result<Output<Ipc, T>, RunError> {
+        let mut out = Output::open(&self.node, self.queue).map_err(|e| self.port(e))?;
+        out.set_delays(topic_delays(&self.sc.faults, T::TOPIC.short()));
+        Ok(out)
+    }
+
+    /// Open an input that checks messages as `check` says. In realtime it
+    /// counts gaps instead of failing on them and accepts a publisher that
+    /// starts again (a restarted role rejoining the loop).
+    pub fn input<T: Message>(&self, check: Check) -> Result<Input<Ipc, T>, RunError> {
+        let mut input = Input::open(&self.node, self.queue, check).map_err(|e| self.port(e))?;
+        if self.realtime() && check != Check::Any {
+            input.tolerate_gaps();
+        }
+        Ok(input)
+    }
+
+    /// Open an input checked as its topic's rate says: a stream (one
+    /// message per step, in order), or sparse (control instants).
+    pub fn reader<T: Message>(&self) -> Result<Input<Ipc, T>, RunError> {
+        self.input(Check::of(T::spec()))
+    }
+
+    /// The loop runs on the realtime clock.
+    pub fn realtime(&self) -> bool {
+        self.sc.clock == Clock::Realtime
+    }
+
+    /// A listener on `T`'s event.
+    pub fn listener<T: Message>(&self) -> Result<Listener<Ipc>, RunError> {
+        Input::<Ipc, T>::listener(&self.node).map_err(|e| self.port(e))
+    }
+
+    /// Wrap a port error.
+    pub fn port(&self, e: PortError) -> RunError {
+        RunError::port(self.role.name, e)
+    }
+
+    /// An error of this role's own logic.
+    pub fn fail(&self, reason: String) -> RunError {
+        RunError::Component {
+            role: self.role.name.to_string(),
+            reason,
+        }
+    }
+
+    /// Announce readiness (all ports exist) until `first` reports that the
+    /// first input has arrived. The announcement is repeated on a short
+    /// tick, so a clock that starts later still sees it.
+    pub fn announce_until(
+        &self,
+        input_topic: TopicId,
+        listeners: &[&Listener<Ipc>],
+        mut first: impl FnMut() -> Result<bool, RunError>,
+    ) -> Result<(), RunError> {
+        let mut ready: Output<Ipc, Ready> =
+            Output::open(&self.node, 1).map_err(|e| self.port(e))?;
+        let msg = ready_msg(self.role.name);
+        let mut polls = 0u64;
+        cycle(&self.startup, listeners, || {
+            if first()? {
+                return Ok(Flow::Done);
+            }
+            // announce on the first poll and then on every tick
+            polls += 1;
+            ready.publish(msg).map_err(|e| self.port(e))?;
+            ready.flush().map_err(|e| self.port(e))?;
+            Ok(Flow::Wait {
+                topic: input_topic,
+                step: 0,
+                progressed: polls == 1,
+            })
+        })
+    }
+}
+
+/// The announcement of role `name`.
+pub fn ready_msg(name: &str) -> Ready {
+    let mut msg = Ready::zeroed();
+    for (i, b) in name.bytes().take(msg.role.len()).enumerate() {
+        msg.role[i] = b;
+    }
+    msg.pid = std::process::id();
+    msg
+}
+
+/// The role name carried by a Ready message.
+pub fn ready_role(r: &Ready) -> String {
+    let end = r.role.iter().position(|&b| b == 0).unwrap_or(r.role.len());
+    String::from_utf8_lossy(&r.role[..end]).into_owned()
+}
+
+/// A truth sample standing for step `k` (base step `step_ns`), for
+/// advancing a model over steps it did not see (its noise streams, its
+/// drift walk).
+pub fn placeholder_truth(k: u64, step_ns: u64) -> TruthV {
+    TruthV {
+        k,
+        t_ns: k.saturating_mul(step_ns),
+        ..TruthV::default()
+    }
+}
+
+/// The `main` of a role that takes only the [`CommonArgs`]: parses them
+/// (its `--help` is its row of the graph), sets it up and runs `body`.
+pub fn main(spec: &'static RoleSpec, body: impl FnOnce(Ctx) -> Result<(), RoleError>) -> ExitCode {
+    use clap::{Args, FromArgMatches};
+    // once per process: the name and text live as long as it
+    let name: &'static str = Box::leak(format!("atitude-{}", spec.name).into_boxed_str());
+    // the text after the arguments: they bring a description of their own
+    let cmd = CommonArgs::augment_args(clap::Command::new(name))
+        .version(env!("CARGO_PKG_VERSION"))
+        .about(&*Box::leak(about(spec).into_boxed_str()));
+    let a = CommonArgs::from_arg_matches(&cmd.get_matches()).unwrap_or_else(|e| e.exit());
+    main_with(spec, || body(setup(spec, &a)?))
+}
+
+/// The `--help` text of a role: what it does (its graph row), and where.
+pub fn about(spec: &RoleSpec) -> String {
+    format!(
+        "{} (the `{}` role of the atitude loop). Runs in lockstep or realtime (the scenario's clock) in the iceoryx2 domain given by --domain or $ATITUDE_DOMAIN; `atitude run` starts it.",
+        spec.doc.trim_ascii().trim_end_matches('.'),
+        spec.name
+    )
+}
+
+/// Run a role's body and turn its outcome into the process's exit code
+/// ([`exit`]): 0 done, 1 runtime failure, 2 configuration error, 130
+/// terminated by a signal. The error is printed with its causes.
+pub fn main_with(role: &RoleSpec, body: impl FnOnce() -> Result<(), RoleError>) -> ExitCode {
+    match body() {
+        Ok(()) => {
+            tracing::info!(role = role.name, "finished");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            let code = e.exit_code();
+            let text = exit::chain(&e);
+            match code {
+                exit::INTERRUPTED => eprintln!("{text}"),
+                exit::FAILED => {
+                    tracing::error!("{text}");
+                    eprintln!("error: {text}");
+                }
+                _ => eprintln!("{}: error: {text}", role.name),
+            }
+            ExitCode::from(code)
+        }
+    }
+}

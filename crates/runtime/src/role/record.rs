@@ -1,0 +1,159 @@
+//! The recorder role: one stream per topic it reads in the loop's graph,
+//! every message written to the run log in arrival order, flushed after
+//! every batch, so that a crash of any process (the recorder included)
+//! leaves a log readable up to its last complete record. It publishes its
+//! progress, so the clock never runs more than a few control periods ahead
+//! of what is written.
+
+use std::path::Path;
+use std::time::Duration;
+
+use atitude_msgs::graph::{LOOP, Rate, Visit};
+use atitude_msgs::{Message, Progress, TopicId};
+use iceoryx2::port::listener::Listener;
+
+use super::{Ctx, Ipc, RoleError};
+use crate::convert::header;
+use crate::cycle::{CycleCfg, Flow, RunError, cycle};
+use crate::log::LogWriter;
+use crate::port::Input;
+
+/// One logged topic: its input, drained into the log.
+trait Stream {
+    fn topic(&self) -> TopicId;
+    /// Drain what has arrived into `log`; how many.
+    fn take(&mut self, ctx: &Ctx, log: &mut LogWriter) -> Result<usize, RunError>;
+    fn received(&self) -> u64;
+    fn last_seen(&self) -> bool;
+    fn lost(&self) -> u64;
+}
+
+impl<T: Message> Stream for Input<Ipc, T> {
+    fn topic(&self) -> TopicId {
+        T::TOPIC
+    }
+    fn take(&mut self, ctx: &Ctx, log: &mut LogWriter) -> Result<usize, RunError> {
+        let n = self.drain().map_err(|e| ctx.port(e))?;
+        while let Some(m) = self.pop() {
+            log.append(&m).map_err(|e| io_err(ctx, log, e))?;
+        }
+        Ok(n)
+    }
+    fn received(&self) -> u64 {
+        Input::received(self)
+    }
+    fn last_seen(&self) -> bool {
+        Input::last_seen(self)
+    }
+    fn lost(&self) -> u64 {
+        Input::lost(self)
+    }
+}
+
+fn io_err(ctx: &Ctx, log: &LogWriter, e: std::io::Error) -> RunError {
+    ctx.fail(format!("writing {}: {e}", log.path().display()))
+}
+
+/// Opens the input of one topic, with its listener.
+struct Open<'a>(&'a Ctx);
+
+impl Visit for Open<'_> {
+    type Out = Result<(Box<dyn Stream>, Listener<Ipc>), RunError>;
+    fn visit<T: Message>(self) -> Self::Out {
+        Ok((Box::new(self.0.reader::<T>()?), self.0.listener::<T>()?))
+    }
+}
+
+/// What one batch found.
+struct Status {
+    arrived: usize,
+    /// The stream (one message per base step) with the fewest messages, and
+    /// how many it has: every stream is logged up to step `count − 1`.
+    slowest: (TopicId, u64),
+    done: bool,
+}
+
+fn batch(
+    ctx: &Ctx,
+    streams: &mut [Box<dyn Stream>],
+    log: &mut LogWriter,
+) -> Result<Status, RunError> {
+    let mut n = 0;
+    for s in streams.iter_mut() {
+        n += s.take(ctx, log)?;
+    }
+    if n > 0 {
+        log.flush().map_err(|e| io_err(ctx, log, e))?;
+    }
+    let slowest = streams
+        .iter()
+        .filter(|s| s.topic().spec().rate == Rate::Step)
+        .map(|s| (s.topic(), s.received()))
+        .min_by_key(|c| c.1)
+        .unwrap_or((TopicId::Truth, 0));
+    Ok(Status {
+        arrived: n,
+        slowest,
+        done: streams.iter().all(|s| s.last_seen()),
+    })
+}
+
+/// Run the recorder into the log at `path`.
+pub fn run(ctx: &Ctx, path: &Path) -> Result<(), RoleError> {
+    let mut log = LogWriter::create(path).map_err(|e| RoleError::Setup {
+        role: ctx.role.name,
+        what: format!("cannot create the log {}", path.display()),
+        source: Some(Box::new(e)),
+    })?;
+    let (mut streams, listeners): (Vec<_>, Vec<_>) = LOOP
+        .logged()
+        .into_iter()
+        .map(|t| t.visit(Open(ctx)))
+        .collect::<Result<Vec<_>, _>>()?
+        .into_iter()
+        .unzip();
+    let mut progress = ctx.output::<Progress>()?;
+    let lr: Vec<&Listener<Ipc>> = listeners.iter().collect();
+    ctx.announce_until(TopicId::Truth, &lr, || {
+        Ok(batch(ctx, &mut streams, &mut log)?.arrived > 0)
+    })?;
+    let mut reported = 0u64;
+    // in realtime the recorder is off the hot path: it drains on a 10 ms
+    // tick instead of waking on every message
+    let (cfg, wake) = if ctx.realtime() {
+        let cfg = CycleCfg {
+            tick: Some(Duration::from_millis(10)),
+            ..ctx.cfg.clone()
+        };
+        (cfg, Vec::new())
+    } else {
+        (ctx.cfg.clone(), lr.clone())
+    };
+    cycle(&cfg, &wake, || {
+        let s = batch(ctx, &mut streams, &mut log)?;
+        if s.done {
+            return Ok(Flow::Done);
+        }
+        let (topic, count) = s.slowest;
+        if count > reported {
+            reported = count;
+            let mut pmsg = Progress::zeroed();
+            pmsg.header = header(count - 1, 0, 0, 0);
+            pmsg.records = log.records();
+            progress.publish(pmsg).map_err(|e| ctx.port(e))?;
+            progress.flush().map_err(|e| ctx.port(e))?;
+        }
+        Ok(Flow::Wait {
+            topic,
+            step: count,
+            progressed: s.arrived > 0,
+        })
+    })?;
+    log.sync().map_err(|e| io_err(ctx, &log, e))?;
+    let lost: u64 = streams.iter().map(|s| s.lost()).sum();
+    if lost > 0 {
+        tracing::warn!(lost, "messages overwritten before the recorder read them");
+    }
+    tracing::info!(records = log.records(), lost, path = %path.display(), "log complete");
+    Ok(())
+}
