@@ -167,7 +167,7 @@ pub fn analyse(
     let mut hops: Vec<Acc> = stream_hops.iter().map(|h| Acc::new(&name(h))).collect();
     let mut ctl_hops: Vec<Acc> = control_hops.iter().map(|h| Acc::new(&name(h))).collect();
     let cmd = Command::TOPIC;
-    let clock = graph.clock().map_or("plant", |c| c.name);
+    let clock = graph.clock().map_or("clock", |c| c.name);
     let mut cmd_plant = Acc::new(&format!("{} → {clock}", cmd.short()));
     let mut e2e = Acc::new(&format!("truth → command received by the {clock}"));
     let mut e2e_applied = Acc::new(&format!("truth → command applied by the {clock}"));

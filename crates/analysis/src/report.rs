@@ -219,6 +219,32 @@ fn log_lines(
         .collect())
 }
 
+/// A run folder being reported on: its scenario, its trajectory, the
+/// files written so far.
+struct Run<'a> {
+    dir: &'a Path,
+    sc: Scenario,
+    tj: Traj,
+    t: Vec<f64>,
+    t_end: f64,
+    out: std::cell::RefCell<Vec<PathBuf>>,
+}
+
+impl Run<'_> {
+    /// Draw one PNG of `rows` panels into the run folder.
+    fn png(
+        &self,
+        name: &str,
+        rows: usize,
+        draw: &dyn Fn(&[Area<'_>]) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
+        let path = self.dir.join(name);
+        crate::plot::page(&path, rows, draw)?;
+        self.out.borrow_mut().push(path);
+        Ok(())
+    }
+}
+
 /// Write the plots and `report.md`; returns the files written.
 pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     font()?;
@@ -226,7 +252,7 @@ pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
         .or_else(|_| Scenario::parse("", &dir.join("scenario.toml")))
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let tj = Traj::load(&dir.join("trajectory.csv"))?;
-    let t = tj.col("t_s")?;
+    let t = tj.col("t_s")?.to_vec();
     if t.len() < 2 {
         bail!(
             "{}: fewer than two rows",
@@ -234,22 +260,36 @@ pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
         );
     }
     let t_end = *t.last().expect("two rows");
-    let mut out = Vec::new();
-    let mut png = |name: &str,
-                   rows: usize,
-                   draw: &dyn Fn(&[Area<'_>]) -> anyhow::Result<()>|
-     -> anyhow::Result<()> {
-        let path = dir.join(name);
-        crate::plot::page(&path, rows, draw)?;
-        out.push(path);
-        Ok(())
+    let r = Run {
+        dir,
+        sc,
+        tj,
+        t,
+        t_end,
+        out: Default::default(),
     };
-    let deg = |v: f64| v;
-    // Fig. 2: true angles
-    png("fig2_angles.png", 1, &|a| {
+    fig2(&r)?;
+    fig3(&r)?;
+    fig4(&r)?;
+    drifts(&r)?;
+    wheels(&r)?;
+    requirements(&r)?;
+    let latency_md = latency(&r)?;
+    markdown(&r, &latency_md)?;
+    Ok(r.out.into_inner())
+}
+
+/// Plotted as they are.
+fn deg(v: f64) -> f64 {
+    v
+}
+
+/// Fig. 2 of the paper: the true angles.
+fn fig2(r: &Run<'_>) -> anyhow::Result<()> {
+    r.png("fig2_angles.png", 1, &|a| {
         let lines = axis_lines(
-            &tj,
-            t,
+            &r.tj,
+            &r.t,
             AXES,
             |ax| ax.to_string(),
             |ax| format!("{ax}_deg"),
@@ -259,46 +299,54 @@ pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
             &a[0],
             "Fig. 2 — true attitude of B relative to the orbit frame",
             "angle [deg]",
-            t_end,
+            r.t_end,
             &lines,
             &[],
         )
     })?;
-    // Fig. 3: true body rates relative to I
-    png("fig3_rates.png", 1, &|a| {
+    Ok(())
+}
+
+/// Fig. 3: the true body rates relative to I.
+fn fig3(r: &Run<'_>) -> anyhow::Result<()> {
+    r.png("fig3_rates.png", 1, &|a| {
         let lines = axis_lines(
-            &tj,
-            t,
+            &r.tj,
+            &r.t,
             ["wx", "wy", "wz"],
             |w| format!("{w} (B rel. I)"),
             |w| format!("{w}_bi_rps"),
             |r| r.to_degrees(),
         )?;
-        let w0 = sc.params().orbit.w0_rps().to_degrees();
+        let w0 = r.sc.params().orbit.w0_rps().to_degrees();
         panel(
             &a[0],
             &format!("Fig. 3 — true body rates (wy → w0 = {w0:.4} deg/s)"),
             "rate [deg/s]",
-            t_end,
+            r.t_end,
             &lines,
             &[(w0, RGBColor(120, 120, 120))],
         )
     })?;
-    // Fig. 4: estimation error with ±1σ, ±3σ, per axis
+    Ok(())
+}
+
+/// Fig. 4, one per axis: the estimation error with the filter's ±1σ and ±3σ.
+fn fig4(r: &Run<'_>) -> anyhow::Result<()> {
     for (i, ax) in AXES.iter().enumerate() {
-        let truth = tj.col(&format!("{ax}_deg"))?;
-        let est = tj.col(&format!("{ax}_est_deg"))?;
-        let sd = tj.col(&format!("sqrtp_{ax}_deg"))?;
+        let truth = r.tj.col(&format!("{ax}_deg"))?;
+        let est = r.tj.col(&format!("{ax}_est_deg"))?;
+        let sd = r.tj.col(&format!("sqrtp_{ax}_deg"))?;
         let e: Vec<f64> = est.iter().zip(truth).map(|(a, b)| a - b).collect();
         // the first tens of seconds (3° prior) would flatten the rest: start after 20 s
-        let t0 = 20.0f64.min(t_end / 4.0);
+        let t0 = 20.0f64.min(r.t_end / 4.0);
         let keep = |v: &[f64], k: f64| -> Vec<(f64, f64)> {
-            series(t, v, |x| k * x)
+            series(&r.t, v, |x| k * x)
                 .into_iter()
                 .filter(|p| p.0 >= t0)
                 .collect()
         };
-        png(&format!("fig4_{ax}_error.png"), 1, &|a| {
+        r.png(&format!("fig4_{ax}_error.png"), 1, &|a| {
             let lines = vec![
                 (
                     format!("{ax} error (estimate − truth)"),
@@ -322,25 +370,29 @@ pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
                     "Fig. 4 — {ax} estimation error and the filter's ±1σ, ±3σ (from t = {t0:.0} s)"
                 ),
                 "error [deg]",
-                t_end,
+                r.t_end,
                 &lines,
                 &[],
             )
         })?;
     }
-    // drifts
-    png("drifts.png", 1, &|a| {
+    Ok(())
+}
+
+/// The gyro drifts, estimated and true.
+fn drifts(r: &Run<'_>) -> anyhow::Result<()> {
+    r.png("drifts.png", 1, &|a| {
         let mut lines = Vec::new();
         for (i, b) in ["bx", "by", "bz"].iter().enumerate() {
             lines.push((
                 format!("{b} estimated"),
-                series(t, tj.col(&format!("{b}_est_deg_h"))?, deg),
+                series(&r.t, r.tj.col(&format!("{b}_est_deg_h"))?, deg),
                 COLORS[i],
                 false,
             ));
             lines.push((
                 format!("{b} true"),
-                series(t, tj.col(&format!("{b}_deg_h"))?, deg),
+                series(&r.t, r.tj.col(&format!("{b}_deg_h"))?, deg),
                 COLORS[i],
                 true,
             ));
@@ -349,27 +401,31 @@ pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
             &a[0],
             "gyro drifts: estimated (thick) and true (thin)",
             "drift [deg/h]",
-            t_end,
+            r.t_end,
             &lines,
             &[],
         )
     })?;
-    // wheels
-    png("wheels.png", 2, &|a| {
+    Ok(())
+}
+
+/// The control torques and the wheel momenta.
+fn wheels(r: &Run<'_>) -> anyhow::Result<()> {
+    r.png("wheels.png", 2, &|a| {
         let u = axis_lines(
-            &tj,
-            t,
+            &r.tj,
+            &r.t,
             ["ux", "uy", "uz"],
             |c| format!("{c} (body)"),
             |c| format!("{c}_nm"),
             deg,
         )?;
-        let tau = sc.spacecraft.max_torque_nm;
+        let tau = r.sc.spacecraft.max_torque_nm;
         panel(
             &a[0],
             "control torque applied to the body (u = −ḣ)",
             "torque [N m]",
-            t_end,
+            r.t_end,
             &u,
             &[
                 (tau, RGBColor(150, 150, 150)),
@@ -377,22 +433,26 @@ pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
             ],
         )?;
         let h = axis_lines(
-            &tj,
-            t,
+            &r.tj,
+            &r.t,
             ["hx", "hy", "hz"],
             |c| c.to_string(),
             |c| format!("{c}_nms"),
             deg,
         )?;
-        panel(&a[1], "wheel momenta", "momentum [N m s]", t_end, &h, &[])
+        panel(&a[1], "wheel momenta", "momentum [N m s]", r.t_end, &h, &[])
     })?;
-    // requirements
-    let lim_p = sc.summary.pointing_limit_deg;
-    let lim_r = sc.summary.rate_limit_deg_s;
-    png("requirements.png", 2, &|a| {
+    Ok(())
+}
+
+/// Pointing and residual rate against the requirement lines.
+fn requirements(r: &Run<'_>) -> anyhow::Result<()> {
+    let lim_p = r.sc.summary.pointing_limit_deg;
+    let lim_r = r.sc.summary.rate_limit_deg_s;
+    r.png("requirements.png", 2, &|a| {
         let p = log_lines(
-            &tj,
-            t,
+            &r.tj,
+            &r.t,
             AXES,
             |ax| format!("|{ax}|"),
             |ax| format!("{ax}_deg"),
@@ -401,13 +461,13 @@ pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
             &a[0],
             "pointing error against the requirement (3σ per axis)",
             "|angle| [deg]",
-            t_end,
+            r.t_end,
             &p,
             &[(format!("limit {} deg", lim_p[0]), lim_p[0], BLACK)],
         )?;
-        let r = log_lines(
-            &tj,
-            t,
+        let rl = log_lines(
+            &r.tj,
+            &r.t,
             ["wx", "wy", "wz"],
             |w| format!("|{w}| rel. O"),
             |w| format!("{w}_bo_deg_s"),
@@ -428,30 +488,38 @@ pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
             &a[1],
             "residual rate relative to the orbit frame against the requirement",
             "|rate| [deg/s]",
-            t_end,
-            &r,
+            r.t_end,
+            &rl,
             &limits,
         )
     })?;
-    // latency histograms (multi-process runs)
+    Ok(())
+}
+
+/// The latency plot of a multi-process run, and its table for `report.md`.
+fn latency(r: &Run<'_>) -> anyhow::Result<String> {
     let mut latency_md = String::new();
-    let log = dir.join("record.log");
+    let log = r.dir.join("record.log");
     if log.exists() {
         let contents = atitude_runtime::log::read(&log)?;
-        let rep = crate::latency::of_run(&sc, &contents.records);
+        let rep = crate::latency::of_run(&r.sc, &contents.records);
         latency_md = format!("```\n{rep}```\n");
         let samples: Vec<&(String, Vec<f64>)> =
             rep.samples.iter().filter(|s| !s.1.is_empty()).collect();
         if !samples.is_empty() {
-            png("latency.png", 1, &|a| latency_panel(&a[0], &samples))?;
+            r.png("latency.png", 1, &|a| latency_panel(&a[0], &samples))?;
         }
     }
-    // report.md
-    let summary = std::fs::read_to_string(dir.join("summary.txt")).unwrap_or_default();
+    Ok(latency_md)
+}
+
+/// `report.md`: the summary and every plot with its caption.
+fn markdown(r: &Run<'_>, latency_md: &str) -> anyhow::Result<()> {
+    let summary = std::fs::read_to_string(r.dir.join("summary.txt")).unwrap_or_default();
     let mut md = String::new();
-    let _ = writeln!(md, "# Run report: {}\n", sc.name);
-    if !sc.description.is_empty() {
-        let _ = writeln!(md, "{}\n", sc.description);
+    let _ = writeln!(md, "# Run report: {}\n", r.sc.name);
+    if !r.sc.description.is_empty() {
+        let _ = writeln!(md, "{}\n", r.sc.description);
     }
     let _ = writeln!(md, "## Summary\n\n```\n{}```\n", summary);
     let figs = [
@@ -485,17 +553,18 @@ pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     ];
     let _ = writeln!(md, "## Plots\n");
     for (f, caption) in figs {
-        if dir.join(f).exists() {
+        if r.dir.join(f).exists() {
             let _ = writeln!(md, "### {f}\n\n{caption}\n\n![{f}]({f})\n");
         }
     }
     if !latency_md.is_empty() {
         let _ = writeln!(md, "## Latency\n\n{latency_md}");
     }
-    let md_path = dir.join("report.md");
+    let md_path = r.dir.join("report.md");
     std::fs::write(&md_path, md).with_context(|| format!("writing {}", md_path.display()))?;
-    out.push(md_path);
-    Ok(out)
+    r.out.borrow_mut().push(md_path);
+
+    Ok(())
 }
 
 /// Histogram of each latency series, log-spaced bins from 1 µs to 100 ms.

@@ -17,13 +17,7 @@ use clap::{Parser, Subcommand};
 #[command(
     name = "atitude",
     version,
-    about = "Three-axis attitude control from the small-angle kinematics alone (Ferraresi & Orlando, INPE)",
-    long_about = "Three-axis attitude control from the small-angle kinematics alone (Ferraresi & Orlando, INPE).\n\n\
-`atitude sim` runs a scenario in one process; `atitude run` runs the same scenario as seven processes \
-(plant, gyro, horizon, sun, estimator, controller, recorder) over iceoryx2 shared memory, and gives the \
-same trajectory bit for bit.\n\nExit codes: 0 done, 1 error, 2 bad scenario or arguments, \
-3-9 a role of `atitude run` failed (3 recorder, 4 plant, 5 gyro, 6 horizon, 7 sun, 8 estimator, 9 controller), \
-130 interrupted."
+    about = "Three-axis attitude control from the small-angle kinematics alone (Ferraresi & Orlando, INPE)"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -49,7 +43,7 @@ enum Cmd {
         long_about = "Monte Carlo campaign: N runs of a scenario, run i with seed S+i (its own initial attitude, \
 rates, truth gyro drift and noise, drawn as in method.md §8), pooled into the T4 filter-consistency and T5 \
 requirement statistics of method.md §10.2. Runs go in parallel over --jobs threads (in one process each), or \
-with --multiprocess each run is the full seven-process loop in its own iceoryx2 domain. A failed run is \
+with --multiprocess each run is the full multi-process loop in its own iceoryx2 domain. A failed run is \
 reported and left out of the statistics; the campaign goes on.\n\nWith --matrix FILE (launch/matrix.toml), \
 every case of the robustness matrix is a campaign, and one table compares each with method.md §9's verdict.\n\n\
 Writes to --out [default runs/mc-<scenario> or runs/matrix]: campaign.json, runs.csv, epochs.csv, report.md, \
@@ -60,7 +54,7 @@ Exit codes: 0 done, 1 with --check when T4/T5 fail (or a matrix verdict is not a
     Mc(McArgs),
     /// Feed one role the recorded inputs of a run, in lockstep, and compare its outputs with the recorded ones.
     #[command(
-        long_about = "Feed one role (estimator or controller) the inputs recorded in a run's log, in order and in \
+        long_about = "Feed one role the inputs recorded in a run's log, in order and in \
 lockstep, and compare what it publishes with what the run recorded, field by field, bit for bit (all fields but \
 header.seq and the CLOCK_MONOTONIC stamps). Without --with the shipped program plays the role: the outputs must \
 be identical. With --with EXE, your program plays it, and the command prints a table of the fields that differ.\n\n\
@@ -173,7 +167,7 @@ struct McArgs {
 struct ReplayArgs {
     /// A recorder log (record.log in a run folder; its scenario.toml is read too).
     log: PathBuf,
-    /// The role to replay: estimator or controller.
+    /// The role to replay.
     #[arg(long)]
     role: String,
     /// Play the role with this program instead of the shipped one.
@@ -604,6 +598,44 @@ fn clean(a: CleanArgs) -> anyhow::Result<End> {
     Ok(End::Ok)
 }
 
+/// The command line, with the help texts that name the loop's roles made
+/// from its graph.
+fn parse() -> Cli {
+    use clap::{CommandFactory, FromArgMatches};
+    let roles = LOOP.names().join(", ");
+    let codes: Vec<String> = LOOP
+        .roles()
+        .iter()
+        .map(|r| format!("{} {}", exit::role_failed(r), r.name))
+        .collect();
+    let long = format!(
+        "Three-axis attitude control from the small-angle kinematics alone (Ferraresi & Orlando, INPE).\n\n\
+`atitude sim` runs a scenario in one process; `atitude run` runs the same scenario as {} processes \
+({roles}) over iceoryx2 shared memory, and gives the same trajectory bit for bit.\n\n\
+Exit codes: {} done, {} error, {} bad scenario or arguments; a role of `atitude run` failed: {}; \
+{} the Zenoh bridge of a multi-host run failed; {} interrupted.",
+        LOOP.roles().len(),
+        exit::DONE,
+        exit::FAILED,
+        exit::CONFIG,
+        codes.join(", "),
+        exit::role_failed(&BRIDGE),
+        exit::INTERRUPTED
+    );
+    let replayable: Vec<&str> = atitude_launch::replay::replayable(&LOOP)
+        .iter()
+        .map(|r| r.name)
+        .collect();
+    let cmd = Cli::command()
+        .long_about(long)
+        .mut_subcommand("replay", |c| {
+            c.mut_arg("role", |a| {
+                a.help(format!("The role to replay: {}", replayable.join(", ")))
+            })
+        });
+    Cli::from_arg_matches(&cmd.get_matches()).unwrap_or_else(|e| e.exit())
+}
+
 fn main() -> ExitCode {
     // a closed pipe (`atitude sim … | head`) ends the program quietly, as
     // for any Unix tool, instead of a panic on the next print
@@ -611,7 +643,7 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    let cli = Cli::parse();
+    let cli = parse();
     let r = match cli.cmd {
         Cmd::Sim(a) => sim(a),
         Cmd::Run(a) => run(a),

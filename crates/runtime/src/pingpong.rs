@@ -10,7 +10,33 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 
-use crate::domain::Domain;
+use crate::domain::{Domain, DomainError};
+use crate::port::Cause;
+
+/// Why a baseline could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum PingError {
+    #[error("iceoryx2: {what}")]
+    Ipc {
+        what: &'static str,
+        #[source]
+        source: Cause,
+    },
+    #[error(transparent)]
+    Domain(#[from] DomainError),
+    #[error("{0}")]
+    Protocol(String),
+}
+
+/// Wrap an iceoryx2 error with what failed.
+fn ipc<E: std::error::Error + Send + Sync + 'static>(
+    what: &'static str,
+) -> impl FnOnce(E) -> PingError {
+    move |e| PingError::Ipc {
+        what,
+        source: Box::new(e),
+    }
+}
 
 /// The payload: a sequence number and a 248-byte body (a Truth-sized message).
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
@@ -45,44 +71,60 @@ fn ports(
     node: &Node<ipc::Service>,
     out: &str,
     inputs: &[String],
-) -> Result<(Output, Vec<Input>), String> {
-    let e = |x: &dyn std::fmt::Debug| format!("{x:?}");
-    let name = |t: &str| -> Result<ServiceName, String> {
-        format!("bench/{t}").as_str().try_into().map_err(|x| e(&x))
+) -> Result<(Output, Vec<Input>), PingError> {
+    let name = |t: &str| -> Result<ServiceName, PingError> {
+        format!("bench/{t}")
+            .as_str()
+            .try_into()
+            .map_err(ipc("service name"))
     };
-    let svc = |t: &str| -> Result<_, String> {
+    let svc = |t: &str| -> Result<_, PingError> {
         node.service_builder(&name(t)?)
             .publish_subscribe::<Ping>()
             .subscriber_max_buffer_size(4)
             .open_or_create()
-            .map_err(|x| e(&x))
+            .map_err(ipc("opening a service"))
     };
-    let ev = |t: &str| -> Result<_, String> {
+    let ev = |t: &str| -> Result<_, PingError> {
         node.service_builder(&name(&format!("{t}.ev"))?)
             .event()
             .open_or_create()
-            .map_err(|x| e(&x))
+            .map_err(ipc("opening an event service"))
     };
     let mut ins = Vec::with_capacity(inputs.len());
     for t in inputs {
         ins.push((
-            svc(t)?.subscriber_builder().create().map_err(|x| e(&x))?,
-            ev(t)?.listener_builder().create().map_err(|x| e(&x))?,
+            svc(t)?
+                .subscriber_builder()
+                .create()
+                .map_err(ipc("a subscriber"))?,
+            ev(t)?
+                .listener_builder()
+                .create()
+                .map_err(ipc("a listener"))?,
         ));
     }
     let output = (
-        svc(out)?.publisher_builder().create().map_err(|x| e(&x))?,
-        ev(out)?.notifier_builder().create().map_err(|x| e(&x))?,
+        svc(out)?
+            .publisher_builder()
+            .create()
+            .map_err(ipc("a publisher"))?,
+        ev(out)?
+            .notifier_builder()
+            .create()
+            .map_err(ipc("a notifier"))?,
     );
     Ok((output, ins))
 }
 
 /// A node `me` with a publisher (and notifier) on `bench/{out}` and a
 /// subscriber (and listener) on `bench/{input}`.
-fn end(domain: &Domain, me: &str, out: &str, input: &str) -> Result<End, String> {
-    let node = domain.node::<ipc::Service>(me).map_err(|e| e.to_string())?;
+fn end(domain: &Domain, me: &str, out: &str, input: &str) -> Result<End, PingError> {
+    let node = domain.node::<ipc::Service>(me)?;
     let ((publisher, notifier), mut ins) = ports(&node, out, &[input.to_string()])?;
-    let (subscriber, listener) = ins.pop().ok_or("no input port")?;
+    let (subscriber, listener) = ins
+        .pop()
+        .ok_or_else(|| PingError::Protocol("no input port".into()))?;
     Ok(End {
         publisher,
         subscriber,
@@ -93,10 +135,10 @@ fn end(domain: &Domain, me: &str, out: &str, input: &str) -> Result<End, String>
 }
 
 /// Wait for the next ping: poll for `spin` first, then block on a WaitSet.
-fn recv(end: &End, ws: &WaitSet<ipc::Service>, spin: Duration) -> Result<Option<Ping>, String> {
+fn recv(end: &End, ws: &WaitSet<ipc::Service>, spin: Duration) -> Result<Option<Ping>, PingError> {
     let until = Instant::now() + spin;
     loop {
-        if let Some(s) = end.subscriber.receive().map_err(|e| format!("{e:?}"))? {
+        if let Some(s) = end.subscriber.receive().map_err(ipc("receive"))? {
             let _ = end.listener.try_wait(|_| {});
             return Ok(Some(*s.payload()));
         }
@@ -109,7 +151,7 @@ fn recv(end: &End, ws: &WaitSet<ipc::Service>, spin: Duration) -> Result<Option<
                 |_| CallbackProgression::Continue,
                 Duration::from_secs(10),
             )
-            .map_err(|e| format!("{e:?}"))?
+            .map_err(ipc("wait"))?
         {
             WaitSetRunResult::TerminationRequest => return Ok(None),
             _ => {
@@ -121,27 +163,27 @@ fn recv(end: &End, ws: &WaitSet<ipc::Service>, spin: Duration) -> Result<Option<
 
 /// The answering side: announces itself with a hello, then echoes `n`
 /// pings. Start it after [`Pinger::new`].
-pub fn pong(domain: &Domain, n: usize, spin: Duration) -> Result<(), String> {
+pub fn pong(domain: &Domain, n: usize, spin: Duration) -> Result<(), PingError> {
     let end = end(domain, "pong", "pong", "ping")?;
     let ws = WaitSetBuilder::new()
         .create::<ipc::Service>()
-        .map_err(|e| format!("{e:?}"))?;
+        .map_err(ipc("WaitSet"))?;
     let _g = ws
         .attach_notification(&end.listener)
-        .map_err(|e| format!("{e:?}"))?;
+        .map_err(ipc("attach"))?;
     end.publisher
         .send_copy(Ping {
             seq: u64::MAX,
             body: [0; 31],
         })
-        .map_err(|e| format!("{e:?}"))?;
-    end.notifier.notify().map_err(|e| format!("{e:?}"))?;
+        .map_err(ipc("send"))?;
+    end.notifier.notify().map_err(ipc("notify"))?;
     for _ in 0..n {
         let Some(p) = recv(&end, &ws, spin)? else {
             return Ok(());
         };
-        end.publisher.send_copy(p).map_err(|e| format!("{e:?}"))?;
-        end.notifier.notify().map_err(|e| format!("{e:?}"))?;
+        end.publisher.send_copy(p).map_err(ipc("send"))?;
+        end.notifier.notify().map_err(ipc("notify"))?;
     }
     Ok(())
 }
@@ -154,7 +196,7 @@ pub struct Pinger {
 
 impl Pinger {
     /// Create the measuring side's ports.
-    pub fn new(domain: &Domain) -> Result<Self, String> {
+    pub fn new(domain: &Domain) -> Result<Self, PingError> {
         Ok(Self {
             end: end(domain, "ping", "ping", "pong")?,
         })
@@ -162,17 +204,21 @@ impl Pinger {
 
     /// Wait for the pong side's hello, then time `n` round trips after
     /// `warmup`; returns the round-trip times, ns.
-    pub fn run(&self, n: usize, warmup: usize, spin: Duration) -> Result<Vec<u64>, String> {
+    pub fn run(&self, n: usize, warmup: usize, spin: Duration) -> Result<Vec<u64>, PingError> {
         let end = &self.end;
         let ws = WaitSetBuilder::new()
             .create::<ipc::Service>()
-            .map_err(|e| format!("{e:?}"))?;
+            .map_err(ipc("WaitSet"))?;
         let _g = ws
             .attach_notification(&end.listener)
-            .map_err(|e| format!("{e:?}"))?;
+            .map_err(ipc("attach"))?;
         match recv(end, &ws, Duration::ZERO)? {
             Some(p) if p.seq == u64::MAX => {}
-            other => return Err(format!("expected the pong side's hello, got {other:?}")),
+            other => {
+                return Err(PingError::Protocol(format!(
+                    "expected the pong side's hello, got {other:?}"
+                )));
+            }
         }
         let mut rtt = Vec::with_capacity(n);
         for i in 0..(n + warmup) {
@@ -182,8 +228,8 @@ impl Pinger {
                     seq: i as u64,
                     body: [0; 31],
                 })
-                .map_err(|e| format!("{e:?}"))?;
-            end.notifier.notify().map_err(|e| format!("{e:?}"))?;
+                .map_err(ipc("send"))?;
+            end.notifier.notify().map_err(ipc("notify"))?;
             if recv(end, &ws, spin)?.is_none() {
                 break;
             }
@@ -235,14 +281,16 @@ impl Shape {
                 vec![format!("ring{}", (i + n - 1) % n)],
             ),
             Shape::Loop => {
+                // the driver, three sensors, the join, the answer (named
+                // after what they stand for, not after the loop's topics)
                 let (me, input): (String, Vec<String>) = match i {
-                    0 => ("truth".into(), vec!["command".into()]),
-                    1..=3 => (format!("sensor{i}"), vec!["truth".into()]),
+                    0 => ("driver".into(), vec!["answer".into()]),
+                    1..=3 => (format!("sensor{i}"), vec!["driver".into()]),
                     4 => (
-                        "estimate".into(),
+                        "join".into(),
                         (1..=3).map(|k| format!("sensor{k}")).collect(),
                     ),
-                    _ => ("command".into(), vec!["estimate".into()]),
+                    _ => ("answer".into(), vec!["join".into()]),
                 };
                 let input = input.into_iter().map(|t| format!("graph-{t}")).collect();
                 (format!("graph-{me}"), format!("graph-{me}"), input)
@@ -302,11 +350,9 @@ const END: u64 = u64::MAX - 1;
 
 impl Member {
     /// Member `i` of a graph of `shape` (0 is the driver).
-    pub fn new(domain: &Domain, shape: Shape, i: usize) -> Result<Self, String> {
+    pub fn new(domain: &Domain, shape: Shape, i: usize) -> Result<Self, PingError> {
         let (me, out, inputs) = shape.wiring(i);
-        let node = domain
-            .node::<ipc::Service>(&me)
-            .map_err(|e| e.to_string())?;
+        let node = domain.node::<ipc::Service>(&me)?;
         let ((publisher, notifier), inputs) = ports(&node, &out, &inputs)?;
         Ok(Self {
             publisher,
@@ -317,23 +363,23 @@ impl Member {
         })
     }
 
-    fn send(&self, p: Ping) -> Result<(), String> {
-        self.publisher.send_copy(p).map_err(|e| format!("{e:?}"))?;
-        self.notifier.notify().map_err(|e| format!("{e:?}"))?;
+    fn send(&self, p: Ping) -> Result<(), PingError> {
+        self.publisher.send_copy(p).map_err(ipc("send"))?;
+        self.notifier.notify().map_err(ipc("notify"))?;
         Ok(())
     }
 
     /// A WaitSet attached to every input's listener, for `body`.
     fn with_waitset<R>(
         &self,
-        body: impl FnOnce(&WaitSet<ipc::Service>) -> Result<R, String>,
-    ) -> Result<R, String> {
+        body: impl FnOnce(&WaitSet<ipc::Service>) -> Result<R, PingError>,
+    ) -> Result<R, PingError> {
         let ws = WaitSetBuilder::new()
             .create::<ipc::Service>()
-            .map_err(|e| format!("{e:?}"))?;
+            .map_err(ipc("WaitSet"))?;
         let mut guards = Vec::with_capacity(self.inputs.len());
         for (_, l) in &self.inputs {
-            guards.push(ws.attach_notification(l).map_err(|e| format!("{e:?}"))?);
+            guards.push(ws.attach_notification(l).map_err(ipc("attach"))?);
         }
         body(&ws)
     }
@@ -345,11 +391,11 @@ impl Member {
         pending: &mut [VecDeque<Ping>],
         ws: &WaitSet<ipc::Service>,
         timeout: Duration,
-    ) -> Result<Option<Ping>, String> {
+    ) -> Result<Option<Ping>, PingError> {
         let until = Instant::now() + timeout;
         loop {
             for ((sub, _), q) in self.inputs.iter().zip(pending.iter_mut()) {
-                while let Some(s) = sub.receive().map_err(|e| format!("{e:?}"))? {
+                while let Some(s) = sub.receive().map_err(ipc("receive"))? {
                     q.push_back(*s.payload());
                 }
             }
@@ -362,7 +408,7 @@ impl Member {
             }
             if let WaitSetRunResult::TerminationRequest = ws
                 .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, left)
-                .map_err(|e| format!("{e:?}"))?
+                .map_err(ipc("wait"))?
             {
                 return Ok(None);
             }
@@ -375,15 +421,15 @@ impl Member {
     /// A forwarding member: pass messages on until one with `seq == u64::MAX − 1`
     /// (the end marker) went through. 10 s in which no message completes a
     /// join ([`join`]) is an error: the driver is gone, or an input is.
-    pub fn forward(&self) -> Result<(), String> {
+    pub fn forward(&self) -> Result<(), PingError> {
         let mut pending = vec![VecDeque::new(); self.inputs.len()];
         self.with_waitset(|ws| {
             loop {
                 let Some(p) = self.recv(&mut pending, ws, Duration::from_secs(10))? else {
-                    return Err(
+                    return Err(PingError::Protocol(
                         "no message completed a join for 10 s (is the driver or an input gone?)"
                             .into(),
-                    );
+                    ));
                 };
                 self.send(p)?;
                 if p.seq == END {
@@ -401,7 +447,7 @@ impl Member {
         pending: &mut [VecDeque<Ping>],
         ws: &WaitSet<ipc::Service>,
         timeout: Duration,
-    ) -> Result<bool, String> {
+    ) -> Result<bool, PingError> {
         let seq = self.next_seq.get();
         self.next_seq.set(seq + 1);
         self.send(ping(seq))?;
@@ -420,7 +466,7 @@ impl Member {
     /// The driver: send a warm-up message every 200 ms until one comes back
     /// within its 200 ms (every member is up and connected), at most
     /// `within`. A warm-up that takes longer counts as a straggler.
-    pub fn close(&self, within: Duration) -> Result<(), String> {
+    pub fn close(&self, within: Duration) -> Result<(), PingError> {
         let mut pending = vec![VecDeque::new(); self.inputs.len()];
         self.with_waitset(|ws| {
             let t0 = Instant::now();
@@ -430,7 +476,9 @@ impl Member {
                     return Ok(());
                 }
                 if t0.elapsed() >= within {
-                    return Err(format!("the graph did not close within {within:?}"));
+                    return Err(PingError::Protocol(format!(
+                        "the graph did not close within {within:?}"
+                    )));
                 }
             }
         })
@@ -441,7 +489,7 @@ impl Member {
     /// its way round, `n` times; then send the end marker. Returns the
     /// latencies, ns. Each send is waited for as the plant waits for its
     /// tick ([`crate::wait_until`], spinning the last `spin`).
-    pub fn drive(&self, n: usize, period: Duration, spin: Duration) -> Result<Vec<u64>, String> {
+    pub fn drive(&self, n: usize, period: Duration, spin: Duration) -> Result<Vec<u64>, PingError> {
         self.close(Duration::from_secs(20))?;
         let mut pending = vec![VecDeque::new(); self.inputs.len()];
         self.with_waitset(|ws| {
@@ -452,7 +500,9 @@ impl Member {
                 crate::wait_until(start + i as u64 * p, spin.as_nanos() as u64);
                 let sent = crate::monotonic_ns();
                 if !self.round_trip(&mut pending, ws, Duration::from_secs(2))? {
-                    return Err(format!("message {i} did not come round within 2 s"));
+                    return Err(PingError::Protocol(format!(
+                        "message {i} did not come round within 2 s"
+                    )));
                 }
                 lat.push(crate::monotonic_ns() - sent);
             }
@@ -507,13 +557,15 @@ mod tests {
         domain: &Domain,
         shape: Shape,
         i: usize,
-    ) -> std::thread::JoinHandle<Result<(), String>> {
+    ) -> std::thread::JoinHandle<Result<(), PingError>> {
         let (up_tx, up) = std::sync::mpsc::channel();
         let d = domain.clone();
         // iceoryx2's ipc ports stay in the thread that made them
         let h = std::thread::spawn(move || {
             let m = Member::new(&d, shape, i)?;
-            up_tx.send(()).map_err(|e| e.to_string())?;
+            up_tx
+                .send(())
+                .map_err(|e| PingError::Protocol(e.to_string()))?;
             m.forward()
         });
         up.recv_timeout(Duration::from_secs(10))
@@ -526,7 +578,7 @@ mod tests {
         domain: &Domain,
         shape: Shape,
         skip: Option<usize>,
-    ) -> Vec<std::thread::JoinHandle<Result<(), String>>> {
+    ) -> Vec<std::thread::JoinHandle<Result<(), PingError>>> {
         (1..shape.members())
             .filter(|&i| Some(i) != skip)
             .map(|i| member(domain, shape, i))
@@ -579,7 +631,7 @@ mod tests {
         let e = driver
             .close(Duration::from_millis(600))
             .expect_err("nothing may come round without sensor 2");
-        assert!(e.contains("did not close"), "{e}");
+        assert!(e.to_string().contains("did not close"), "{e}");
         // once sensor 2 is up the graph closes (the warm-ups the other two
         // sensors forwarded alone are older than the next one: the join
         // drops them) and carries messages round
