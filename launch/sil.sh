@@ -13,5 +13,10 @@ if [[ $# -gt 0 && "$1" != -* ]]; then
   scenario="$1"
   shift
 fi
-cargo build --release --quiet --bins
+# the same build as launch/test.sh's, so either reuses the other's target/;
+# cargo shows each crate as it compiles it
+if [ ! -x target/release/atitude ]; then
+  echo "building atitude in release mode: the first build compiles about 300 crates and takes 6 to 10 minutes on 2 cores; later builds reuse target/" >&2
+fi
+cargo build --release --workspace --bins
 exec target/release/atitude run "$scenario" "$@"

@@ -105,7 +105,7 @@ pub fn run_observed(
     // loop's CPUs too, until the processes are gone
     let moved = off_loop_cpus(sc, &here).as_deref().and_then(Moved::to);
     let dom = Domain::unique();
-    let specs = process_specs(sc, &here, opts.host, &rd, &dom)?;
+    let specs = process_specs(graph, sc, &here, opts.host, &rd, &dom)?;
     if let Some(h) = opts.host {
         let c = sc.crossing(graph, h);
         let list = |v: &[atitude_msgs::TopicId]| {

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 
 use atitude_msgs::graph::{BRIDGE, Graph, Kind, RoleSpec};
 use atitude_runtime::domain::{DOMAIN_ENV, Domain};
+use atitude_runtime::role::ROLES_ENV;
 use atitude_scenario::{OnFailure, Scenario};
 
 use crate::rundir::RunDir;
@@ -86,6 +87,7 @@ pub fn shipped(role: &str) -> Result<PathBuf, SpecError> {
 /// The process specs of the roles `here` of a run in `dom`, with their
 /// files in `rd`; with `host`, this host's bridge too.
 pub fn process_specs(
+    graph: &Graph,
     sc: &Scenario,
     here: &[&RoleSpec],
     host: Option<&str>,
@@ -102,11 +104,16 @@ pub fn process_specs(
             dom.name().into(),
         ]);
     };
+    let awaited: Vec<&str> = graph.awaited().map(|r| r.name).collect();
+    let env = vec![
+        (DOMAIN_ENV.to_string(), dom.name().to_string()),
+        (ROLES_ENV.to_string(), awaited.join(",")),
+    ];
     let spec = |role: &RoleSpec, exe: PathBuf, args: Vec<String>, max_restarts: u32| Spec {
         role: role.name.to_string(),
         exe,
         args,
-        env: vec![(DOMAIN_ENV.into(), dom.name().into())],
+        env: env.clone(),
         log: rd.process_log(role.name),
         max_restarts,
         fifo_priority: sc.role_priority(role),

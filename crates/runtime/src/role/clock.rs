@@ -15,11 +15,11 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use atitude_model::plant::PlantModel;
-use atitude_msgs::graph::{Graph, LOOP};
+use atitude_msgs::graph::LOOP;
 use atitude_msgs::{Command, FLAG_EMPTY, FLAG_LAST, Message, Progress, Ready, Truth};
 use iceoryx2::prelude::*;
 
-use super::{Ctx, Ipc, RoleError, ready_role};
+use super::{Ctx, Ipc, ROLES_ENV, RoleError, ready_role};
 use crate::convert::{Wire, header};
 use crate::cycle::{Flow, RunError, cycle};
 use crate::monotonic_ns;
@@ -42,7 +42,7 @@ pub fn run(ctx: &Ctx, plant: PlantModel) -> Result<PlantModel, RoleError> {
             l_prog: ctx.listener::<Progress>()?,
         }))
     };
-    barrier(ctx, &LOOP, &mut ready_in, &l_ready)?;
+    barrier(ctx, &mut ready_in, &l_ready)?;
     tracing::info!("all roles ready, starting at step 0");
     let t0 = std::time::Instant::now();
     let plant = match ports {
@@ -64,16 +64,26 @@ enum Drive {
     Realtime(CommandThread),
 }
 
-/// The start-up barrier: wait until every role of `graph` that announces
-/// itself has done so. A timeout names the missing roles and, for roles of
-/// another host, the host.
+/// The roles the clock waits for at start-up: those the launcher names in
+/// [`ROLES_ENV`] (the announcing roles of the graph it runs, on every
+/// host), else those of the shipped loop.
+pub fn awaited() -> BTreeSet<String> {
+    match std::env::var(ROLES_ENV) {
+        Ok(list) if !list.is_empty() => list.split(',').map(str::to_string).collect(),
+        _ => LOOP.awaited().map(|r| r.name.to_string()).collect(),
+    }
+}
+
+/// The start-up barrier: wait until every role the clock waits for
+/// ([`awaited`]) has announced itself. A timeout names the missing roles
+/// and, for roles of another host, the host.
 fn barrier(
     ctx: &Ctx,
-    graph: &Graph,
     ready_in: &mut Input<Ipc, Ready>,
     l_ready: &iceoryx2::port::listener::Listener<Ipc>,
 ) -> Result<(), RoleError> {
-    let expected: BTreeSet<&str> = graph.awaited().map(|r| r.name).collect();
+    let graph = &LOOP;
+    let expected = awaited();
     let mut seen = BTreeSet::new();
     cycle(&ctx.startup, &[l_ready], || {
         ready_in.drain().map_err(|e| ctx.port(e))?;
@@ -82,7 +92,7 @@ fn barrier(
             // progress = a role not seen before (they repeat their announcement)
             n += seen.insert(ready_role(&r)) as usize;
         }
-        if expected.iter().all(|r| seen.contains(*r)) {
+        if expected.iter().all(|r| seen.contains(r)) {
             return Ok(Flow::Done);
         }
         Ok(Flow::Wait {
@@ -95,8 +105,8 @@ fn barrier(
         RunError::Timeout { .. } => {
             let missing: Vec<&str> = expected
                 .iter()
-                .copied()
                 .filter(|r| !seen.contains(*r))
+                .map(String::as_str)
                 .collect();
             // roles of another host come through the bridge: say which host
             let here = ctx.sc.primary_host(graph);

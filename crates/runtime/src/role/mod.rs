@@ -48,6 +48,12 @@ pub use relay::{Steps, controller_role, relay_role, sensor_role};
 /// The service type of the processes.
 pub type Ipc = ipc::Service;
 
+/// Environment variable in which the launcher names the roles of the run
+/// that announce themselves (comma-separated), for the clock's start-up
+/// barrier: the roles of the graph it runs, which may be more than the
+/// shipped loop's.
+pub const ROLES_ENV: &str = "ATITUDE_ROLES";
+
 /// Arguments every process takes.
 #[derive(Debug, Clone, clap::Args)]
 pub struct CommonArgs {

@@ -35,6 +35,20 @@ impl<O: Message> Outputs for Output<Ipc, O> {
     }
 }
 
+/// A role that publishes nothing (a monitor).
+impl Outputs for () {
+    type Msgs = ();
+    fn open(_: &Ctx) -> Result<Self, RunError> {
+        Ok(())
+    }
+    fn publish(&mut self, _: &Ctx, _: ()) -> Result<(), RunError> {
+        Ok(())
+    }
+    fn flush(&mut self, _: &Ctx) -> Result<(), RunError> {
+        Ok(())
+    }
+}
+
 impl<A: Message, B: Message> Outputs for (Output<Ipc, A>, Output<Ipc, B>) {
     type Msgs = (A, B);
     fn open(ctx: &Ctx) -> Result<Self, RunError> {

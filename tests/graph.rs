@@ -1,0 +1,195 @@
+//! The loop's graph is declared once, and everything is derived from it:
+//! a walk over the graph checks that every consumer agrees with it, and a
+//! role added as one row and one binary (`examples/monitor-role`) runs in
+//! the loop with nothing else changed (docs/architecture.md, "Add a role").
+
+mod common;
+
+use std::collections::BTreeSet;
+
+use atitude_example_monitor::MONITOR;
+use atitude_launch::specs::{process_specs, roles_here};
+use atitude_launch::watchdog::watched;
+use atitude_launch::{Outcome, rundir::RunDir};
+use atitude_msgs::graph::{Kind, LOOP, Rate, TOPICS};
+use atitude_msgs::{Role, TopicId};
+use atitude_runtime::domain::Domain;
+use common::{nothing_left, root, scenario, scratch};
+
+/// Every consumer of the graph agrees with it: the launcher starts one
+/// process per role, the clock waits for every role that announces itself,
+/// the recorder logs every stream, the watchdog watches every role's output
+/// with the inputs that drive it, the topics that cross between hosts are
+/// those published on one host and read on another, the latency hops are
+/// the graph's edges, and the ICD and the Python mirror list every role.
+#[test]
+fn every_consumer_agrees_with_the_graph() {
+    let sc = scenario("launch/nominal.toml");
+    let here = roles_here(&LOOP, &sc, None).expect("one host");
+    assert_eq!(
+        here.iter().map(|r| r.name).collect::<Vec<_>>(),
+        LOOP.names()
+    );
+    let dir = scratch("graph-specs");
+    let specs = process_specs(
+        &LOOP,
+        &sc,
+        &here,
+        None,
+        &RunDir::new(&dir),
+        &Domain::unique(),
+    )
+    .expect("specs (build first: cargo build --release --workspace)");
+    for (spec, role) in specs.iter().zip(LOOP.roles()) {
+        assert_eq!(spec.role, role.name);
+        assert!(
+            spec.exe.ends_with(format!("atitude-{}", role.name)),
+            "{:?}",
+            spec.exe
+        );
+        let awaited = spec
+            .env
+            .iter()
+            .find(|(k, _)| k == atitude_runtime::role::ROLES_ENV)
+            .map(|(_, v)| v.split(',').map(str::to_string).collect::<BTreeSet<_>>())
+            .expect("the roles the clock waits for");
+        let want: BTreeSet<String> = LOOP
+            .roles()
+            .iter()
+            .filter(|r| r.kind != Kind::Clock)
+            .map(|r| r.name.to_string())
+            .collect();
+        assert_eq!(awaited, want, "{}", role.name);
+        assert_eq!(
+            spec.args.iter().any(|a| a == "--log"),
+            role.kind == Kind::Recorder
+        );
+    }
+    // the recorder logs every topic that carries steps, and nothing else
+    let streams: Vec<TopicId> = TOPICS
+        .iter()
+        .filter(|t| t.rate != Rate::Signal)
+        .map(|t| t.id)
+        .collect();
+    assert_eq!(LOOP.logged(), streams);
+    // the watchdog: one entry per role output, in the loop's order
+    let w = watched(&LOOP);
+    let outputs: Vec<TopicId> = TopicId::ALL
+        .iter()
+        .copied()
+        .filter(|t| LOOP.owner(*t).is_some())
+        .collect();
+    assert_eq!(w.iter().map(|x| x.topic).collect::<Vec<_>>(), outputs);
+    for x in &w {
+        let role = LOOP.role(x.role).expect("a role of the graph");
+        assert_eq!(role.output(), Some(x.topic));
+        for i in &x.inputs {
+            assert!(role.drives().any(|d| d == *i), "{}: {i}", x.role);
+        }
+    }
+    // every split of the roles over two hosts: a topic crosses exactly when
+    // it is published on one and read on the other
+    let names = LOOP.names();
+    for mask in 1..(1u32 << names.len()) - 1 {
+        let on_a = |r: &str| mask & (1 << names.iter().position(|n| *n == r).unwrap()) != 0;
+        let (a, b): (Vec<&str>, Vec<&str>) = names.iter().partition(|r| on_a(r));
+        if !on_a(Role::Plant.name()) || !on_a(Role::Recorder.name()) {
+            continue;
+        }
+        let text = format!(
+            "[hosts.a]\nroles = {a:?}\nlisten = [\"tcp/127.0.0.1:1\"]\n[hosts.b]\nroles = {b:?}\nconnect = [\"tcp/127.0.0.1:1\"]\n"
+        );
+        let sc = atitude_scenario::Scenario::parse(&text, std::path::Path::new("split.toml"))
+            .expect("a valid split");
+        let c = sc.crossing(&LOOP, "a");
+        for &t in TopicId::ALL {
+            let pub_a = LOOP.publishers(t).any(|r| on_a(r.name));
+            let read_b = LOOP.readers(t).any(|r| !on_a(r.name));
+            assert_eq!(
+                c.outbound.contains(&t),
+                pub_a && read_b,
+                "{a:?} | {b:?}: {t}"
+            );
+        }
+    }
+    // the ICD and the Python mirror name every role and every bit
+    let icd = atitude_msgs::icd_markdown();
+    let py = atitude_msgs::python::python_module();
+    for r in LOOP.roles() {
+        assert!(icd.contains(&format!("| `{}` |", r.name)), "{}", r.name);
+        assert!(py.contains(&format!("\"{}\": dict(", r.name)), "{}", r.name);
+    }
+    for f in atitude_msgs::bits::BIT_FIELDS {
+        for b in f.bits {
+            assert!(icd.contains(&format!("| `{}` | `{}` |", f.field, b.name)));
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A role added as one graph row (`MONITOR`, in the example's lib) and one
+/// binary (`atitude-monitor`) runs in the lockstep loop: the launcher
+/// starts it, the clock waits for it, it reads every estimate, and the
+/// trajectory is the in-process one, bit for bit.
+#[test]
+fn a_role_added_as_one_row_and_one_binary_runs_in_the_loop() {
+    let graph = LOOP.clone().with(MONITOR);
+    graph.check().expect("the extended graph is sound");
+    assert!(
+        root().join("target/release/atitude-monitor").exists(),
+        "build it: cargo build --release --workspace"
+    );
+    let dir = scratch("graph-monitor");
+    let mut sc = scenario("launch/nominal.toml");
+    sc.duration_s = 300.0;
+    sc.seed = 7;
+    let out = dir.join("run");
+    let mut said = Vec::new();
+    let outcome = atitude_launch::run(&graph, &sc, &out, None, |l| said.push(l.to_string()))
+        .expect("the run starts");
+    match outcome {
+        Outcome::Ok(_) => {}
+        Outcome::Failed { message, .. } => panic!("{message}\n{said:?}"),
+        _ => panic!("the run did not finish: {said:?}"),
+    }
+    // the same run in process, with the monitor's tally as an observer
+    struct Tallied(atitude_example_monitor::Tally);
+    impl atitude_sim::Observer for Tallied {
+        fn on_step(&mut self, rec: &atitude_sim::StepRecord<'_>) {
+            self.0.add(rec.estimate.angles_rad, 1.0);
+        }
+    }
+    let (single, want) = {
+        let mut c = atitude_sim::Components::new(&sc).expect("components");
+        let t = atitude_sim::trajectory::Trajectory::new(Vec::new()).expect("header");
+        let mut obs = (t, Tallied(Default::default()));
+        atitude_sim::run(&mut c, sc.n_steps(), &mut obs);
+        (obs.0.finish().expect("flush"), obs.1.0)
+    };
+    // the monitor read every estimate of the run (3001 steps), and counted
+    // what the in-process tally counts (the first seconds are beyond 1°:
+    // the initial errors are 3°)
+    assert_eq!(want.estimates, 3001);
+    assert!(want.beyond > 0 && want.beyond < 3001, "{want:?}");
+    let log = std::fs::read_to_string(out.join("logs/monitor.log")).expect("the monitor's log");
+    let summary = log
+        .lines()
+        .find(|l| l.contains("monitor summary"))
+        .unwrap_or_else(|| panic!("no summary in: {log}"));
+    assert!(
+        summary.contains(&format!(
+            "estimates={} beyond={} ",
+            want.estimates, want.beyond
+        )),
+        "{summary} against {want:?}"
+    );
+    assert!(log.contains("finished"), "{log}");
+    // the clock waited for it
+    let plant = std::fs::read_to_string(out.join("logs/plant.log")).expect("plant log");
+    assert!(plant.contains("all roles ready"), "{plant}");
+    // and the loop computed what it computes without it
+    let multi = std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv");
+    assert!(multi == single, "the trajectory changed with the monitor");
+    nothing_left(std::process::id(), &out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
