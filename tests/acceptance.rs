@@ -120,17 +120,20 @@ const EXPECTATIONS: &[(&str, Expect)] = &[
     ("launch/robustness/law-b-inertia-0.75.toml", Expect::Pass),
 ];
 
+/// Judged against method.md's limits themselves, not against the
+/// scenario's `[summary]` (which a scenario could loosen).
 fn check(name: &str, e: Expect, s: &Summary, each: &[Summary]) {
     let p = s.pointing_p997_deg;
     let r = s.rate_p997_deg_s;
-    let lim_p = s.pointing_limit_deg;
-    let lim_r = s.rate_limit_deg_s;
+    let lim_p = common::POINTING_LIMIT_DEG;
+    let lim_r = common::RATE_LIMIT_DEG_S;
+    let (pointing_ok, _) = common::within_limits(p, r);
     let ratio: [f64; 3] = std::array::from_fn(|i| r[i] / lim_r[i]);
     let msg =
         format!("{name}: pointing p99.7 {p:?} deg, rate p99.7 {r:?} deg/s (×limit {ratio:.2?})");
     match e {
         Expect::Pass => {
-            assert!(s.requirements_met, "{msg}");
+            common::assert_requirements(s);
             for (i, run) in each.iter().enumerate() {
                 for a in 0..3 {
                     assert!(
@@ -147,11 +150,11 @@ fn check(name: &str, e: Expect, s: &Summary, each: &[Summary]) {
             }
         }
         Expect::RateFailsAllAxes => {
-            assert!(s.pointing_ok.iter().all(|&b| b), "{msg}");
+            assert!(pointing_ok.iter().all(|&b| b), "{msg}");
             assert!(ratio.iter().all(|&x| x > 1.0), "{msg}");
         }
         Expect::MarginalRollPitchRate => {
-            assert!(s.pointing_ok.iter().all(|&b| b), "{msg}");
+            assert!(pointing_ok.iter().all(|&b| b), "{msg}");
             assert!(
                 (1.0..=1.5).contains(&ratio[0]) && (1.0..=1.5).contains(&ratio[1]),
                 "{msg}"
@@ -159,7 +162,7 @@ fn check(name: &str, e: Expect, s: &Summary, each: &[Summary]) {
             assert!(ratio[2] <= 1.0, "{msg}");
         }
         Expect::YawRateFails => {
-            assert!(s.pointing_ok.iter().all(|&b| b), "{msg}");
+            assert!(pointing_ok.iter().all(|&b| b), "{msg}");
             assert!(
                 ratio[0] <= 1.0 && ratio[1] <= 1.0 && ratio[2] > 1.0,
                 "{msg}"

@@ -153,8 +153,10 @@ fn robustness_matrix_matches_method_md_section_9() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// A plot that is a real picture: the expected size and more than a few colours.
-fn assert_plot(path: &Path) {
+/// A plot that shows its series: the expected size, and more pixels in each
+/// series' own colour than its legend's sample line (20 × 2 px) draws (empty
+/// axes with labels would pass a count of colours, not this).
+fn assert_plot(path: &Path, series: &[[u8; 3]]) {
     let img = image::open(path)
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
         .to_rgb8();
@@ -163,16 +165,10 @@ fn assert_plot(path: &Path) {
         "{}",
         path.display()
     );
-    let mut colours = std::collections::HashSet::new();
-    for p in img.pixels().step_by(7) {
-        colours.insert(p.0);
+    for &c in series {
+        let n = common::pixels_of(&img, c);
+        assert!(n > 200, "{}: only {n} pixels of {c:?}", path.display());
     }
-    assert!(
-        colours.len() > 20,
-        "{}: {} colours",
-        path.display(),
-        colours.len()
-    );
 }
 
 /// `atitude mc` writes the campaign folder: JSON, CSV, report and plots.
@@ -195,9 +191,14 @@ fn mc_command_writes_the_campaign_folder() {
     let epochs = std::fs::read_to_string(dir.join("epochs.csv")).expect("epochs.csv");
     assert_eq!(epochs.lines().count(), 1 + 600, "one row per 1 Hz update");
     let md = std::fs::read_to_string(dir.join("report.md")).expect("report.md");
-    for png in ["nees.png", "envelopes.png", "histograms.png"] {
+    let axes = common::axis_colours();
+    for (png, series) in [
+        ("nees.png", &axes[..1]),
+        ("envelopes.png", &axes[..]),
+        ("histograms.png", &axes[..]),
+    ] {
         assert!(md.contains(png), "report.md links {png}");
-        assert_plot(&dir.join(png));
+        assert_plot(&dir.join(png), series);
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

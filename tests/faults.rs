@@ -119,7 +119,7 @@ fn sun_dropout_yaw_runs_on_the_gyro_and_reconverges() {
         after <= 1.3 * before,
         "yaw √P {after} 100 s after the gap vs {before}"
     );
-    assert!(s.requirements_met, "{s}");
+    common::assert_requirements(&s);
 }
 
 /// Horizon dropped 600–720 s: roll and pitch run on the gyro
@@ -142,7 +142,7 @@ fn horizon_dropout_roll_pitch_run_on_the_gyro() {
     }
     assert!(tr.status[tr.at(700.0)] & status::HORIZON_STALE != 0);
     assert!(tr.status[tr.at(730.0)] & status::HORIZON_STALE == 0);
-    assert!(s.requirements_met, "{s}");
+    common::assert_requirements(&s);
 }
 
 /// 5° spikes on roll and pitch every 10 s for 300 s (30 samples): the NIS
@@ -163,7 +163,7 @@ fn horizon_outliers_are_gated() {
     for i in window(&tr, 600.0, 900.0) {
         assert!(tr.err_deg[i][0].abs() < 0.05 && tr.err_deg[i][1].abs() < 0.05);
     }
-    assert!(s.requirements_met, "{s}");
+    common::assert_requirements(&s);
 }
 
 /// One NaN in each of gyro, horizon and Sun: each rejected and counted
@@ -185,7 +185,7 @@ fn nan_in_a_message_is_rejected_and_counted() {
     assert_eq!(tr.safe_cmds, 0);
     assert_eq!(s.inputs_rejected, [1, 1, 1], "the summary counts them too");
     assert_eq!(s.safe_mode_commands, 0);
-    assert!(s.requirements_met, "{s}");
+    common::assert_requirements(&s);
 }
 
 /// A 5 °/h bias step on the x gyro at 600 s: the filter takes it as drift,
@@ -204,7 +204,7 @@ fn gyro_bias_step_is_learnt_as_drift() {
         s.pointing_p997_deg
     );
     assert!(e600 > 4.9 && e1500 < 2.5);
-    assert!(s.requirements_met, "{s}");
+    common::assert_requirements(&s);
 }
 
 /// The y gyro frozen 600–660 s: the pitch estimate drifts off, the gate
@@ -227,7 +227,7 @@ fn gyro_freeze_is_survived_by_reacquisition() {
         );
     }
     let after = summary_from(&sc, 760.0);
-    assert!(after.requirements_met, "{after}");
+    common::assert_requirements(&after);
 }
 
 /// Random bytes as gyro, horizon and Sun messages into the estimator:
@@ -249,7 +249,7 @@ fn random_messages_are_rejected_with_a_reason() {
         }
     };
     let n = 20_000u64;
-    let mut bad = 0u64;
+    let (mut bad, mut bad_h, mut bad_s) = (0u64, 0u64, 0u64);
     for k in 0..n {
         let t_ns = k * 100_000_000;
         let g = GyroSample {
@@ -271,8 +271,13 @@ fn random_messages_are_rejected_with_a_reason() {
             sun_b: [0.0; 3],
             valid: true,
         };
+        // what the estimator accepts: a finite rate within ±1 rad/s, finite
+        // angles within ±π/2
         let ok = |x: f64, lim: f64| x.is_finite() && x.abs() <= lim;
+        let right = std::f64::consts::FRAC_PI_2;
         bad += !g.rate_b_rps.iter().all(|&x| ok(x, 1.0)) as u64;
+        bad_h += !(ok(h.roll_rad, right) && ok(h.pitch_rad, right)) as u64;
+        bad_s += !ok(s.yaw_rad, right) as u64;
         let e = est.step(&g, Some(&h), Some(&s));
         assert!(
             e.angles_rad
@@ -285,12 +290,15 @@ fn random_messages_are_rejected_with_a_reason() {
     let r = est.rejected;
     println!("{n} random steps: {r:?}");
     assert_eq!(r.gyro_invalid, bad);
-    assert!(r.horizon_invalid > 0 && r.sun_invalid > 0);
+    assert_eq!(r.horizon_invalid, bad_h);
+    assert_eq!(r.sun_invalid, bad_s);
+    assert!(bad > 1000 && bad_h > 1000 && bad_s > 1000, "{r:?}");
 }
 
 /// Random scenario files: the nominal file with bytes flipped, lines cut
 /// and keys or values replaced, 5000 cases. The parser never panics; every
-/// refusal names the file, and a value error the key.
+/// refusal names the file; a parse error its line; a value error its key,
+/// and its line when the key is written in the file.
 #[test]
 fn random_scenario_files_are_refused_with_a_reason() {
     let base = std::fs::read_to_string(common::root().join("launch/faults/sun-dropout.toml"))
@@ -339,13 +347,39 @@ fn random_scenario_files_are_refused_with_a_reason() {
                 }
             }
         }
-        match Scenario::parse(&text.join("\n"), path) {
+        let text = text.join("\n");
+        match Scenario::parse(&text, path) {
             Ok(_) => ok += 1,
             Err(e) => {
                 refused += 1;
                 let m = e.to_string();
                 assert!(m.starts_with("fuzz.toml"), "{m}");
-                assert!(m.len() > "fuzz.toml: ".len() + 5, "{m}");
+                match &e {
+                    atitude_scenario::ScenarioError::Parse { message, .. } => {
+                        assert!(message.contains("line "), "no line in: {m}\n{text}");
+                    }
+                    atitude_scenario::ScenarioError::Value { line, source, .. } => {
+                        assert!(
+                            !source.key.is_empty() && m.contains(&source.key),
+                            "no key in: {m}"
+                        );
+                        // the key's leaf, without an index: `faults[0].at_s` → `at_s`
+                        let leaf = source.key.rsplit('.').next().unwrap_or("");
+                        let leaf = leaf.split('[').next().unwrap_or(leaf);
+                        let written = text.lines().any(|l| {
+                            l.trim_start()
+                                .strip_prefix(leaf)
+                                .is_some_and(|r| r.trim_start().starts_with('='))
+                        });
+                        if written && !source.key.contains('[') {
+                            assert!(
+                                *line > 0 && m.starts_with(&format!("fuzz.toml:{line}: ")),
+                                "no line in: {m}\n{text}"
+                            );
+                        }
+                    }
+                    other => panic!("{other}"),
+                }
             }
         }
     }
@@ -383,7 +417,7 @@ fn sigkill_of_each_role_stops_the_run_cleanly() {
             .spawn()
             .expect("atitude run");
         let pid = child.id();
-        let o = child.wait_with_output().expect("ends");
+        let o = common::wait_or_kill(child, std::time::Duration::from_secs(180), role);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(
             o.status.code(),
@@ -404,9 +438,17 @@ fn sigkill_of_each_role_stops_the_run_cleanly() {
             "{role}: export: {}",
             String::from_utf8_lossy(&x.stderr)
         );
+        // readable up to its last record: the kill came once the recorder
+        // had logged 300 s, so the truth of steps 0..=3000 at least (a
+        // header line and a row per step) is there, whoever was killed
+        let rows = std::fs::read_to_string(out.join("export").join("truth.csv"))
+            .expect("truth.csv")
+            .lines()
+            .count();
         assert!(
-            String::from_utf8_lossy(&x.stdout).contains("truth.csv"),
-            "{role}"
+            (3002..=60_002).contains(&rows),
+            "{role}: {rows} lines of truth.csv: {}",
+            String::from_utf8_lossy(&x.stdout)
         );
         assert!(
             common::leftovers(pid).is_empty(),
@@ -428,18 +470,19 @@ fn faults_act_the_same_over_shared_memory() {
     let _ = std::fs::remove_dir_all(&dir);
     let sc = common::root().join("launch/faults/nan-injection.toml");
     for cmd in ["run", "sim"] {
-        let o = std::process::Command::new(env!("CARGO_BIN_EXE_atitude"))
-            .arg(cmd)
-            .arg(&sc)
-            .arg("--out")
-            .arg(dir.join(cmd))
-            .output()
-            .expect("atitude");
+        let out = dir.join(cmd);
+        let (o, pid) = common::atitude_cmd(&[
+            cmd,
+            sc.to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+        ]);
         assert!(
             o.status.success(),
             "{cmd}: {}",
             String::from_utf8_lossy(&o.stderr)
         );
+        common::nothing_left(pid, &out);
     }
     let a = std::fs::read(dir.join("run/trajectory.csv")).expect("run trajectory");
     let b = std::fs::read(dir.join("sim/trajectory.csv")).expect("sim trajectory");

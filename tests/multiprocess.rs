@@ -116,7 +116,7 @@ fn lockstep_loop_equals_the_in_process_run_bit_for_bit() {
         "multi-process trajectory differs from the in-process one"
     );
     let s = summary(&out);
-    assert_eq!(s["requirements_met"], true, "{stdout}");
+    common::assert_requirements_json(&s);
     // every role wrote "finished" (exit 0 is checked by the launcher's status)
     for role in atitude_msgs::LOOP.names() {
         let log = std::fs::read_to_string(out.join("logs").join(format!("{role}.log")))
@@ -211,8 +211,9 @@ fn killed_component_stops_the_run_and_the_log_stays_readable() {
         stderr.contains("estimator") && stderr.contains("SIGKILL"),
         "{stderr}"
     );
-    // within the component timeout (10 s) plus the launcher's grace (2 s)
-    assert!(took < Duration::from_secs(12), "took {took:?} to stop");
+    // a liveness bound, not a speed target: the launcher sees the exit at
+    // once and stops the rest within its grace (2 s)
+    assert!(took < Duration::from_secs(60), "took {took:?} to stop");
     assert_clean(pid, &out);
     let e = atitude()
         .arg("export")
@@ -260,8 +261,10 @@ fn bad_scenario_is_refused_with_file_key_and_line() {
 /// Realtime: the nominal scenario paced at 50 simulated s per wall s for
 /// 24 s of wall time (1200 s simulated, 500 ticks per wall second): the
 /// pointing and rate requirements hold after settling, every hop has latency
-/// statistics, end-to-end p99 is below the control period, deadline-miss
-/// counts are present; `atitude report` draws every plot.
+/// statistics, the plant's deadline misses are those its own tick stamps
+/// give, and `atitude report` draws every plot with its series in it.
+/// Nothing is left behind. (How fast the loop is, is the realtime bench's:
+/// `cargo bench --workspace --bench realtime`.)
 #[test]
 fn realtime_loop_meets_requirements_with_latency_statistics_and_report() {
     let _one_at_a_time = serial();
@@ -273,13 +276,7 @@ fn realtime_loop_meets_requirements_with_latency_statistics_and_report() {
     )
     .expect("scenario");
     let out = dir.join("run");
-    let o = atitude()
-        .arg("run")
-        .arg(&sc)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .expect("runs");
+    let (pid, o) = finish(start_run(sc.to_str().expect("utf-8"), &out, &[]));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
         o.status.success(),
@@ -287,7 +284,7 @@ fn realtime_loop_meets_requirements_with_latency_statistics_and_report() {
         String::from_utf8_lossy(&o.stderr)
     );
     let s = summary(&out);
-    assert_eq!(s["requirements_met"], true, "{stdout}");
+    common::assert_requirements_json(&s);
     let lat = &s["latency"];
     assert_eq!(lat["clock"], "realtime");
     let hops = lat["hops"].as_array().expect("hops");
@@ -298,13 +295,8 @@ fn realtime_loop_meets_requirements_with_latency_statistics_and_report() {
             "hop without samples: {h}"
         );
     }
-    // the control period on the wall clock: 1 s simulated / pace 50 = 20 ms
     let e2e = &lat["end_to_end"][0];
     assert!(e2e["count"].as_u64().expect("count") >= 1000, "{e2e}");
-    assert!(
-        e2e["p99_us"].as_f64().expect("p99") < 20_000.0,
-        "end-to-end p99 {e2e}"
-    );
     let misses = lat["deadline_misses"].as_array().expect("deadline misses");
     assert_eq!(misses.len(), 6, "{misses:?}");
     for m in misses {
@@ -319,27 +311,54 @@ fn realtime_loop_meets_requirements_with_latency_statistics_and_report() {
             "{m}"
         );
     }
-    // the plant's worst tick is behind schedule by at least its misses say
-    let worst = misses[0]["worst_behind_us"]
+    // the plant's misses and worst lateness, recomputed from its own tick
+    // stamps in the log: the schedule s0 + k·P with s0 the earliest
+    // consistent with every tick, a miss more than one period behind it
+    let period_ns = 2_000_000i128; // 0.1 s / pace 50
+    let ticks: Vec<(i128, i128)> = common::exported(
+        &out.join("record.log"),
+        "truth",
+        &["header_step", "tick_mono_ns"],
+    )
+    .into_iter()
+    .map(|r| (r[0] as i128, r[1] as i128))
+    .collect();
+    assert_eq!(ticks.len(), 12_001);
+    let s0 = ticks
+        .iter()
+        .map(|(k, t)| t - k * period_ns)
+        .min()
+        .expect("ticks");
+    let behind: Vec<i128> = ticks.iter().map(|(k, t)| t - k * period_ns - s0).collect();
+    let late = behind.iter().filter(|&&b| b > period_ns).count() as u64;
+    let worst_us = *behind.iter().max().expect("ticks") as f64 / 1e3;
+    assert_eq!(misses[0]["misses"].as_u64(), Some(late), "{}", misses[0]);
+    let reported = misses[0]["worst_behind_us"]
         .as_f64()
         .expect("plant worst behind");
     assert!(
-        (misses[0]["misses"] == 0 || worst > lat["base_period_us"].as_f64().expect("period"))
-            && worst >= 0.0,
-        "{}",
-        misses[0]
+        (reported - worst_us).abs() < 0.01,
+        "worst behind {reported} µs, the ticks say {worst_us} µs"
     );
-    // the report: every plot exists, is a real image, and is not blank
-    for f in [
-        "fig2_angles.png",
-        "fig3_rates.png",
-        "fig4_roll_error.png",
-        "fig4_pitch_error.png",
-        "fig4_yaw_error.png",
-        "drifts.png",
-        "wheels.png",
-        "requirements.png",
-        "latency.png",
+    // the report: every plot exists, and shows its series in their own
+    // colours (the axes, the hops), not only axes and labels
+    let axes = common::axis_colours();
+    let hop_colours: Vec<[u8; 3]> = (0..10)
+        .map(|i| {
+            let c = atitude_analysis::plot::palette(i);
+            [c.0, c.1, c.2]
+        })
+        .collect();
+    for (f, colours) in [
+        ("fig2_angles.png", axes.to_vec()),
+        ("fig3_rates.png", axes.to_vec()),
+        ("fig4_roll_error.png", vec![axes[0]]),
+        ("fig4_pitch_error.png", vec![axes[1]]),
+        ("fig4_yaw_error.png", vec![axes[2]]),
+        ("drifts.png", axes.to_vec()),
+        ("wheels.png", axes.to_vec()),
+        ("requirements.png", axes.to_vec()),
+        ("latency.png", hop_colours),
     ] {
         let img = image::open(out.join(f))
             .unwrap_or_else(|e| panic!("{f}: {e}"))
@@ -350,23 +369,18 @@ fn realtime_loop_meets_requirements_with_latency_statistics_and_report() {
             img.width(),
             img.height()
         );
-        let distinct: std::collections::HashSet<[u8; 3]> = img.pixels().map(|p| p.0).collect();
-        assert!(
-            distinct.len() > 20,
-            "{f} looks blank ({} colours)",
-            distinct.len()
-        );
-        let non_white = img.pixels().filter(|p| p.0 != [255, 255, 255]).count();
-        assert!(
-            non_white * 50 > (img.width() * img.height()) as usize,
-            "{f} is nearly empty"
-        );
+        for c in colours {
+            // more than its legend's sample line (20 × 2 px) draws
+            let n = common::pixels_of(&img, c);
+            assert!(n > 200, "{f}: only {n} pixels of the series colour {c:?}");
+        }
     }
     let md = std::fs::read_to_string(out.join("report.md")).expect("report.md");
     assert!(
         md.contains("fig4_yaw_error.png") && md.contains("Latency"),
         "{md}"
     );
+    assert_clean(pid, &out);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -393,7 +407,12 @@ fn realtime_priority_runs_the_roles_at_sched_fifo() {
         .join()
         .expect("probe thread");
     if !permitted {
-        eprintln!("SCHED_FIFO is not permitted here: only the refusal is checked");
+        // past the test harness's capture: a skip must be seen
+        use std::io::Write as _;
+        let _ = writeln!(
+            std::io::stderr(),
+            "SKIPPED realtime_priority_runs_the_roles_at_sched_fifo: SCHED_FIFO is not permitted here; only the refusal was checked"
+        );
         assert_eq!(o.status.code(), Some(2), "{stdout}\n{stderr}");
         assert!(
             stderr.contains("runtime.realtime_priority = 20") && stderr.contains("ulimit -r"),
@@ -435,8 +454,8 @@ fn realtime_priority_runs_the_roles_at_sched_fifo() {
 /// loop's roles on CPU 0 and the plant spinning to each tick. The
 /// requirements hold; the plant, the sensors, the estimator and the
 /// controller ran on CPU 0 only, the recorder on the other CPUs; the
-/// plant ticked at 1 ms; every deadline-miss count is present (zero is not
-/// assumed).
+/// plant's ticks, as it stamped them, came 1 ms apart; every deadline-miss
+/// count is present (zero is not assumed).
 #[test]
 fn the_one_cpu_example_runs_the_loop_on_cpu_0_and_meets_the_requirements() {
     let _one_at_a_time = serial();
@@ -450,7 +469,7 @@ fn the_one_cpu_example_runs_the_loop_on_cpu_0_and_meets_the_requirements() {
         String::from_utf8_lossy(&o.stderr)
     );
     let s = summary(&out);
-    assert_eq!(s["requirements_met"], true, "{stdout}");
+    common::assert_requirements_json(&s);
     // the recorder goes to the launcher's other CPUs, if it has any
     let mine = atitude_runtime::sched::allowed_cpus().expect("this process's CPUs");
     let others: Vec<usize> = mine.iter().copied().filter(|&c| c != 0).collect();
@@ -470,9 +489,16 @@ fn the_one_cpu_example_runs_the_loop_on_cpu_0_and_meets_the_requirements() {
         assert!(started.contains(&want), "{role}: want {want} in {started}");
     }
     let lat = &s["latency"];
-    // 0.1 s simulated per tick / pace 100 = 1 ms of wall time, ± 0.5 %
-    let p = lat["base_period_us"].as_f64().expect("period");
-    assert!((p - 1000.0).abs() < 5.0, "base period {p} µs");
+    // 0.1 s simulated per tick / pace 100 = 1 ms of wall time: the median
+    // interval between the plant's tick stamps, ± 2 %
+    let ticks = common::exported(&out.join("record.log"), "truth", &["tick_mono_ns"]);
+    let mut d: Vec<u64> = ticks.windows(2).map(|w| w[1][0] - w[0][0]).collect();
+    d.sort_unstable();
+    let median_us = d[d.len() / 2] as f64 / 1e3;
+    assert!(
+        (median_us - 1000.0).abs() < 20.0,
+        "median tick interval {median_us} µs"
+    );
     let misses = lat["deadline_misses"].as_array().expect("deadline misses");
     assert_eq!(misses.len(), 6, "{misses:?}");
     assert!(

@@ -23,6 +23,13 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 /// The Python of the environment launch/setup.sh makes.
+/// One multi-process run at a time: on a 2-core machine, a realtime run
+/// beside two lockstep ones would miss its deadlines for no fault of its own.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn python() -> PathBuf {
     let p = root().join("target/pyenv/bin/python");
     assert!(
@@ -111,6 +118,7 @@ print(json.dumps(out))
 /// IEEE double arithmetic), and leave nothing behind.
 #[test]
 fn python_and_rust_pd_controllers_run_the_loop() {
+    let _one_at_a_time = serial();
     let dir = scratch("pd");
     let mut trajectories = Vec::new();
     for (scenario, out) in [
@@ -127,7 +135,7 @@ fn python_and_rust_pd_controllers_run_the_loop() {
             String::from_utf8_lossy(&o.stderr)
         );
         let s = json(&out.join("summary.json"));
-        assert_eq!(s["requirements_met"], true, "{scenario}: {s}");
+        common::assert_requirements_json(&s);
         for i in 0..3 {
             let p = s["pointing_p997_deg"][i].as_f64().expect("number");
             let r = s["rate_p997_deg_s"][i].as_f64().expect("number");
@@ -158,6 +166,7 @@ fn python_and_rust_pd_controllers_run_the_loop() {
 /// and the controller's last line counts the one estimator restart.
 #[test]
 fn the_python_controller_rides_out_an_estimator_restart_in_realtime() {
+    let _one_at_a_time = serial();
     let _ = python();
     let dir = scratch("py-restart");
     let sc = dir.join("py-restart.toml");
@@ -190,7 +199,7 @@ fn the_python_controller_rides_out_an_estimator_restart_in_realtime() {
         "{log}"
     );
     let s = json(&out.join("summary.json"));
-    assert_eq!(s["requirements_met"], true, "{stdout}");
+    common::assert_requirements_json(&s);
     common::nothing_left(pid, &out);
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -201,6 +210,7 @@ fn the_python_controller_rides_out_an_estimator_restart_in_realtime() {
 /// example in place of the controller gives a table of differences.
 #[test]
 fn replay_reproduces_the_recorded_outputs_bit_for_bit() {
+    let _one_at_a_time = serial();
     let dir = scratch("replay");
     let out = dir.join("run");
     let o = atitude()

@@ -21,6 +21,56 @@ pub fn scenario(rel: &str) -> Scenario {
     Scenario::load(&root().join(rel)).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// The pointing requirement of method.md §8, per axis (3σ, here p99.7), deg.
+/// The tests judge against these, not against a scenario's own `[summary]`
+/// limits, which a scenario could loosen.
+pub const POINTING_LIMIT_DEG: [f64; 3] = [1.0; 3];
+/// The residual-rate requirement of method.md §8, per axis, deg/s.
+pub const RATE_LIMIT_DEG_S: [f64; 3] = [3.0e-3, 3.0e-3, 5.0e-3];
+
+/// Per axis: the pointing and rate p99.7 within method.md's limits.
+pub fn within_limits(pointing_deg: [f64; 3], rate_deg_s: [f64; 3]) -> ([bool; 3], [bool; 3]) {
+    (
+        std::array::from_fn(|i| pointing_deg[i] <= POINTING_LIMIT_DEG[i]),
+        std::array::from_fn(|i| rate_deg_s[i] <= RATE_LIMIT_DEG_S[i]),
+    )
+}
+
+/// The summary meets method.md's requirements (and judged something).
+pub fn assert_requirements(s: &Summary) {
+    assert!(
+        s.steady_state_samples > 0,
+        "no sample in the steady-state window: {s}"
+    );
+    let (p, r) = within_limits(s.pointing_p997_deg, s.rate_p997_deg_s);
+    assert!(
+        p.iter().chain(&r).all(|&ok| ok),
+        "requirements not met: pointing p99.7 {:?} deg (limit 1), rate p99.7 {:?} deg/s (limits {RATE_LIMIT_DEG_S:?})\n{s}",
+        s.pointing_p997_deg,
+        s.rate_p997_deg_s
+    );
+}
+
+/// [`assert_requirements`] on a `summary.json`.
+pub fn assert_requirements_json(v: &serde_json::Value) {
+    let three = |k: &str| -> [f64; 3] {
+        std::array::from_fn(|i| {
+            v[k][i]
+                .as_f64()
+                .unwrap_or_else(|| panic!("summary.json: no number {k}[{i}]: {v}"))
+        })
+    };
+    assert!(
+        v["steady_state_samples"].as_u64().is_some_and(|n| n > 0),
+        "no sample in the steady-state window: {v}"
+    );
+    let (p, r) = within_limits(three("pointing_p997_deg"), three("rate_p997_deg_s"));
+    assert!(
+        p.iter().chain(&r).all(|&ok| ok),
+        "requirements not met (method.md limits): {v}"
+    );
+}
+
 /// Run a scenario in process for each seed and pool the statistics.
 pub fn pooled(sc: &Scenario, seeds: impl IntoIterator<Item = u64>) -> (Summary, Vec<Summary>) {
     let mut pool: Option<Accumulator> = None;
@@ -132,4 +182,77 @@ pub fn nothing_left(pid: u32, out: &Path) {
     );
     let procs = processes_mentioning(&out.to_string_lossy());
     assert!(procs.is_empty(), "processes left: {procs:?}");
+}
+
+/// `atitude export LOG` into `LOG/../export`, then the integer columns
+/// `cols` of `<topic>.csv`, row by row.
+pub fn exported(log: &Path, topic: &str, cols: &[&str]) -> Vec<Vec<u64>> {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_atitude"))
+        .arg("export")
+        .arg(log)
+        .output()
+        .expect("atitude export");
+    assert!(
+        o.status.success(),
+        "export: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let dir = log.parent().expect("a run folder").join("export");
+    let text = std::fs::read_to_string(dir.join(format!("{topic}.csv"))).expect("exported CSV");
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().expect("a header").split(',').collect();
+    let idx: Vec<usize> = cols
+        .iter()
+        .map(|c| {
+            head.iter()
+                .position(|h| h == c)
+                .unwrap_or_else(|| panic!("no column {c}"))
+        })
+        .collect();
+    lines
+        .map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            idx.iter()
+                .map(|&i| v[i].parse().expect("an integer"))
+                .collect()
+        })
+        .collect()
+}
+
+/// Pixels of `img` in exactly the colour `rgb`.
+pub fn pixels_of(img: &image::RgbImage, rgb: [u8; 3]) -> usize {
+    img.pixels().filter(|p| p.0 == rgb).count()
+}
+
+/// The colours a plot draws its series in (roll, pitch, yaw or x, y, z).
+pub fn axis_colours() -> [[u8; 3]; 3] {
+    atitude_analysis::plot::COLORS.map(|c| [c.0, c.1, c.2])
+}
+
+/// Wait for `child` to end, at most `within`: its output, or, past that,
+/// it is killed and the test fails naming `what` (a hang must not stall
+/// the suite).
+pub fn wait_or_kill(
+    child: std::process::Child,
+    within: std::time::Duration,
+    what: &str,
+) -> std::process::Output {
+    let pid = child.id();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let waiter = std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output());
+    });
+    match rx.recv_timeout(within) {
+        Ok(o) => {
+            let _ = waiter.join();
+            o.expect("the child's output")
+        }
+        Err(_) => {
+            // SAFETY: SIGKILL to our own child, which has not been reaped
+            // (the waiter thread still waits for it).
+            unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+            let _ = waiter.join();
+            panic!("{what}: still running after {within:?}: killed");
+        }
+    }
 }

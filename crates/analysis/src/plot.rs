@@ -26,6 +26,12 @@ pub const COLORS: [RGBColor; 3] = [
     RGBColor(44, 160, 44),
 ];
 
+/// The colour of the `i`-th of many series (the latency plot's hops).
+pub fn palette(i: usize) -> RGBColor {
+    let c = Palette99::COLORS[i % Palette99::COLORS.len()];
+    RGBColor(c.0, c.1, c.2)
+}
+
 /// The axes, in [`COLORS`] order.
 pub const AXES: [&str; 3] = ["roll", "pitch", "yaw"];
 

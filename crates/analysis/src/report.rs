@@ -606,7 +606,7 @@ fn latency_panel(area: &Area<'_>, samples: &[&(String, Vec<f64>)]) -> anyhow::Re
         .draw()
         .map_err(err)?;
     for (i, (name, pts)) in curves.iter().enumerate() {
-        let c = Palette99::pick(i).to_rgba();
+        let c = crate::plot::palette(i);
         chart
             .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
             .map_err(err)?

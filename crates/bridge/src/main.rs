@@ -24,15 +24,17 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use atitude_bridge::deliver::{BridgeLatency, Deliver, OpenIn, print_latency};
+use atitude_bridge::peers::{Peers, Route};
+use atitude_bridge::{BridgeError, zerr};
 use atitude_msgs::graph::{BRIDGE, LOOP, Rate, Visit};
 use atitude_msgs::{FLAG_LAST, Message, TopicId};
 use atitude_runtime::cycle::{CycleCfg, Flow, RunError, cycle};
-use atitude_runtime::domain::{Domain, DomainError};
+use atitude_runtime::domain::Domain;
 use atitude_runtime::monotonic_ns;
-use atitude_runtime::port::{Check, Input, Output, PortError};
+use atitude_runtime::port::{Check, Input};
 use atitude_runtime::role::{self, CommonArgs, Ctx, Ipc, RoleError};
 use clap::Parser;
-use hdrhistogram::Histogram;
 use iceoryx2::port::listener::Listener;
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
@@ -71,53 +73,6 @@ fn main() -> std::process::ExitCode {
     })
 }
 
-/// Why the bridge stopped.
-#[derive(Debug, thiserror::Error)]
-enum BridgeError {
-    #[error(transparent)]
-    Role(#[from] RoleError),
-    #[error("zenoh: {what}")]
-    Zenoh {
-        what: String,
-        #[source]
-        source: zenoh::Error,
-    },
-    #[error(transparent)]
-    Port(#[from] PortError),
-    #[error(transparent)]
-    Run(#[from] RunError),
-    #[error(transparent)]
-    Domain(#[from] DomainError),
-    #[error(
-        "topic `{topic}`: a message of {got} bytes came over Zenoh, the layout `{layout}` has {want} (is the other host built from the same atitude-msgs?)"
-    )]
-    Size {
-        topic: TopicId,
-        got: usize,
-        layout: &'static str,
-        want: usize,
-    },
-    /// The hosts' protocol: another bridge, other layouts, a peer gone,
-    /// silence.
-    #[error("{0}")]
-    Peers(String),
-    #[error("{0}")]
-    Thread(&'static str),
-    #[error("latency histogram")]
-    Histogram(#[from] hdrhistogram::CreationError),
-    #[error("writing {path}")]
-    Stats {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-}
-
-fn zerr(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> BridgeError {
-    let what = what.into();
-    move |source| BridgeError::Zenoh { what, source }
-}
-
 /// How long a peer whose Zenoh token went away has to deliver its `done`.
 const GONE_GRACE: Duration = Duration::from_secs(1);
 
@@ -153,14 +108,16 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Brid
     let sc = &ctx.sc;
     let Some(h) = sc.hosts.get(host) else {
         let known: Vec<&str> = sc.hosts.keys().map(String::as_str).collect();
-        return Err(BridgeError::Peers(format!(
+        // a bad argument: exit 2, as before anything started
+        return Err(RoleError::Usage(format!(
             "--host {host}: the scenario has no [hosts.{host}] (hosts: {})",
             if known.is_empty() {
                 "none: it runs on one host".to_string()
             } else {
                 known.join(", ")
             }
-        )));
+        ))
+        .into());
     };
     let crossing = sc.crossing(&LOOP, host);
     let key = sc.bridge_key();
@@ -178,7 +135,16 @@ fn run(ctx: Ctx, host: &str, stats: Option<&std::path::Path>) -> Result<(), Brid
     let fingerprint = format!("{:016x}", atitude_msgs::layout_fingerprint());
     let token = session
         .liveliness()
-        .declare_token(format!("{key}/host/{host}/{fingerprint}/{}", session.zid()))
+        .declare_token(
+            Peers::new(
+                host,
+                &key,
+                &fingerprint,
+                &session.zid().to_string(),
+                BTreeSet::new(),
+            )
+            .token_key(),
+        )
         .wait()
         .map_err(zerr("declaring the liveliness token"))?;
 
@@ -413,126 +379,6 @@ impl Visit for OpenOut<'_> {
     }
 }
 
-/// One inbound topic: its local publisher.
-trait Deliver {
-    fn topic(&self) -> TopicId;
-    /// Publish one message received from Zenoh; the receive time (ns) goes
-    /// into the latency histogram.
-    fn deliver(&mut self, bytes: &[u8], now_ns: u64) -> Result<(), BridgeError>;
-    fn flush(&mut self) -> Result<(), BridgeError>;
-    fn done(&self) -> bool;
-    fn latency(&self) -> TopicLatency;
-}
-
-struct In<T: Message> {
-    out: Output<Ipc, T>,
-    last_seen: bool,
-    received: u64,
-    hist: Histogram<u64>,
-}
-
-impl<T: Message> Deliver for In<T> {
-    fn topic(&self) -> TopicId {
-        T::TOPIC
-    }
-
-    fn deliver(&mut self, bytes: &[u8], now_ns: u64) -> Result<(), BridgeError> {
-        let Some(m) = T::from_bytes(bytes) else {
-            return Err(BridgeError::Size {
-                topic: T::TOPIC,
-                got: bytes.len(),
-                layout: T::TYPE_NAME,
-                want: T::size(),
-            });
-        };
-        let h = m.header();
-        let _ = self
-            .hist
-            .record(now_ns.saturating_sub(h.t_pub_mono_ns).max(1));
-        if h.flags & FLAG_LAST != 0 {
-            self.last_seen = true;
-        }
-        self.received += 1;
-        Ok(self.out.forward(m)?)
-    }
-
-    fn flush(&mut self) -> Result<(), BridgeError> {
-        Ok(self.out.flush()?)
-    }
-
-    fn done(&self) -> bool {
-        self.last_seen || !T::spec().ends()
-    }
-
-    fn latency(&self) -> TopicLatency {
-        let h = &self.hist;
-        let us = |q: f64| h.value_at_quantile(q) as f64 / 1e3;
-        TopicLatency {
-            topic: T::TOPIC.name().to_string(),
-            count: self.received,
-            min_us: h.min() as f64 / 1e3,
-            p50_us: us(0.5),
-            p90_us: us(0.9),
-            p99_us: us(0.99),
-            p999_us: us(0.999),
-            max_us: h.max() as f64 / 1e3,
-        }
-    }
-}
-
-/// Opens the inbound side of one topic: its local publisher.
-struct OpenIn<'a>(&'a iceoryx2::prelude::Node<Ipc>, usize);
-
-impl Visit for OpenIn<'_> {
-    type Out = Result<Box<dyn Deliver>, BridgeError>;
-    fn visit<T: Message>(self) -> Self::Out {
-        Ok(Box::new(In::<T> {
-            out: Output::<Ipc, T>::open(self.0, self.1)?,
-            last_seen: false,
-            received: 0,
-            hist: Histogram::new_with_bounds(1, 60_000_000_000, 3)?,
-        }))
-    }
-}
-
-/// Latency of one inbound topic across the bridge, µs: the local receive
-/// time minus the remote publish time (CLOCK_MONOTONIC of both: meaningful
-/// when the two hosts are one machine).
-#[derive(Debug, Clone, serde::Serialize)]
-struct TopicLatency {
-    topic: String,
-    count: u64,
-    min_us: f64,
-    p50_us: f64,
-    p90_us: f64,
-    p99_us: f64,
-    p999_us: f64,
-    max_us: f64,
-}
-
-#[derive(Debug, Clone, serde::Serialize)]
-struct BridgeLatency {
-    host: String,
-    inbound: Vec<TopicLatency>,
-}
-
-fn print_latency(host: &str, l: &BridgeLatency) {
-    if l.inbound.is_empty() {
-        return;
-    }
-    let mut s = format!(
-        "bridge `{host}`: latency across Zenoh, µs (receive here − publish there; one clock only if both hosts are one machine)\n  {:<20} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
-        "topic", "count", "min", "p50", "p90", "p99", "max"
-    );
-    for t in &l.inbound {
-        s += &format!(
-            "  {:<20} {:>8} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}\n",
-            t.topic, t.count, t.min_us, t.p50_us, t.p90_us, t.p99_us, t.max_us
-        );
-    }
-    eprint!("{s}");
-}
-
 /// The inbound side: Zenoh → this host's domain, and the watch over the
 /// other hosts.
 struct Inbound {
@@ -543,13 +389,8 @@ struct Inbound {
     data: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
     alive: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
     session: zenoh::Session,
-    /// Peers not yet seen, seen and not done, done.
-    peers: BTreeSet<String>,
-    seen: BTreeSet<String>,
-    done: BTreeSet<String>,
-    fingerprint: String,
-    /// This session's Zenoh id: a second bridge for the same host has another.
-    instance: String,
+    /// The other hosts: joined, done, gone.
+    peers: Peers,
     timeout: Duration,
     startup_timeout: Duration,
 }
@@ -594,58 +435,22 @@ impl Inbound {
             data,
             alive,
             session: session.clone(),
-            peers,
-            seen: BTreeSet::new(),
-            done: BTreeSet::new(),
-            fingerprint,
-            instance: session.zid().to_string(),
+            peers: Peers::new(host, key, &fingerprint, &session.zid().to_string(), peers),
             timeout: Duration::from_secs_f64(sc.runtime.timeout_s),
             startup_timeout: Duration::from_secs_f64(sc.runtime.startup_timeout_s),
         })
     }
 
-    /// Peers coming and going: the peers whose token went away.
-    fn watch(&mut self) -> Result<Vec<String>, BridgeError> {
-        let mut gone = Vec::new();
+    /// Peers coming and going.
+    fn watch(&mut self) -> Result<(), BridgeError> {
         while let Ok(Some(s)) = self.alive.try_recv() {
-            let rest = s
-                .key_expr()
-                .as_str()
-                .strip_prefix(&format!("{}/host/", self.key))
-                .unwrap_or("")
-                .to_string();
-            // <name>/<fingerprint>/<zenoh id of the session>
-            let mut parts = rest.splitn(3, '/');
-            let (name, fp, id) = (
-                parts.next().unwrap_or(""),
-                parts.next().unwrap_or(""),
-                parts.next().unwrap_or(""),
-            );
-            if name == self.host {
-                if s.kind() == SampleKind::Put && id != self.instance {
-                    return Err(BridgeError::Peers(format!(
-                        "another bridge already serves host `{name}` under key `{}` (two `atitude run --host {name}` on one Zenoh network?)",
-                        self.key
-                    )));
-                }
-                continue;
-            }
-            match s.kind() {
-                SampleKind::Put => {
-                    if fp != self.fingerprint {
-                        return Err(BridgeError::Peers(format!(
-                            "host `{name}` carries other message layouts (fingerprint {fp}, here {}): build every host from the same atitude-msgs (docs/icd.md)",
-                            self.fingerprint
-                        )));
-                    }
-                    if self.seen.insert(name.to_string()) {
-                        tracing::info!(peer = name, "host joined");
-                    }
-                }
-                SampleKind::Delete => gone.push(name.to_string()),
-            }
+            self.peers.token(
+                s.key_expr().as_str(),
+                s.kind() == SampleKind::Put,
+                Instant::now(),
+            )?;
         }
-        Ok(gone)
+        Ok(())
     }
 
     /// Deliver a batch of samples (topics and `done` markers), then wake
@@ -654,18 +459,16 @@ impl Inbound {
         let now = monotonic_ns();
         let mut data = false;
         for s in batch {
-            let k = s.key_expr().as_str();
-            let Some(rest) = k.strip_prefix(&self.key).and_then(|r| r.strip_prefix('/')) else {
-                continue;
-            };
-            if let Some(t) = rest.strip_prefix("t/") {
+            match self.peers.route(s.key_expr().as_str()) {
                 // topics other hosts carry for a third host are not ours
-                if let Some(d) = self.delivers.get_mut(t) {
-                    d.deliver(&s.payload().to_bytes(), now)?;
-                    data = true;
+                Route::Topic(t) => {
+                    if let Some(d) = self.delivers.get_mut(t) {
+                        d.deliver(&s.payload().to_bytes(), now)?;
+                        data = true;
+                    }
                 }
-            } else if let Some(h) = rest.strip_prefix("done/") {
-                self.done.insert(h.to_string());
+                Route::Done(h) => self.peers.done(h),
+                Route::Other => {}
             }
         }
         for d in self.delivers.values_mut() {
@@ -690,11 +493,6 @@ impl Inbound {
         let mut last_data = Instant::now();
         let mut any = false;
         let mut said_done = false;
-        // peers whose token went away, since when: Zenoh sends the token's
-        // removal on its control lane, ahead of data still in flight (the
-        // peer's last messages and its `done`), so a peer is judged gone
-        // only if its `done` has not come within a grace period
-        let mut gone_since: BTreeMap<String, Instant> = BTreeMap::new();
         loop {
             if stop.load(Ordering::SeqCst) {
                 return Err(BridgeError::Thread("stopped: the outbound side failed"));
@@ -705,11 +503,8 @@ impl Inbound {
                 }
                 .into());
             }
-            for g in self.watch()? {
-                gone_since.entry(g).or_insert_with(Instant::now);
-            }
-            gone_since.retain(|g, _| !self.done.contains(g));
-            if let Some((g, _)) = gone_since.iter().find(|(_, t)| t.elapsed() >= GONE_GRACE) {
+            self.watch()?;
+            if let Some(g) = self.peers.gone(Instant::now(), GONE_GRACE) {
                 return Err(BridgeError::Peers(format!(
                     "host `{g}` is gone: its bridge's Zenoh session closed before the run ended (its launcher stopped, it crashed, or the network between the hosts failed)"
                 )));
@@ -724,7 +519,7 @@ impl Inbound {
                     .map_err(zerr("put done"))?;
                 said_done = true;
             }
-            if said_done && self.peers.iter().all(|p| self.done.contains(p)) {
+            if said_done && self.peers.all_done() {
                 return Ok(());
             }
             let waited = last_data.elapsed();
@@ -734,12 +529,7 @@ impl Inbound {
                 self.startup_timeout + self.timeout
             };
             if waited >= limit {
-                let missing: Vec<&str> = self
-                    .peers
-                    .iter()
-                    .filter(|p| !self.seen.contains(*p))
-                    .map(String::as_str)
-                    .collect();
+                let missing = self.peers.missing();
                 return Err(BridgeError::Peers(if !missing.is_empty() {
                     format!(
                         "host(s) {} never joined within {:.1} s: is `atitude run --host …` running there, and can the bridges reach each other (hosts.*.listen / connect)?",
@@ -775,11 +565,11 @@ impl Inbound {
             // take what has queued up, then wake the readers once
             let mut batch = vec![first];
             batch.extend(self.queued(255));
-            let done_before = self.done.len();
+            let done_before = self.peers.done_count();
             if self.take(batch)? {
                 any = true;
                 last_data = Instant::now();
-            } else if self.done.len() > done_before {
+            } else if self.peers.done_count() > done_before {
                 last_data = Instant::now();
             }
         }

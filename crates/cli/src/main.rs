@@ -241,10 +241,16 @@ fn finish(c: &Common, s: &atitude_sim::Summary, run_dir: Option<&Path>) -> anyho
             None => runlog::write_json(p, s)?,
         }
     }
-    Ok(if c.check && !s.requirements_met {
-        End::RequirementsNotMet
-    } else {
-        End::Ok
+    Ok(match s.requirements {
+        atitude_sim::Verdict::NotMet if c.check => End::RequirementsNotMet,
+        atitude_sim::Verdict::NotJudged if c.check => {
+            eprintln!(
+                "note: --check: the requirements were not judged (no sample in the steady-state window from {} s): the run is shorter than it",
+                s.steady_state_start_s
+            );
+            End::Ok
+        }
+        _ => End::Ok,
     })
 }
 

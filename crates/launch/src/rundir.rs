@@ -1,4 +1,4 @@
-//! The folder of a run and its files (docs/architecture.md §4).
+//! The folder of a run and its files (docs/architecture.md §5).
 
 use std::path::{Path, PathBuf};
 

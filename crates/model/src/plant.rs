@@ -395,13 +395,20 @@ mod tests {
 
     #[test]
     fn open_loop_small_angle_rates_follow_kinematics() {
-        // T2: with no torque, ȧ from the truth matches eqs. (1)–(3) to O(|a|²).
+        // T2: with no torque, ȧ from the truth matches eqs. (1)–(3),
+        // ȧx = ωx − w0·az, ȧy = ωy − w0, ȧz = ωz + w0·ax, each axis to a
+        // share of that axis's own model rate (the neglected terms are
+        // products of two small angles, or of an angle and a rate relative
+        // to O). The rates relative to O are kept small beside the w0·a
+        // couplings, so a model without a coupling, or with its sign
+        // flipped, is off by more than the bound.
         let mut p = torque_free();
         p.initial.angles_deg = Some([2.0, -3.0, 2.5]);
-        p.initial.rates_deg_s = Some([0.01, -0.02, 0.015]);
+        p.initial.rates_deg_s = Some([0.001, -0.002, 0.0015]);
         let mut plant = PlantModel::new(&p, &mut stream(1, "plant"));
         let w0 = plant.w0_rps();
         let dt = 0.1;
+        let mut worst = [0.0f64; 3];
         for _ in 0..50 {
             let t0 = plant.truth();
             plant.step(&[0.0; 3]);
@@ -411,17 +418,23 @@ mod tests {
             let a = t1.angles_bo_rad;
             let w = t1.omega_bi_b_rps;
             let model = [w[0] - w0 * a[2], w[1] - w0, w[2] + w0 * a[0]];
-            let amag = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
             for i in 0..3 {
                 let adot = (t2.angles_bo_rad[i] - t0.angles_bo_rad[i]) / (2.0 * dt);
-                let scale = model[i].abs().max(w0);
+                let rel = (adot - model[i]).abs() / model[i].abs();
+                worst[i] = worst[i].max(rel);
                 assert!(
-                    (adot - model[i]).abs() < 2.0 * amag * scale,
-                    "axis {i}: ȧ {adot:e} vs {:e}",
-                    model[i]
+                    rel < 0.1,
+                    "axis {i}: ȧ {adot:e} vs the model's {:e} ({:.1} % off)",
+                    model[i],
+                    100.0 * rel
                 );
             }
+            // the couplings are a large share of roll and yaw: without one
+            // the model would be off by more than the bound
+            assert!((w0 * a[2]).abs() > 0.2 * model[0].abs());
+            assert!((w0 * a[0]).abs() > 0.2 * model[2].abs());
         }
+        println!("T2: worst relative error per axis {worst:?}");
     }
 
     #[test]

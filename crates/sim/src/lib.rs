@@ -11,4 +11,4 @@ pub mod trajectory;
 
 pub use atitude_scenario::{Scenario, ScenarioError};
 pub use harness::{Components, Observer, StepRecord, run};
-pub use summary::{Accumulator, Summary};
+pub use summary::{Accumulator, Summary, Verdict};

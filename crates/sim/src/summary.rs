@@ -262,6 +262,11 @@ impl Accumulator {
             pointing_ok,
             rate_ok,
             requirements_met: samples > 0 && pointing_ok.iter().chain(rate_ok.iter()).all(|&b| b),
+            requirements: match (samples > 0, pointing_ok.iter().chain(&rate_ok).all(|&b| b)) {
+                (false, _) => Verdict::NotJudged,
+                (true, true) => Verdict::Met,
+                (true, false) => Verdict::NotMet,
+            },
             settling_threshold_deg: self.cfg.settling_threshold_deg,
             settling_s,
             saturated_fraction: if self.ctl_n == 0 {
@@ -409,6 +414,10 @@ pub struct Summary {
     pub pointing_ok: [bool; 3],
     pub rate_ok: [bool; 3],
     pub requirements_met: bool,
+    /// The verdict in words: met, not met, or not judged (no sample in the
+    /// steady-state window: the run is shorter than it).
+    #[serde(default)]
+    pub requirements: Verdict,
     pub settling_threshold_deg: f64,
     pub settling_s: Option<f64>,
     pub saturated_fraction: f64,
@@ -432,6 +441,29 @@ pub struct Summary {
     pub nees_epochs: u64,
     pub nis_mean: f64,
     pub nis_mean_dof: f64,
+}
+
+/// The verdict on the requirements of a summary.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Verdict {
+    #[serde(rename = "met")]
+    Met,
+    #[serde(rename = "not met")]
+    NotMet,
+    /// No sample in the steady-state window: nothing to judge.
+    #[default]
+    #[serde(rename = "not judged (no sample in the window)")]
+    NotJudged,
+}
+
+impl std::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Verdict::Met => "MET",
+            Verdict::NotMet => "NOT MET",
+            Verdict::NotJudged => "not judged (no sample in the window)",
+        })
+    }
 }
 
 fn row3(label: &str, v: [f64; 3], fmt: impl Fn(f64) -> String) -> String {
@@ -611,11 +643,7 @@ impl std::fmt::Display for Summary {
         write!(
             f,
             "  requirements (3σ pointing and rate, method.md §8): {}",
-            if self.requirements_met {
-                "MET"
-            } else {
-                "NOT MET"
-            }
+            self.requirements
         )
     }
 }
@@ -634,11 +662,111 @@ mod tests {
             !text.contains("-0.0000") && !text.contains("pass"),
             "{text}"
         );
-        assert_eq!(text.matches("not judged").count(), 2, "{text}");
+        assert_eq!(text.matches("not judged").count(), 3, "{text}");
+        assert!(
+            text.ends_with(
+                "requirements (3σ pointing and rate, method.md §8): not judged (no sample in the window)"
+            ),
+            "{text}"
+        );
         let rms = text
             .lines()
             .find(|l| l.contains("|angle| rms"))
             .expect("rms row");
         assert_eq!(rms.matches('—').count(), 3, "{rms}");
+        let s = Accumulator::new(&SummaryCfg::default(), 0).summary();
+        assert_eq!(s.requirements, Verdict::NotJudged);
+        assert!(!s.requirements_met);
+        let json = serde_json::to_value(&s).expect("json");
+        assert_eq!(json["requirements"], "not judged (no sample in the window)");
+    }
+
+    /// The nearest-rank p99.7 on series with a known answer: the
+    /// ⌈0.997·n⌉-th smallest, whatever the order.
+    #[test]
+    fn the_p997_is_the_nearest_rank() {
+        let mut v: Vec<f64> = (1..=1000).rev().map(f64::from).collect();
+        assert_eq!(nearest_rank(&mut v, 0.997), 997.0);
+        let mut v: Vec<f64> = (1..=10).map(f64::from).collect();
+        assert_eq!(nearest_rank(&mut v, 0.997), 10.0);
+        // n = 334: ⌈332.998⌉ = 333
+        let mut v: Vec<f64> = (0..334).map(|i| f64::from((i * 7919) % 334)).collect();
+        assert_eq!(nearest_rank(&mut v, 0.997), 332.0);
+        let mut v = vec![5.0];
+        assert_eq!(nearest_rank(&mut v, 0.997), 5.0);
+        assert!(nearest_rank(&mut [], 0.997).is_nan());
+        // the median of 1..=5
+        let mut v = vec![3.0, 1.0, 5.0, 2.0, 4.0];
+        assert_eq!(nearest_rank(&mut v, 0.5), 3.0);
+    }
+
+    /// A synthetic run of 10 Hz truth samples whose |angles| are `angle_deg(t)`.
+    fn feed(acc: &mut Accumulator, steps: u64, angle_deg: impl Fn(f64) -> [f64; 3]) {
+        use atitude_model::types::{Estimate, GyroSample, GyroTruth, Truth};
+        for k in 0..=steps {
+            let t_ns = k * 100_000_000;
+            let t = atitude_model::ns_to_s(t_ns);
+            let truth = Truth {
+                k,
+                t_ns,
+                angles_bo_rad: angle_deg(t).map(|a| a * DEG),
+                ..Truth::default()
+            };
+            let (g, gt) = (GyroSample::default(), GyroTruth::default());
+            let e = Estimate {
+                k,
+                t_ns,
+                angles_rad: truth.angles_bo_rad,
+                ..Estimate::default()
+            };
+            acc.on_step(&StepRecord {
+                truth: &truth,
+                gyro: &g,
+                gyro_truth: &gt,
+                horizon: None,
+                sun: None,
+                estimate: &e,
+                command: None,
+            });
+        }
+    }
+
+    /// Settling: the first time after which every |angle| stays below the
+    /// threshold (0.1°) to the end: the step after the last one at or above
+    /// it; never, if the run ends above it; the worst run of a pool.
+    #[test]
+    fn settling_is_the_step_after_the_last_one_above_the_threshold() {
+        let cfg = SummaryCfg {
+            steady_state_start_s: 0.0,
+            ..SummaryCfg::default()
+        };
+        // 1° decaying to 0.1° at 23.0259 s (1 · e^(−t/10)); the sample at
+        // 23.0 s is the last at or above it
+        let decay = |t: f64| [(-t / 10.0f64).exp(), 0.0, 0.0];
+        let mut a = Accumulator::new(&cfg, 0);
+        feed(&mut a, 1000, decay);
+        let s = a.clone().summary().settling_s.expect("settles");
+        assert!((s - 23.1).abs() < 1e-9, "{s}");
+        // yaw back above the threshold at 50 s for one sample: 50.1 s
+        let mut b = Accumulator::new(&cfg, 0);
+        feed(&mut b, 1000, |t| {
+            let mut a = decay(t);
+            a[2] = if (t - 50.0).abs() < 1e-9 { -0.1 } else { 0.0 };
+            a
+        });
+        let s = b.clone().summary().settling_s.expect("settles");
+        assert!((s - 50.1).abs() < 1e-9, "{s}");
+        // pooled: the worst run
+        let mut pool = a.clone();
+        pool.merge(&b);
+        assert!((pool.summary().settling_s.expect("settles") - 50.1).abs() < 1e-9);
+        // never below it: not settled
+        let mut c = Accumulator::new(&cfg, 0);
+        feed(&mut c, 1000, |_| [0.0, 0.2, 0.0]);
+        assert_eq!(c.summary().settling_s, None);
+        // below it from the start: 0
+        let mut d = Accumulator::new(&cfg, 0);
+        feed(&mut d, 100, |_| [0.0, 0.05, 0.0]);
+        assert_eq!(d.summary().settling_s, Some(0.0));
     }
 }
