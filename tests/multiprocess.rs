@@ -475,15 +475,11 @@ fn the_one_cpu_example_runs_the_loop_on_cpu_0_and_meets_the_requirements() {
     let others: Vec<usize> = mine.iter().copied().filter(|&c| c != 0).collect();
     let off_loop =
         atitude_runtime::sched::cpu_list(if others.is_empty() { &mine } else { &others });
-    for (role, cpus) in [
-        ("plant", "0"),
-        ("gyro", "0"),
-        ("horizon", "0"),
-        ("sun", "0"),
-        ("estimator", "0"),
-        ("controller", "0"),
-        ("recorder", off_loop.as_str()),
-    ] {
+    for r in atitude_msgs::LOOP.roles() {
+        let (role, cpus) = match r.kind {
+            atitude_msgs::graph::Kind::Recorder => (r.name, off_loop.as_str()),
+            _ => (r.name, "0"),
+        };
         let started = started_line(&out, role);
         let want = format!("cpus=\"{cpus}\"");
         assert!(started.contains(&want), "{role}: want {want} in {started}");

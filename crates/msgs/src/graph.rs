@@ -16,6 +16,10 @@ use std::borrow::Cow;
 use crate::Message;
 use crate::{Command, Estimate, Gyro, GyroTruth, Header, Horizon, Progress, Ready, Sun, Truth};
 
+/// The first part of every topic's service name (`atitude/truth`), and of
+/// the Zenoh keys of a run that spans hosts.
+pub const NAMESPACE: &str = "atitude";
+
 /// How often a topic carries a message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Rate {
@@ -63,7 +67,10 @@ impl TopicSpec {
     /// The name without the `atitude/` prefix (`truth`), as scenario files,
     /// CSV exports and Zenoh keys spell it.
     pub fn short(&self) -> &'static str {
-        self.name.strip_prefix("atitude/").unwrap_or(self.name)
+        self.name
+            .strip_prefix(NAMESPACE)
+            .and_then(|n| n.strip_prefix('/'))
+            .unwrap_or(self.name)
     }
 
     /// Subscriber queue depth for `q` base steps per queue unit.

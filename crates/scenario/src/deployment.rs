@@ -205,7 +205,7 @@ impl Scenario {
                     }
                 })
                 .collect();
-            format!("atitude/{name}")
+            format!("{}/{name}", atitude_msgs::graph::NAMESPACE)
         })
     }
 
