@@ -7,15 +7,21 @@ rustup component add rustfmt clippy >/dev/null 2>&1 || true
 if [ ! -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] && [ -z "${ATITUDE_FONT:-}" ] && command -v apt-get >/dev/null 2>&1; then
   apt-get update -qq && apt-get install -y -qq fonts-dejavu-core >/dev/null
 fi
-# the Python example component: a venv with the iceoryx2 package of the
-# same version as the Rust crate (examples/python/requirements.txt)
+# Python: a venv with the iceoryx2 package of the same version as the Rust
+# crate, for the Python example component (examples/python/requirements.txt),
+# and the independent readers the tests use (tests/python/requirements.txt).
+# Installed again whenever either list changes.
 py=target/pyenv/bin/python
-if ! "$py" -c 'import iceoryx2, sys; sys.exit(0 if iceoryx2.__name__ else 1)' >/dev/null 2>&1; then
-  if ! python3 -m venv target/pyenv >/dev/null 2>&1; then
+stamp=target/pyenv/.requirements.sha256
+want=$(cat examples/python/requirements.txt tests/python/requirements.txt | sha256sum | cut -d' ' -f1)
+if [ ! -x "$py" ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+  if [ ! -x "$py" ] && ! python3 -m venv target/pyenv >/dev/null 2>&1; then
     if command -v apt-get >/dev/null 2>&1; then
       apt-get update -qq && apt-get install -y -qq python3-venv >/dev/null
     fi
     python3 -m venv target/pyenv
   fi
-  "$py" -m pip install -q --disable-pip-version-check -r examples/python/requirements.txt
+  "$py" -m pip install -q --disable-pip-version-check \
+    -r examples/python/requirements.txt -r tests/python/requirements.txt
+  echo "$want" >"$stamp"
 fi

@@ -231,7 +231,7 @@ fn multiprocess_campaign_equals_the_in_process_one() {
     let b = std::fs::read_to_string(dir.join("ip/campaign.json")).expect("campaign.json");
     assert_eq!(a, b, "multi-process and in-process campaigns differ");
     for i in 0..3 {
-        assert!(dir.join(format!("mp/runs/run-{i:04}/record.log")).exists());
+        assert!(dir.join(format!("mp/runs/run-{i:04}/flight.mcap")).exists());
     }
     common::nothing_left(pid, &dir);
     let _ = std::fs::remove_dir_all(&dir);

@@ -430,7 +430,7 @@ fn sigkill_of_each_role_stops_the_run_cleanly() {
         );
         let x = std::process::Command::new(env!("CARGO_BIN_EXE_atitude"))
             .arg("export")
-            .arg(out.join("record.log"))
+            .arg(out.join("flight.mcap"))
             .output()
             .expect("export");
         assert!(

@@ -38,6 +38,7 @@ fn every_consumer_agrees_with_the_graph() {
         None,
         &RunDir::new(&dir),
         &Domain::unique(),
+        None,
     )
     .expect("specs (build first: cargo build --release --workspace)");
     for (spec, role) in specs.iter().zip(LOOP.roles()) {

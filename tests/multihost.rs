@@ -240,9 +240,9 @@ fn a_host_that_goes_away_stops_the_other_naming_it() {
     let fsw = host(&sc, "fsw", &fsw_out, &["--duration", "100000"]);
     let sim = host(&sc, "sim", &sim_out, &["--duration", "100000"]);
     // wait until the loop runs: the recorder has logged a few hundred kB
-    let log = sim_out.join("record.log");
+    let log = sim_out.join("flight.mcap");
     let t0 = Instant::now();
-    while std::fs::metadata(&log).map_or(0, |m| m.len()) < 500_000 {
+    while std::fs::metadata(&log).map_or(0, |m| m.len()) < 150_000 {
         assert!(
             t0.elapsed() < Duration::from_secs(60),
             "the two-host loop did not start"

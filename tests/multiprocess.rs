@@ -181,8 +181,8 @@ fn killed_component_stops_the_run_and_the_log_stays_readable() {
     let dir = scratch("kill");
     let out = dir.join("run");
     let child = start_run("launch/nominal.toml", &out, &["--duration", "200000"]);
-    // wait until the loop is well under way: the log holds > 2 MB
-    let log = out.join("record.log");
+    // wait until the loop is well under way: the log holds > 2 MB (≈ 180 s)
+    let log = out.join("flight.mcap");
     let t0 = Instant::now();
     while std::fs::metadata(&log).map(|m| m.len()).unwrap_or(0) < 2_000_000 {
         assert!(
@@ -316,7 +316,7 @@ fn realtime_loop_meets_requirements_with_latency_statistics_and_report() {
     // consistent with every tick, a miss more than one period behind it
     let period_ns = 2_000_000i128; // 0.1 s / pace 50
     let ticks: Vec<(i128, i128)> = common::exported(
-        &out.join("record.log"),
+        &out.join("flight.mcap"),
         "truth",
         &["header_step", "tick_mono_ns"],
     )
@@ -487,7 +487,7 @@ fn the_one_cpu_example_runs_the_loop_on_cpu_0_and_meets_the_requirements() {
     let lat = &s["latency"];
     // 0.1 s simulated per tick / pace 100 = 1 ms of wall time: the median
     // interval between the plant's tick stamps, ± 2 %
-    let ticks = common::exported(&out.join("record.log"), "truth", &["tick_mono_ns"]);
+    let ticks = common::exported(&out.join("flight.mcap"), "truth", &["tick_mono_ns"]);
     let mut d: Vec<u64> = ticks.windows(2).map(|w| w[1][0] - w[0][0]).collect();
     d.sort_unstable();
     let median_us = d[d.len() / 2] as f64 / 1e3;

@@ -20,7 +20,7 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
 fn export(run: &Path) {
     let x = Command::new(env!("CARGO_BIN_EXE_atitude"))
         .arg("export")
-        .arg(run.join("record.log"))
+        .arg(run.join("flight.mcap"))
         .output()
         .expect("export");
     assert!(x.status.success(), "{}", String::from_utf8_lossy(&x.stderr));

@@ -9,7 +9,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-use common::root;
+use common::{python, root};
 
 fn atitude() -> Command {
     Command::new(env!("CARGO_BIN_EXE_atitude"))
@@ -22,22 +22,11 @@ fn scratch(name: &str) -> PathBuf {
     d
 }
 
-/// The Python of the environment launch/setup.sh makes.
 /// One multi-process run at a time: on a 2-core machine, a realtime run
 /// beside two lockstep ones would miss its deadlines for no fault of its own.
 fn serial() -> std::sync::MutexGuard<'static, ()> {
     static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-fn python() -> PathBuf {
-    let p = root().join("target/pyenv/bin/python");
-    assert!(
-        p.exists(),
-        "{} missing: run launch/setup.sh (launch/test.sh does)",
-        p.display()
-    );
-    p
 }
 
 fn json(path: &Path) -> serde_json::Value {
@@ -221,7 +210,7 @@ fn replay_reproduces_the_recorded_outputs_bit_for_bit() {
         .output()
         .expect("atitude run");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let log = out.join("record.log");
+    let log = out.join("flight.mcap");
     let roles: Vec<_> = atitude_msgs::LOOP
         .roles()
         .iter()

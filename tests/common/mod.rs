@@ -128,6 +128,18 @@ pub fn leftovers(launcher_pid: u32) -> Vec<String> {
     v
 }
 
+/// The Python of the environment launch/setup.sh makes (with the iceoryx2,
+/// mcap, mcap-ros2-support and websockets packages).
+pub fn python() -> PathBuf {
+    let p = root().join("target/pyenv/bin/python");
+    assert!(
+        p.exists(),
+        "{} missing: run launch/setup.sh (launch/test.sh does)",
+        p.display()
+    );
+    p
+}
+
 /// A fresh scratch folder for test `name` of this process.
 pub fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("atitude-{name}-{}", std::process::id()));

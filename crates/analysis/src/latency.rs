@@ -125,16 +125,9 @@ pub fn of_run(sc: &Scenario, records: &[Record]) -> LatencyReport {
     }
 }
 
-/// The hops of `graph`: every role that answers stream inputs, from each
-/// input that drives it to its output (the clock runs on its own).
+/// The hops of `graph` ([`Graph::hops`]).
 fn hops(graph: &Graph) -> Vec<(TopicId, &'static str, TopicId)> {
-    graph
-        .roles()
-        .iter()
-        .filter(|r| r.kind == Kind::Loop)
-        .filter_map(|r| r.output().map(|o| (r, o)))
-        .flat_map(|(r, o)| r.drives().map(move |i| (i, r.name, o)))
-        .collect()
+    graph.hops()
 }
 
 /// Compute the report from a log of `graph`'s loop. `base_period_wall_ns`

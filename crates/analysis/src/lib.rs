@@ -15,6 +15,7 @@
 pub mod campaign;
 pub mod diff;
 pub mod latency;
+pub mod layout;
 pub mod plot;
 pub mod report;
 pub mod runlog;

@@ -2,7 +2,8 @@
 //! written by `atitude sim --out` or `atitude run`: the paper's Fig. 2
 //! (true angles), Fig. 3 (true body rates), Fig. 4 per axis (estimation
 //! error with ±1σ and ±3σ), drifts, wheel torques and momenta, pointing and
-//! rate against the requirement lines, and latency histograms.
+//! rate against the requirement lines, and the latency of every hop by
+//! percentile.
 
 use std::collections::HashMap;
 use std::fmt::Write as _;
@@ -245,8 +246,18 @@ impl Run<'_> {
     }
 }
 
-/// Write the plots and `report.md`; returns the files written.
+/// Write the plots and `report.md`; returns the files written. The latency
+/// comes from the run folder's flight log, if it has one.
 pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    report_with(dir, None)
+}
+
+/// [`report`], with the latency of the run already at hand (`atitude run`
+/// has just computed it: the log is not read again).
+pub fn report_with(
+    dir: &Path,
+    known: Option<&crate::latency::LatencyReport>,
+) -> anyhow::Result<Vec<PathBuf>> {
     font()?;
     let sc = Scenario::load(&dir.join("scenario.toml"))
         .or_else(|_| Scenario::parse("", &dir.join("scenario.toml")))
@@ -274,7 +285,7 @@ pub fn report(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     drifts(&r)?;
     wheels(&r)?;
     requirements(&r)?;
-    let latency_md = latency(&r)?;
+    let latency_md = latency(&r, known)?;
     markdown(&r, &latency_md)?;
     Ok(r.out.into_inner())
 }
@@ -497,20 +508,24 @@ fn requirements(r: &Run<'_>) -> anyhow::Result<()> {
 }
 
 /// The latency plot of a multi-process run, and its table for `report.md`.
-fn latency(r: &Run<'_>) -> anyhow::Result<String> {
-    let mut latency_md = String::new();
-    let log = r.dir.join("record.log");
-    if log.exists() {
-        let contents = atitude_runtime::log::read(&log)?;
-        let rep = crate::latency::of_run(&r.sc, &contents.records);
-        latency_md = format!("```\n{rep}```\n");
-        let samples: Vec<&(String, Vec<f64>)> =
-            rep.samples.iter().filter(|s| !s.1.is_empty()).collect();
-        if !samples.is_empty() {
-            r.png("latency.png", 1, &|a| latency_panel(&a[0], &samples))?;
+fn latency(r: &Run<'_>, known: Option<&crate::latency::LatencyReport>) -> anyhow::Result<String> {
+    let log = r.dir.join("flight.mcap");
+    let read;
+    let rep = match known {
+        Some(rep) => rep,
+        None if log.exists() => {
+            let contents = atitude_runtime::log::read(&log)?;
+            read = crate::latency::of_run(&r.sc, &contents.records);
+            &read
         }
+        None => return Ok(String::new()),
+    };
+    let samples: Vec<&(String, Vec<f64>)> =
+        rep.samples.iter().filter(|s| !s.1.is_empty()).collect();
+    if !samples.is_empty() {
+        r.png("latency.png", 1, &|a| latency_panel(&a[0], &samples))?;
     }
-    Ok(latency_md)
+    Ok(format!("```\n{rep}```\n"))
 }
 
 /// `report.md`: the summary and every plot with its caption.
@@ -567,41 +582,70 @@ fn markdown(r: &Run<'_>, latency_md: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Histogram of each latency series, log-spaced bins from 1 µs to 100 ms.
+/// The latency of every hop and of the whole chain against its percentile,
+/// as HdrHistogram's plots show it: x is 1/(1 − q) on a log axis (labelled
+/// 0 %, 90 %, 99 %, 99.9 %, …), so the tail, p99.9 and the maximum are as
+/// visible as the median; y is the latency on a log axis.
 fn latency_panel(area: &Area<'_>, samples: &[&(String, Vec<f64>)]) -> anyhow::Result<()> {
-    let bins: Vec<f64> = (0..=50).map(|i| 10f64.powf(i as f64 / 10.0)).collect();
+    // at most this many nines: the largest sample set decides
+    let n_max = samples.iter().map(|s| s.1.len()).max().unwrap_or(1).max(2) as f64;
+    let x_max = n_max;
     let mut curves = Vec::new();
-    let mut ymax = 1.0f64;
+    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
     for s in samples {
-        let n = s.1.len() as f64;
-        let mut counts = vec![0usize; bins.len() - 1];
-        for &v in &s.1 {
-            if let Some(i) = bins.windows(2).position(|w| v >= w[0] && v < w[1]) {
-                counts[i] += 1;
-            }
+        let mut v: Vec<f64> =
+            s.1.iter()
+                .copied()
+                .filter(|x| x.is_finite() && *x > 0.0)
+                .collect();
+        if v.is_empty() {
+            continue;
         }
-        let pts: Vec<(f64, f64)> = bins
-            .windows(2)
-            .zip(&counts)
-            .map(|(w, &c)| ((w[0] * w[1]).sqrt(), 100.0 * c as f64 / n))
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        // 200 points, evenly spaced in log(1/(1 − q)), up to the maximum
+        let top = (n as f64).ln();
+        let pts: Vec<(f64, f64)> = (0..=200)
+            .map(|i| {
+                let x = (top * i as f64 / 200.0).exp();
+                let q = 1.0 - 1.0 / x;
+                let idx = ((q * n as f64).ceil() as usize).clamp(1, n) - 1;
+                (x, v[idx])
+            })
             .collect();
-        ymax = pts.iter().map(|p| p.1).fold(ymax, f64::max);
+        lo = lo.min(v[0]);
+        hi = hi.max(v[n - 1]);
         curves.push((s.0.clone(), pts));
+    }
+    if curves.is_empty() {
+        return Ok(());
     }
     let mut chart = ChartBuilder::on(area)
         .caption(
-            "latency per hop and end to end (share of samples per bin)",
+            "latency per hop and end to end, by percentile",
             ("sans-serif", 20),
         )
         .margin(10)
         .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d((1f64..100_000f64).log_scale(), 0f64..ymax * 1.1)
+        .y_label_area_size(70)
+        .build_cartesian_2d(
+            (1f64..x_max).log_scale(),
+            ((lo * 0.8).max(0.1)..hi * 1.25).log_scale(),
+        )
         .map_err(err)?;
     chart
         .configure_mesh()
-        .x_desc("latency [µs]")
-        .y_desc("samples [%]")
+        .x_desc("percentile")
+        .y_desc("latency [µs]")
+        .x_label_formatter(&|x| {
+            let q = 100.0 * (1.0 - 1.0 / x);
+            if q < 0.5 {
+                "0 %".to_string()
+            } else {
+                let digits = (-(1.0 - q / 100.0).log10()).round().max(2.0) as usize - 2;
+                format!("{q:.digits$} %")
+            }
+        })
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(err)?;
@@ -613,5 +657,5 @@ fn latency_panel(area: &Area<'_>, samples: &[&(String, Vec<f64>)]) -> anyhow::Re
             .label(name.as_str())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
     }
-    legend(&mut chart, SeriesLabelPosition::UpperRight)
+    legend(&mut chart, SeriesLabelPosition::UpperLeft)
 }

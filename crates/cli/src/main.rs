@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use atitude_analysis::runlog;
 use atitude_launch::Outcome;
-use atitude_msgs::graph::{BRIDGE, LOOP};
+use atitude_msgs::graph::{BRIDGE, LOOP, VIEWER};
 use atitude_runtime::exit;
 use atitude_scenario::{Scenario, ScenarioError};
 use atitude_sim::Components;
@@ -101,13 +101,19 @@ struct RunArgs {
     out: Option<PathBuf>,
     /// In a scenario with [hosts]: the host this machine is. Only its roles
     /// and its Zenoh bridge run here (docs/multihost.md).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "live")]
     host: Option<String>,
+    /// Serve the run live over the Foxglove WebSocket protocol while it
+    /// runs (one more process, the viewer role, that holds nobody): in
+    /// Foxglove, Open connection → Foxglove WebSocket → ws://ADDR, then
+    /// import the run folder's foxglove-layout.json.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = atitude_msgs::graph::VIEWER_ADDR)]
+    live: Option<String>,
 }
 
 #[derive(clap::Args)]
 struct ExportArgs {
-    /// A recorder log (record.log in a run folder).
+    /// A recorder log (flight.mcap in a run folder).
     log: PathBuf,
     /// Folder for the CSV files [default: <log folder>/export].
     #[arg(long)]
@@ -165,7 +171,7 @@ struct McArgs {
 
 #[derive(clap::Args)]
 struct ReplayArgs {
-    /// A recorder log (record.log in a run folder; its scenario.toml is read too).
+    /// A recorder log (flight.mcap in a run folder; its scenario.toml is read too).
     log: PathBuf,
     /// The role to replay.
     #[arg(long)]
@@ -221,6 +227,7 @@ fn role_failed(role: &str) -> End {
     match LOOP.role(role) {
         Some(r) => End::RoleFailed(exit::role_failed(r)),
         None if role == BRIDGE.name => End::RoleFailed(exit::role_failed(&BRIDGE)),
+        None if role == VIEWER.name => End::RoleFailed(exit::role_failed(&VIEWER)),
         None => End::Failed,
     }
 }
@@ -285,7 +292,7 @@ fn sim(a: SimArgs) -> anyhow::Result<End> {
             "wrote {}/{{scenario.toml,trajectory.csv,summary.txt,summary.json}}",
             dir.display()
         );
-        auto_report(dir);
+        auto_report(dir, None);
     }
     finish(&a.common, &summary, None)
 }
@@ -305,7 +312,21 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
         Ok(s) => s,
         Err(e) => return Ok(e),
     };
-    let here = match atitude_launch::specs::roles_here(&LOOP, &sc, a.host.as_deref()) {
+    if let Some(addr) = &a.live
+        && addr.parse::<std::net::SocketAddr>().is_err()
+    {
+        return Ok(End::Config(format!(
+            "--live {addr}: not an address to serve on (IP:PORT, e.g. {}); put --live after the scenario, or write --live=ADDR",
+            atitude_msgs::graph::VIEWER_ADDR
+        )));
+    }
+    let with_viewer = LOOP.clone().with(VIEWER);
+    let graph = if a.live.is_some() {
+        &with_viewer
+    } else {
+        &LOOP
+    };
+    let here = match atitude_launch::specs::roles_here(graph, &sc, a.host.as_deref()) {
         Ok(r) => r,
         Err(e) => return Ok(End::Config(e.to_string())),
     };
@@ -331,19 +352,24 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
         sc.clock,
         dir.display()
     );
-    let outcome = atitude_launch::run(&LOOP, &sc, &dir, a.host.as_deref(), |line| {
-        println!("  {line}")
-    })?;
+    let opts = atitude_launch::Options {
+        graph: &LOOP,
+        host: a.host.as_deref(),
+        progress: true,
+        live: a.live.as_deref(),
+    };
+    let outcome =
+        atitude_launch::run_observed(&opts, &sc, &dir, &mut (), |line| println!("  {line}"))?;
     match outcome {
         Outcome::Ok(out) => {
             let (summary, latency) = *out;
             println!("{summary}");
             print!("{latency}");
             println!(
-                "wrote {}/{{record.log,logs/,trajectory.csv,summary.txt,summary.json}}",
+                "wrote {}/{{flight.mcap,foxglove-layout.json,logs/,trajectory.csv,summary.txt,summary.json}}",
                 dir.display()
             );
-            auto_report(&dir);
+            auto_report(&dir, Some(&latency));
             finish(&a.common, &summary, Some(&dir))
         }
         Outcome::Failed { role, message } => {
@@ -351,7 +377,7 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
             if primary {
                 eprintln!(
                     "  the recorder's log up to the failure: atitude export {}",
-                    dir.join("record.log").display()
+                    dir.join("flight.mcap").display()
                 );
             }
             Ok(role_failed(&role))
@@ -409,7 +435,7 @@ fn latency(a: LatencyArgs) -> anyhow::Result<End> {
             )));
         }
     };
-    let contents = match atitude_runtime::log::read(&a.run_dir.join("record.log")) {
+    let contents = match atitude_runtime::log::read(&a.run_dir.join("flight.mcap")) {
         Ok(c) => c,
         Err(e) => return Ok(End::Config(e.to_string())),
     };
@@ -433,8 +459,8 @@ fn report(a: ReportArgs) -> anyhow::Result<End> {
 }
 
 /// The report at the end of a run; a failure to plot is reported, not fatal.
-fn auto_report(dir: &Path) {
-    match atitude_analysis::report::report(dir) {
+fn auto_report(dir: &Path, latency: Option<&atitude_analysis::latency::LatencyReport>) {
+    match atitude_analysis::report::report_with(dir, latency) {
         Ok(files) => println!(
             "wrote {} and {} plots",
             dir.join("report.md").display(),
@@ -619,13 +645,14 @@ fn parse() -> Cli {
 `atitude sim` runs a scenario in one process; `atitude run` runs the same scenario as {} processes \
 ({roles}) over iceoryx2 shared memory, and gives the same trajectory bit for bit.\n\n\
 Exit codes: {} done, {} error, {} bad scenario or arguments; a role of `atitude run` failed: {}; \
-{} the Zenoh bridge of a multi-host run failed; {} interrupted.",
+{} the Zenoh bridge of a multi-host run failed; {} the live viewer (--live) failed; {} interrupted.",
         LOOP.roles().len(),
         exit::DONE,
         exit::FAILED,
         exit::CONFIG,
         codes.join(", "),
         exit::role_failed(&BRIDGE),
+        exit::role_failed(&VIEWER),
         exit::INTERRUPTED
     );
     let replayable: Vec<&str> = atitude_launch::replay::replayable(&LOOP)
@@ -650,6 +677,8 @@ fn main() -> ExitCode {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
     let cli = parse();
+    // the command's own events (ATITUDE_LOG=debug shows the phases of a run)
+    atitude_runtime::init_tracing_with("atitude", "warn");
     let r = match cli.cmd {
         Cmd::Sim(a) => sim(a),
         Cmd::Run(a) => run(a),

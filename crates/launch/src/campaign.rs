@@ -33,6 +33,7 @@ impl RunOne for MultiProcess {
             graph: &LOOP,
             host: None,
             progress: false,
+            live: None,
         };
         match run_observed(&opts, sc, &dir, obs, |_| {}) {
             Ok(Outcome::Ok(_)) => Ok(()),

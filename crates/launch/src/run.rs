@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use atitude_analysis::latency::LatencyReport;
 use atitude_analysis::runlog;
-use atitude_msgs::graph::{Graph, Rate};
+use atitude_msgs::graph::{Graph, Kind, Rate};
 use atitude_runtime::domain::{self, Domain};
 use atitude_runtime::log::Record;
 use atitude_scenario::{Clock, Scenario};
@@ -52,6 +52,9 @@ pub struct Options<'a> {
     pub host: Option<&'a str>,
     /// Show the progress bar.
     pub progress: bool,
+    /// Serve the run live (Foxglove WebSocket) on this address: the graph
+    /// runs with the viewer role ([`atitude_msgs::graph::VIEWER`]).
+    pub live: Option<&'a str>,
 }
 
 /// Run the loop of `sc` into `dir`; `say` receives one line per event.
@@ -66,6 +69,7 @@ pub fn run(
         graph,
         host,
         progress: true,
+        live: None,
     };
     run_observed(&opts, sc, dir, &mut (), say)
 }
@@ -79,7 +83,14 @@ pub fn run_observed(
     extra: &mut dyn Observer,
     mut say_out: impl FnMut(&str),
 ) -> anyhow::Result<Outcome> {
-    let graph = opts.graph;
+    let with_viewer;
+    let graph = match opts.live {
+        Some(_) => {
+            with_viewer = opts.graph.clone().with(atitude_msgs::graph::VIEWER);
+            &with_viewer
+        }
+        None => opts.graph,
+    };
     let rd = RunDir::new(dir);
     fs::create_dir_all(rd.logs()).with_context(|| format!("creating {}", rd.dir.display()))?;
     // every event line also goes to events.log, written as it happens
@@ -92,6 +103,16 @@ pub fn run_observed(
     };
     fs::write(rd.scenario(), sc.resolved_toml()?)
         .with_context(|| format!("writing {}", rd.scenario().display()))?;
+    // a viewer's account is of this run only
+    let _ = fs::remove_file(rd.viewer_stats());
+    // before the run: a live view can use it at once
+    let layout = atitude_analysis::layout::write(&rd.dir, graph)?;
+    if let Some(addr) = opts.live {
+        say(&format!(
+            "live view: ws://{addr} (Foxglove: Open connection → Foxglove WebSocket; then Layouts → Import {})",
+            layout.display()
+        ));
+    }
     for d in domain::clean_stale(false) {
         say(&format!(
             "removed stale iceoryx2 resources of an earlier run (domain {})",
@@ -105,7 +126,7 @@ pub fn run_observed(
     // loop's CPUs too, until the processes are gone
     let moved = off_loop_cpus(sc, &here).as_deref().and_then(Moved::to);
     let dom = Domain::unique();
-    let specs = process_specs(graph, sc, &here, opts.host, &rd, &dom)?;
+    let specs = process_specs(graph, sc, &here, opts.host, &rd, &dom, opts.live)?;
     if let Some(h) = opts.host {
         let c = sc.crossing(graph, h);
         let list = |v: &[atitude_msgs::TopicId]| {
@@ -133,6 +154,11 @@ pub fn run_observed(
     tracing::debug!(removed, "domain resources removed");
     let report = report?;
     let wall = t0.elapsed().as_secs_f64();
+    if opts.live.is_some()
+        && let Some(line) = viewer_line(&rd)
+    {
+        say(&line);
+    }
     if report.interrupted {
         return Ok(Outcome::Interrupted);
     }
@@ -152,7 +178,7 @@ pub fn run_observed(
             wall_s: wall,
         });
     }
-    let (summary, latency) = outputs(sc, &rd, &report, extra, &mut say)?;
+    let (summary, latency) = outputs(graph, sc, &rd, &report, extra, &mut say)?;
     say(&format!(
         "{} processes, {} messages logged, {:.2} s wall ({:.0} simulated s per wall s)",
         specs.len(),
@@ -163,9 +189,33 @@ pub fn run_observed(
     Ok(Outcome::Ok(Box::new((summary, latency.0))))
 }
 
+/// What the live viewer said it did (its `viewer.json`), in one line.
+fn viewer_line(rd: &RunDir) -> Option<String> {
+    let text = fs::read_to_string(rd.viewer_stats()).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let sum = |key: &str| -> u64 {
+        v["channels"]
+            .as_array()
+            .map(|cs| cs.iter().filter_map(|c| c[key].as_u64()).sum())
+            .unwrap_or(0)
+    };
+    let lost: u64 = v["lost_before_the_viewer"]
+        .as_object()
+        .map(|m| m.values().filter_map(|x| x.as_u64()).sum())
+        .unwrap_or(0);
+    Some(format!(
+        "live view: {} client(s), {} messages sent, {} held back over the rate limit, {lost} lost before the viewer read them ({})",
+        v["clients_total"].as_u64().unwrap_or(0),
+        sum("sent"),
+        sum("over_rate"),
+        rd.viewer_stats().display()
+    ))
+}
+
 /// The summary, trajectory and latency of a finished run, from the
 /// recorder's log; and the number of messages logged.
 fn outputs(
+    graph: &Graph,
     sc: &Scenario,
     rd: &RunDir,
     report: &Report,
@@ -173,23 +223,49 @@ fn outputs(
     say: &mut dyn FnMut(&str),
 ) -> anyhow::Result<(Summary, (LatencyReport, usize))> {
     let realtime = sc.clock == Clock::Realtime;
+    let t0 = Instant::now();
     let contents = atitude_runtime::log::read(&rd.log())?;
+    tracing::debug!(s = t0.elapsed().as_secs_f64(), "log read");
     if let Some((at, why)) = &contents.tail {
         say(&format!(
             "warning: {}: {why} at byte {at}",
             rd.log().display()
         ));
     }
+    // beside the summary and trajectory: the recorder's log compressed,
+    // with the derived channels for viewers
     let mut left_out = 0;
-    let summary = runlog::outputs(sc, Some(&rd.dir), |obs| {
-        left_out = runlog::replay(
-            &contents.records,
-            sc.n_steps(),
-            realtime,
-            &mut runlog::Tee(obs, extra),
-        )?;
-        Ok(())
-    })?;
+    let (compacted, summary) = std::thread::scope(|s| {
+        let compacting = s.spawn(|| {
+            let t = Instant::now();
+            let r = atitude_runtime::log::compact(&rd.log(), graph, sc.ctl_steps(), &contents);
+            tracing::debug!(s = t.elapsed().as_secs_f64(), "log compacted");
+            r
+        });
+        let t = Instant::now();
+        let summary = runlog::outputs(sc, Some(&rd.dir), |obs| {
+            left_out = runlog::replay(
+                &contents.records,
+                sc.n_steps(),
+                realtime,
+                &mut runlog::Tee(obs, extra),
+            )?;
+            Ok(())
+        });
+        tracing::debug!(s = t.elapsed().as_secs_f64(), "summary and trajectory");
+        (compacting.join(), summary)
+    });
+    let summary = summary?;
+    match compacted {
+        Ok(Ok(())) => {}
+        // the recorder's log is whole and readable: only smaller and
+        // without the viewers' channels is lost
+        Ok(Err(e)) => say(&format!(
+            "warning: the log was not compacted, it stays as the recorder wrote it: {}",
+            atitude_runtime::exit::chain(&e)
+        )),
+        Err(_) => say("warning: compacting the log panicked; it stays as the recorder wrote it"),
+    }
     if left_out > 0 {
         say(&format!(
             "{left_out} of {} steps lack a truth, gyro or estimate message in the log (a role was down): left out of the summary and trajectory",
@@ -208,7 +284,9 @@ fn outputs(
             list.join(", ")
         ));
     }
+    let t = Instant::now();
     let latency = atitude_analysis::latency::of_run(sc, &contents.records);
+    tracing::debug!(s = t.elapsed().as_secs_f64(), "latency");
     runlog::write_summary(&rd.dir, sc, &summary, Some(&latency))?;
     Ok((summary, (latency, contents.records.len())))
 }
@@ -253,6 +331,15 @@ fn last_error(path: &Path) -> Option<String> {
 /// run was stopped and is not the role that failed. That publisher had
 /// stopped answering.
 fn stalled(graph: &Graph, rd: &RunDir, exits: &[(String, Exit)], failed: &str) -> Option<String> {
+    // the log is the recorder's: when the recorder failed, where it stops
+    // says where the recorder stopped, not where the loop did; and a
+    // failed viewer stopped a loop that was running well
+    if graph
+        .role(failed)
+        .is_some_and(|r| matches!(r.kind, Kind::Recorder | Kind::Viewer))
+    {
+        return None;
+    }
     let contents = atitude_runtime::log::read(&rd.log()).ok()?;
     // commands come once per control period: compare the streams only
     let streams: Vec<_> = watched(graph)

@@ -16,7 +16,7 @@ impl RunDir {
     }
     /// The recorder's log.
     pub fn log(&self) -> PathBuf {
-        self.dir.join("record.log")
+        self.dir.join("flight.mcap")
     }
     /// The scenario as every process reads it.
     pub fn scenario(&self) -> PathBuf {
@@ -29,6 +29,10 @@ impl RunDir {
     /// The stdout and stderr of `role`'s process.
     pub fn process_log(&self, role: &str) -> PathBuf {
         self.logs().join(format!("{role}.log"))
+    }
+    /// What the live viewer sent and dropped (`atitude run --live`).
+    pub fn viewer_stats(&self) -> PathBuf {
+        self.dir.join("viewer.json")
     }
     /// The bridge's latency across hosts (multi-host runs).
     pub fn bridge_latency(&self) -> PathBuf {

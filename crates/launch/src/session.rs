@@ -291,8 +291,9 @@ impl<'s> Session<'s> {
             .position(|f| self.logged_step as f64 * self.step_s >= f.at_s)?;
         let f = self.injections.remove(i);
         let sig = if f.hang { "SIGSTOP" } else { "SIGKILL" };
+        let logged_s = self.logged_step as f64 * self.step_s;
         self.say(&format!(
-            "injected fault: {sig} to `{}` at t ≥ {} s",
+            "injected fault: {sig} to `{}` at t ≥ {} s (logged up to t = {logged_s:.1} s)",
             f.role, f.at_s
         ));
         Some(if f.hang {
@@ -331,6 +332,17 @@ impl<'s> Session<'s> {
 }
 
 impl Watch for Session<'_> {
+    /// Often while a kill or hang is pending: in lockstep the loop runs
+    /// thousands of simulated seconds per wall second, and a fault at
+    /// `at_s` must strike near `at_s` (1 ms ≈ 4 simulated s of the nominal
+    /// loop), not 50 ms later.
+    fn poll_every(&self) -> Duration {
+        if self.injections.is_empty() {
+            crate::supervisor::POLL_EVERY
+        } else {
+            Duration::from_millis(1)
+        }
+    }
     fn poll(&mut self, running: &dyn Fn(&str) -> bool) -> Poll {
         self.follow_progress();
         if self.realtime

@@ -85,7 +85,8 @@ pub fn shipped(role: &str) -> Result<PathBuf, SpecError> {
 }
 
 /// The process specs of the roles `here` of a run in `dom`, with their
-/// files in `rd`; with `host`, this host's bridge too.
+/// files in `rd`; with `host`, this host's bridge too. A viewer role serves
+/// on `live` (`atitude run --live ADDR`).
 pub fn process_specs(
     graph: &Graph,
     sc: &Scenario,
@@ -93,6 +94,7 @@ pub fn process_specs(
     host: Option<&str>,
     rd: &RunDir,
     dom: &Domain,
+    live: Option<&str>,
 ) -> Result<Vec<Spec>, SpecError> {
     let off_loop = off_loop_cpus(sc, here);
     let scenario_arg = rd.scenario().to_string_lossy().into_owned();
@@ -126,6 +128,15 @@ pub fn process_specs(
         common(&mut args);
         if role.kind == Kind::Recorder {
             args.extend(["--log".into(), rd.log().to_string_lossy().into_owned()]);
+        }
+        if role.kind == Kind::Viewer {
+            if let Some(addr) = live {
+                args.extend(["--addr".into(), addr.to_string()]);
+            }
+            args.extend([
+                "--stats".into(),
+                rd.viewer_stats().to_string_lossy().into_owned(),
+            ]);
         }
         let restarts = if cfg.on_failure == OnFailure::Restart {
             cfg.max_restarts
@@ -181,7 +192,7 @@ pub fn check_scheduling(sc: &Scenario, here: &[&RoleSpec]) -> Result<(), SpecErr
 /// the recorder on `off_loop`, the launcher's other CPUs.
 pub fn role_cpus(sc: &Scenario, role: &RoleSpec, off_loop: Option<&[usize]>) -> Option<Vec<usize>> {
     match role.kind {
-        Kind::Recorder => off_loop.map(<[usize]>::to_vec),
+        Kind::Recorder | Kind::Viewer => off_loop.map(<[usize]>::to_vec),
         _ => sc.runtime.cpus.clone(),
     }
 }
@@ -189,7 +200,8 @@ pub fn role_cpus(sc: &Scenario, role: &RoleSpec, off_loop: Option<&[usize]>) -> 
 /// Whether `here` (the roles of this host) holds one of the loop's roles,
 /// the ones `runtime.cpus` pins.
 fn runs_loop_roles(here: &[&RoleSpec]) -> bool {
-    here.iter().any(|r| r.kind != Kind::Recorder)
+    here.iter()
+        .any(|r| !matches!(r.kind, Kind::Recorder | Kind::Viewer))
 }
 
 /// Under `runtime.cpus`: the CPUs the launcher may use that the loop's

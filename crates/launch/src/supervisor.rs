@@ -268,7 +268,8 @@ fn backoff(n: u32) -> Duration {
     }
 }
 
-/// What watches a supervised run: it is polled every 50 ms and hears of
+/// What watches a supervised run: it is polled every
+/// [`Watch::poll_every`] (50 ms unless it says otherwise) and hears of
 /// every exit and restart.
 pub trait Watch {
     /// What to do now (honour Ctrl-C, the injected kills, the hang
@@ -277,7 +278,14 @@ pub trait Watch {
     fn poll(&mut self, running: &dyn Fn(&str) -> bool) -> Poll;
     /// A child exited or was started again.
     fn event(&mut self, ev: Event<'_>);
+    /// How soon to poll again.
+    fn poll_every(&self) -> Duration {
+        POLL_EVERY
+    }
 }
+
+/// The supervisor's default poll period.
+pub const POLL_EVERY: Duration = Duration::from_millis(50);
 
 /// A watch made of two closures: the poll and the event handler.
 impl<P, E> Watch for (P, E)
@@ -294,8 +302,8 @@ where
 }
 
 /// Start every spec and supervise until all have exited. `deadline` bounds
-/// the whole run; `watch` is polled every 50 ms and hears of every exit and
-/// restart.
+/// the whole run; `watch` is polled every [`Watch::poll_every`] and hears
+/// of every exit and restart.
 pub fn run(
     specs: &[Spec],
     deadline: Option<Duration>,
@@ -338,12 +346,13 @@ pub fn run(
     let mut timed_out = false;
     let t0 = Instant::now();
     while exits.iter().any(Option::is_none) {
+        let every = watch.poll_every();
         let wait = due
             .iter()
             .map(|d| d.1.saturating_duration_since(Instant::now()))
             .min()
-            .unwrap_or(Duration::from_millis(50))
-            .min(Duration::from_millis(50));
+            .unwrap_or(every)
+            .min(every);
         match rx.recv_timeout(wait) {
             Ok((i, status)) => {
                 let mut e = status.map_or(Exit::Code(-1), Exit::of);

@@ -286,6 +286,10 @@ pub enum Kind {
     /// A host's Zenoh bridge (not a role of the graph: one per host of a
     /// multi-host run).
     Bridge,
+    /// Shows the loop to people while it runs ([`VIEWER`]): reads what comes
+    /// without driving anything or being waited for but at start-up; runs
+    /// off the loop's CPUs, like the recorder.
+    Viewer,
 }
 
 /// One role of the loop: one process.
@@ -437,6 +441,34 @@ pub const BRIDGE: RoleSpec = RoleSpec {
     priority_below: None,
 };
 
+/// Where the live viewer serves unless told (`atitude run --live [ADDR]`).
+pub const VIEWER_ADDR: &str = "127.0.0.1:8765";
+
+/// The live viewer (`atitude run --live`): serves every stream of the loop
+/// and the derived channels over the Foxglove WebSocket protocol. Not a
+/// role of [`LOOP`]: the launcher runs `LOOP.with(VIEWER)` when asked.
+/// Every read is sampled: it drives nothing, nobody waits for it after
+/// start-up, and when it falls behind iceoryx2 overwrites its oldest
+/// samples (it counts them) instead of holding a publisher.
+pub const VIEWER: RoleSpec = RoleSpec {
+    name: "viewer",
+    doc: "Serves the running loop to Foxglove (WebSocket protocol): every stream, the attitude frames, the paper's figures, the latency.",
+    kind: Kind::Viewer,
+    reads: &[
+        (T::Truth, Sampled),
+        (T::Gyro, Sampled),
+        (T::GyroTruth, Sampled),
+        (T::Horizon, Sampled),
+        (T::Sun, Sampled),
+        (T::Estimate, Sampled),
+        (T::Command, Sampled),
+    ],
+    publishes: &[T::Ready],
+    restartable: true,
+    exit_code: 12,
+    priority_below: None,
+};
+
 impl Role {
     /// This role's row of [`ROLES`].
     pub fn spec(self) -> &'static RoleSpec {
@@ -539,6 +571,20 @@ impl Graph {
     /// The roles the clock waits for at start-up (those that announce).
     pub fn awaited(&self) -> impl Iterator<Item = &RoleSpec> {
         self.roles.iter().filter(|r| r.announces())
+    }
+
+    /// The hops of the graph: every role that answers its inputs (a `Loop`
+    /// role), from each input that drives it to its output, in role order:
+    /// (input, role, output).
+    pub fn hops(&self) -> Vec<(TopicId, &'static str, TopicId)> {
+        self.roles
+            .iter()
+            .filter(|r| r.kind == Kind::Loop)
+            .filter_map(|r| r.output().map(|o| (r, o)))
+            // a role whose only publication is its announcement answers nothing
+            .filter(|(_, o)| o.spec().rate != Rate::Signal)
+            .flat_map(|(r, o)| r.drives().map(move |i| (i, r.name, o)))
+            .collect()
     }
 
     /// What is wrong with this graph, if anything: names and exit codes

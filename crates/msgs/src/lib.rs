@@ -16,6 +16,7 @@ pub mod bits;
 pub mod graph;
 pub mod layout;
 pub mod python;
+pub mod ros2;
 
 use core::fmt::Debug;
 

@@ -17,6 +17,7 @@
 
 pub mod convert;
 pub mod cycle;
+pub mod derive;
 pub mod domain;
 pub mod exit;
 pub mod log;
@@ -28,6 +29,10 @@ pub mod sched;
 pub use cycle::{CycleCfg, Flow, RunError};
 pub use domain::Domain;
 pub use port::{Input, Output};
+
+/// The iceoryx2 release every process of a run is built with (`=0.10.0`
+/// in Cargo.toml: iceoryx2 refuses services made by another version).
+pub const ICEORYX2_VERSION: &str = "0.10.0";
 
 /// CLOCK_MONOTONIC, ns.
 pub fn monotonic_ns() -> u64 {

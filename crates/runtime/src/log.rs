@@ -1,21 +1,60 @@
-//! The recorder's log: every message of every topic, in arrival order.
+//! The run's flight log: every message of every topic the recorder reads,
+//! in arrival order, as an MCAP file (`flight.mcap`) in the ROS 2 profile,
+//! which viewers that read ROS 2 MCAP (Foxglove, Lichtblick) open as it
+//! is; `tests/telemetry.rs` reads it with the `mcap` Python packages.
 //!
-//! Format: the 8-byte magic `ATTLOG01`, then records, each
-//! `len: u32 LE | crc32(payload): u32 LE | payload`, the payload being the
-//! bincode 2 encoding (standard, fixed-width integers) of a [`Record`]. A
-//! crash can only leave an incomplete last record, which the reader reports
-//! and skips: everything before it is read.
+//! - one channel per logged topic (`/atitude/truth`, …), message encoding
+//!   `cdr`, with a `ros2msg` schema generated from the topic's layout
+//!   ([`atitude_msgs::ros2`]); a message is the 4-byte CDR header and the
+//!   `#[repr(C)]` payload's raw bytes;
+//! - log time: the simulated time of the data (`header.t_sim_ns`); publish
+//!   time: the publisher's CLOCK_MONOTONIC stamp (`header.t_pub_mono_ns`);
+//!   sequence: the publisher's sequence number;
+//! - metadata `atitude` ([`METADATA`]): the scenario as the processes read
+//!   it, the seed, the versions, the layout fingerprint; and, once the
+//!   recorder has finished, `atitude.recorded` ([`RECORDED`]): what it
+//!   received per topic;
+//! - written in two passes. While the loop runs, the recorder writes the
+//!   loop's channels in uncompressed chunks ([`Mode::Live`]), one finished
+//!   and handed to the OS at least every second of simulated time: a crash
+//!   of any process, the recorder included, leaves the file readable up to
+//!   its last chunk, at most a second of simulated time before it ([`read`]
+//!   reports and skips the damaged tail). When the run has ended, the
+//!   launcher rewrites it ([`compact`], [`Mode::Compact`]): zstd chunks,
+//!   and derived channels for viewers ([`crate::derive`]): the attitude as
+//!   `tf2_msgs/msg/TFMessage` on [`TF_TOPIC`] (orbit → body, orbit →
+//!   body_estimated), the paper's figures in degrees on [`FIGURES_TOPIC`],
+//!   the latency of every hop of the graph per control period on
+//!   [`LATENCY_TOPIC`]. Compressing in the recorder would take CPU from
+//!   the loop on a two-core machine (one orbit in lockstep took 1.8 s instead
+//!   of 0.7 s).
 
+use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{self, BufWriter, Read, Write};
+use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use atitude_msgs as w;
-use atitude_msgs::graph::Visit;
-use atitude_msgs::{Header, Layout, Message, TopicId};
+use atitude_msgs::graph::Graph;
+use atitude_msgs::{Header, Layout, Message, TopicId, ros2};
 
-/// Magic bytes at the start of a log.
-pub const MAGIC: &[u8; 8] = b"ATTLOG01";
+use crate::derive::{Derive, Derived};
+
+/// The name of the run's metadata record: the scenario, seed, versions,
+/// layout fingerprint.
+pub const METADATA: &str = "atitude";
+
+/// The name of the metadata record the recorder writes when it finishes:
+/// for every logged topic, the messages it received (`<topic>`) and the
+/// ones overwritten before it read them (`<topic>.lost`).
+pub const RECORDED: &str = "atitude.recorded";
+
+/// The first bytes of every MCAP file.
+pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+
+/// Finish a chunk (and hand it to the OS) at least this often, in simulated
+/// time: what a crash may lose.
+pub const CHUNK_EVERY_NS: u64 = 1_000_000_000;
 
 /// One logged message: its topic and its raw bytes (the `#[repr(C)]`
 /// payload, native endian).
@@ -26,6 +65,14 @@ pub struct Record {
 }
 
 impl Record {
+    /// A record of `topic` from its raw bytes.
+    pub fn raw(topic: TopicId, bytes: &[u8]) -> Self {
+        Self {
+            topic,
+            bytes: bytes.to_vec(),
+        }
+    }
+
     /// The record of message `m`.
     pub fn of<T: Message>(m: &T) -> Self {
         Self {
@@ -61,59 +108,249 @@ pub fn messages<T: Message>(records: &[Record]) -> impl Iterator<Item = T> + '_ 
     records.iter().filter_map(Record::get::<T>)
 }
 
-fn cfg() -> impl bincode::config::Config {
-    bincode::config::standard().with_fixed_int_encoding()
+/// The MCAP channel topic of a loop topic: its service name with a leading
+/// slash (`/atitude/truth`), as ROS tools name topics.
+pub fn channel_topic(t: TopicId) -> String {
+    format!("/{}", t.name())
 }
 
-/// Appends records to a log.
-pub struct LogWriter {
-    out: BufWriter<File>,
-    buf: Vec<u8>,
+/// The loop topic of an MCAP channel topic, if it is one.
+pub fn topic_of_channel(name: &str) -> Option<TopicId> {
+    TopicId::from_name(name.strip_prefix('/').unwrap_or(name)).filter(|t| channel_topic(*t) == name)
+}
+
+pub use crate::derive::{FIGURES_TOPIC, LATENCY_TOPIC, TF_TOPIC};
+
+/// Why the flight log could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum WriteError {
+    #[error("writing {path}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: io::Error,
+    },
+    #[error("writing {path}")]
+    Mcap {
+        path: PathBuf,
+        #[source]
+        source: mcap::McapError,
+    },
+}
+
+/// How a flight log is written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// As the recorder writes it while the loop runs: the loop's channels,
+    /// chunks uncompressed (a crash leaves them readable; compressing here
+    /// would take CPU from the loop on a small machine).
+    Live,
+    /// As the launcher leaves it at the end of a run ([`compact`]): zstd
+    /// chunks, and the derived channels for viewers.
+    Compact,
+}
+
+/// Writes the flight log.
+pub struct FlightWriter {
+    mcap: mcap::Writer<BufWriter<File>>,
+    /// The channel of each logged topic, by [`TopicId`] index.
+    channels: Vec<Option<u16>>,
+    derive: Option<Derive>,
+    /// The channel of each derived one, by [`Derived`] index.
+    derived_channels: [u16; 3],
+    derived: Vec<crate::derive::Out>,
     records: u64,
     path: PathBuf,
+    /// Simulated time of the newest message, and of the last finished chunk.
+    newest_ns: u64,
+    chunked_ns: u64,
+    buf: Vec<u8>,
 }
 
-impl LogWriter {
-    /// Create (truncate) a log file.
-    pub fn create(path: &Path) -> io::Result<Self> {
-        let mut out = BufWriter::with_capacity(1 << 16, File::create(path)?);
-        out.write_all(MAGIC)?;
+impl FlightWriter {
+    /// Create (truncate) the flight log of a run of `graph` at `path`: a
+    /// channel per topic the recorder reads, the run's metadata, and in
+    /// [`Mode::Compact`] the derived channels (the latency per control
+    /// period of `period_steps` base steps).
+    pub fn create(
+        path: &Path,
+        graph: &Graph,
+        period_steps: u64,
+        metadata: BTreeMap<String, String>,
+        mode: Mode,
+    ) -> Result<Self, WriteError> {
+        let mio = |source| WriteError::Mcap {
+            path: path.to_owned(),
+            source,
+        };
+        let file = File::create(path).map_err(|source| WriteError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        let opts = mcap::WriteOptions::new()
+            .profile("ros2")
+            .library(format!("atitude {}", env!("CARGO_PKG_VERSION")));
+        let opts = match mode {
+            Mode::Live => opts.compression(None),
+            // the loop is over: both cores may compress
+            Mode::Compact => opts
+                .compression(Some(mcap::Compression::Zstd))
+                .compression_level(1)
+                .chunk_size(Some(4 << 20)),
+        };
+        let mut mcap = opts
+            .create(BufWriter::with_capacity(1 << 18, file))
+            .map_err(mio)?;
+        let none = BTreeMap::new();
+        let mut add = |s: ros2::Schema, topic: &str| -> mcap::McapResult<u16> {
+            let id = mcap.add_schema(&s.name, "ros2msg", s.text.as_bytes())?;
+            mcap.add_channel(id, topic, "cdr", &none)
+        };
+        let mut channels = vec![None; TopicId::ALL.len()];
+        for t in graph.logged() {
+            channels[t as usize] = Some(add(ros2::schema(t), &channel_topic(t)).map_err(mio)?);
+        }
+        let mut derived_channels = [0; 3];
+        let derive = match mode {
+            Mode::Live => None,
+            Mode::Compact => {
+                for (i, d) in Derived::ALL.iter().enumerate() {
+                    derived_channels[i] = add(d.schema(graph), d.topic()).map_err(mio)?;
+                }
+                Some(Derive::new(graph, period_steps))
+            }
+        };
+        mcap.write_metadata(&mcap::records::Metadata {
+            name: METADATA.into(),
+            metadata,
+        })
+        .map_err(mio)?;
         Ok(Self {
-            out,
-            buf: Vec::with_capacity(1024),
+            mcap,
+            channels,
+            derive,
+            derived_channels,
+            derived: Vec::new(),
             records: 0,
             path: path.to_owned(),
+            newest_ns: 0,
+            chunked_ns: 0,
+            buf: Vec::with_capacity(1024),
         })
     }
 
-    /// Append one message (buffered). The record is the bincode 2
-    /// encoding of the topic's index (u32) and of the message.
-    pub fn append<T: Message>(&mut self, m: &T) -> io::Result<()> {
-        self.buf.clear();
-        bincode::encode_into_std_write(T::TOPIC as u32, &mut self.buf, cfg())
-            .and_then(|_| bincode::encode_into_std_write(m, &mut self.buf, cfg()))
-            .map_err(io::Error::other)?;
-        let len = self.buf.len() as u32;
-        let crc = crc32fast::hash(&self.buf);
-        self.out.write_all(&len.to_le_bytes())?;
-        self.out.write_all(&crc.to_le_bytes())?;
-        self.out.write_all(&self.buf)?;
-        self.records += 1;
+    fn write_derived(&mut self, sequence: u32, publish_time: u64) -> Result<(), WriteError> {
+        for (which, log_time, d) in self.derived.drain(..) {
+            let dh = mcap::records::MessageHeader {
+                channel_id: self.derived_channels[which as usize],
+                sequence,
+                log_time,
+                publish_time,
+            };
+            self.mcap
+                .write_to_known_channel(&dh, &d)
+                .map_err(|source| WriteError::Mcap {
+                    path: self.path.clone(),
+                    source,
+                })?;
+        }
         Ok(())
     }
 
-    /// Hand everything buffered to the OS.
-    pub fn flush(&mut self) -> io::Result<()> {
-        self.out.flush()
+    /// Append one message of a logged topic (and, compacting, its derived
+    /// messages).
+    pub fn append<T: Message>(&mut self, m: &T) -> Result<(), WriteError> {
+        self.append_raw(T::TOPIC, m.as_bytes())
     }
 
-    /// Flush and fsync.
-    pub fn sync(&mut self) -> io::Result<()> {
-        self.out.flush()?;
-        self.out.get_ref().sync_all()
+    /// [`FlightWriter::append`] from a topic and a message's raw bytes.
+    pub fn append_raw(&mut self, topic: TopicId, bytes: &[u8]) -> Result<(), WriteError> {
+        let Some(channel) = self.channels[topic as usize] else {
+            return Ok(());
+        };
+        let Some(h) = Header::from_bytes(&bytes[..bytes.len().min(core::mem::size_of::<Header>())])
+        else {
+            return Ok(());
+        };
+        self.buf.clear();
+        self.buf.extend_from_slice(&ros2::CDR_LE);
+        self.buf.extend_from_slice(bytes);
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: h.seq as u32,
+            log_time: h.t_sim_ns,
+            publish_time: h.t_pub_mono_ns,
+        };
+        self.mcap
+            .write_to_known_channel(&header, &self.buf)
+            .map_err(|source| WriteError::Mcap {
+                path: self.path.clone(),
+                source,
+            })?;
+        if let Some(d) = &mut self.derive {
+            self.derived.clear();
+            d.of(topic, bytes, &mut self.derived);
+            self.write_derived(h.seq as u32, h.t_pub_mono_ns)?;
+        }
+        self.records += 1;
+        self.newest_ns = self.newest_ns.max(h.t_sim_ns);
+        Ok(())
     }
 
-    /// Records written.
+    /// After a batch: finish the chunk and hand it to the OS if the log has
+    /// gone a second of simulated time past the last one ([`CHUNK_EVERY_NS`]).
+    pub fn batch_done(&mut self) -> Result<(), WriteError> {
+        if self.newest_ns >= self.chunked_ns + CHUNK_EVERY_NS {
+            self.chunked_ns = self.newest_ns;
+            self.mcap.flush().map_err(|source| WriteError::Mcap {
+                path: self.path.clone(),
+                source,
+            })?;
+        }
+        Ok(())
+    }
+
+    /// Finish the file (the last latency periods, its summary and footer),
+    /// and fsync it.
+    pub fn finish(mut self) -> Result<(), WriteError> {
+        if let Some(d) = &mut self.derive {
+            self.derived.clear();
+            d.finish(&mut self.derived);
+            self.write_derived(0, 0)?;
+        }
+        let path = self.path.clone();
+        self.mcap.finish().map_err(|source| WriteError::Mcap {
+            path: path.clone(),
+            source,
+        })?;
+        let mut out = self.mcap.into_inner();
+        let io = |source| WriteError::Io {
+            path: path.clone(),
+            source,
+        };
+        out.flush().map_err(io)?;
+        out.get_ref().sync_all().map_err(io)
+    }
+
+    /// Write a metadata record `name` (the recorder's counts at the end,
+    /// [`RECORDED`]).
+    pub fn add_metadata(
+        &mut self,
+        name: &str,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<(), WriteError> {
+        self.mcap
+            .write_metadata(&mcap::records::Metadata {
+                name: name.into(),
+                metadata,
+            })
+            .map_err(|source| WriteError::Mcap {
+                path: self.path.clone(),
+                source,
+            })
+    }
+
+    /// Messages of the loop logged (the derived ones not counted).
     pub fn records(&self) -> u64 {
         self.records
     }
@@ -124,12 +361,57 @@ impl LogWriter {
     }
 }
 
+/// Rewrite the flight log at `path` of a finished run of `graph` from its
+/// `contents` (as [`read`] gave them): zstd chunks, and the derived channels
+/// for viewers ([`Mode::Compact`]). Written beside it and renamed over it,
+/// so that the log is whole whatever happens: on an error (a full disk) the
+/// recorder's file is left as it was and the copy removed.
+pub fn compact(
+    path: &Path,
+    graph: &Graph,
+    period_steps: u64,
+    contents: &LogContents,
+) -> Result<(), WriteError> {
+    let tmp = path.with_extension("mcap.compacting");
+    let written = (|| {
+        let mut w = FlightWriter::create(
+            &tmp,
+            graph,
+            period_steps,
+            contents.metadata.clone(),
+            Mode::Compact,
+        )?;
+        for r in &contents.records {
+            w.append_raw(r.topic, r.bytes())?;
+        }
+        if !contents.recorded.is_empty() {
+            w.add_metadata(RECORDED, contents.recorded.clone())?;
+        }
+        w.finish()
+    })();
+    let renamed = written.and_then(|()| {
+        std::fs::rename(&tmp, path).map_err(|source| WriteError::Io {
+            path: path.to_owned(),
+            source,
+        })
+    });
+    if renamed.is_err() {
+        // the log as the recorder wrote it stays; the half-written copy goes
+        let _ = std::fs::remove_file(&tmp);
+    }
+    renamed
+}
+
 /// Why a log could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
-    #[error("cannot read log {path}: {source}")]
-    Io { path: PathBuf, source: io::Error },
-    #[error("{path} is not an atitude log (bad magic)")]
+    #[error("cannot read log {path}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: io::Error,
+    },
+    #[error("{path} is not an MCAP file (a flight log of atitude is `flight.mcap`)")]
     Magic { path: PathBuf },
 }
 
@@ -137,83 +419,89 @@ pub enum LogError {
 #[derive(Debug)]
 pub struct LogContents {
     pub records: Vec<Record>,
-    /// Set if the file ends in an incomplete or corrupt record (a crash):
-    /// byte offset and what is wrong. Everything before it was read.
+    /// Set if the file ends early or in a damaged record (a crash): the
+    /// byte count and what is wrong. Everything before it was read.
     pub tail: Option<(u64, String)>,
+    /// The run's metadata (`atitude`), if the file holds it.
+    pub metadata: BTreeMap<String, String>,
+    /// What the recorder received per topic ([`RECORDED`]), if it finished.
+    pub recorded: BTreeMap<String, String>,
 }
 
-/// Read a whole log.
+/// Read a whole flight log: the loop's messages (the derived channels are
+/// for viewers and left out).
 pub fn read(path: &Path) -> Result<LogContents, LogError> {
-    let mut bytes = Vec::new();
-    File::open(path)
-        .and_then(|mut f| f.read_to_end(&mut bytes))
-        .map_err(|source| LogError::Io {
-            path: path.to_owned(),
-            source,
-        })?;
+    let bytes = std::fs::read(path).map_err(|source| LogError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
     if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
         return Err(LogError::Magic {
             path: path.to_owned(),
         });
     }
     let mut records = Vec::new();
-    let mut at = MAGIC.len();
     let mut tail = None;
-    while at < bytes.len() {
-        if bytes.len() - at < 8 {
-            tail = Some((
-                at as u64,
-                format!(
-                    "{} trailing bytes, an incomplete record header",
-                    bytes.len() - at
-                ),
-            ));
-            break;
-        }
-        let len = u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes")) as usize;
-        let crc = u32::from_le_bytes(bytes[at + 4..at + 8].try_into().expect("4 bytes"));
-        let start = at + 8;
-        if bytes.len() - start < len {
-            tail = Some((
-                at as u64,
-                format!("incomplete record: {} of {len} bytes", bytes.len() - start),
-            ));
-            break;
-        }
-        let payload = &bytes[start..start + len];
-        if crc32fast::hash(payload) != crc {
-            tail = Some((at as u64, "record checksum mismatch".into()));
-            break;
-        }
-        match decode(payload) {
-            Ok(r) => records.push(r),
-            Err(e) => {
-                tail = Some((at as u64, format!("undecodable record: {e}")));
-                break;
+    let mut metadata = BTreeMap::new();
+    let mut recorded = BTreeMap::new();
+    let opts = mcap::read::Options::IgnoreEndMagic.into();
+    let mut footer = false;
+    match mcap::read::LinearReader::new_with_options(&bytes, opts) {
+        Ok(recs) => {
+            for r in recs {
+                match r {
+                    Ok(mcap::records::Record::Metadata(m)) if m.name == METADATA => {
+                        metadata = m.metadata;
+                    }
+                    Ok(mcap::records::Record::Metadata(m)) if m.name == RECORDED => {
+                        recorded = m.metadata;
+                    }
+                    Ok(mcap::records::Record::Footer(_)) => footer = true,
+                    Ok(_) => {}
+                    Err(e) => {
+                        tail = Some((bytes.len() as u64, e.to_string()));
+                        break;
+                    }
+                }
             }
         }
-        at = start + len;
+        Err(e) => tail = Some((bytes.len() as u64, e.to_string())),
     }
-    Ok(LogContents { records, tail })
-}
-
-/// One record from its bincode bytes: the topic index, then the message.
-fn decode(payload: &[u8]) -> Result<Record, String> {
-    let (index, n): (u32, usize) =
-        bincode::decode_from_slice(payload, cfg()).map_err(|e| e.to_string())?;
-    let topic = *TopicId::ALL
-        .get(index as usize)
-        .ok_or_else(|| format!("no topic {index}"))?;
-    struct Decode<'a>(&'a [u8]);
-    impl Visit for Decode<'_> {
-        type Out = Result<Record, String>;
-        fn visit<T: Message>(self) -> Self::Out {
-            let (m, _): (T, usize) =
-                bincode::decode_from_slice(self.0, cfg()).map_err(|e| e.to_string())?;
-            Ok(Record::of(&m))
+    if !footer && tail.is_none() {
+        tail = Some((
+            bytes.len() as u64,
+            "the file ends before its footer (the recorder did not finish it)".into(),
+        ));
+    }
+    match mcap::MessageStream::new_with_options(&bytes, opts) {
+        Ok(stream) => {
+            for m in stream {
+                match m {
+                    Ok(m) => {
+                        let Some(topic) = topic_of_channel(&m.channel.topic) else {
+                            continue;
+                        };
+                        if let Some(raw) = ros2::raw(&m.data) {
+                            records.push(Record::raw(topic, raw));
+                        }
+                    }
+                    Err(e) => {
+                        tail.get_or_insert((bytes.len() as u64, e.to_string()));
+                        break;
+                    }
+                }
+            }
+        }
+        Err(e) => {
+            tail.get_or_insert((bytes.len() as u64, e.to_string()));
         }
     }
-    topic.visit(Decode(&payload[n..]))
+    Ok(LogContents {
+        records,
+        tail,
+        metadata,
+        recorded,
+    })
 }
 
 /// Write one CSV per topic into `dir` (`truth.csv`, `gyro.csv`, …): a column
@@ -281,52 +569,126 @@ pub fn export_csv(records: &[Record], dir: &Path) -> io::Result<Vec<(PathBuf, us
 #[cfg(test)]
 mod tests {
     use super::*;
+    use atitude_msgs::{Estimate, Gyro, LOOP, Truth};
 
-    #[test]
-    fn truncated_tail_loses_only_the_last_record() {
-        let dir = std::env::temp_dir().join(format!("atitude-log-test-{}", std::process::id()));
+    fn scratch(name: &str) -> PathBuf {
+        let dir =
+            std::env::temp_dir().join(format!("atitude-flight-{name}-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("t.log");
-        let mut wtr = LogWriter::create(&path).unwrap();
-        for k in 0..10u64 {
-            let mut g = w::Gyro::zeroed();
-            g.header.step = k;
+        dir
+    }
+
+    /// Write `steps` steps of truth, gyro and estimate; `crash`: the writer
+    /// is never finished nor flushed, as when the recorder is SIGKILLed.
+    fn write(path: &Path, steps: u64, crash: bool) -> u64 {
+        let meta: BTreeMap<String, String> = [("seed".to_string(), "7".to_string())].into();
+        let mut wtr = FlightWriter::create(path, &LOOP, 10, meta, Mode::Live).unwrap();
+        for k in 0..steps {
+            let mut t = Truth::zeroed();
+            t.header.step = k;
+            t.header.t_sim_ns = k * 100_000_000;
+            t.angles_bo_rad = [1e-3, 0.0, -2e-3];
+            wtr.append(&t).unwrap();
+            let mut g = Gyro::zeroed();
+            g.header = t.header;
+            g.header.t_pub_mono_ns = 5;
             g.rate_b_rps = [k as f64, 0.5, -1.0];
             wtr.append(&g).unwrap();
+            let mut e = Estimate::zeroed();
+            e.header = t.header;
+            e.angles_rad = [1.1e-3, 0.0, -2e-3];
+            e.p_row_major[0] = 1e-6;
+            wtr.append(&e).unwrap();
+            wtr.batch_done().unwrap();
         }
-        wtr.sync().unwrap();
-        let full = std::fs::read(&path).unwrap();
+        let n = wtr.records();
+        if crash {
+            std::mem::forget(wtr);
+        } else {
+            wtr.finish().unwrap();
+        }
+        n
+    }
+
+    #[test]
+    fn every_message_reads_back_bit_for_bit_and_a_crashed_file_up_to_its_last_chunk() {
+        let dir = scratch("rw");
+        let path = dir.join("f.mcap");
+        assert_eq!(write(&path, 30, false), 90);
         let c = read(&path).unwrap();
-        assert_eq!(c.records.len(), 10);
-        assert!(c.tail.is_none());
-        // cut inside the last record
-        std::fs::write(&path, &full[..full.len() - 5]).unwrap();
+        assert!(c.tail.is_none(), "{:?}", c.tail);
+        let gyro: Vec<Gyro> = messages(&c.records).collect();
+        assert_eq!(gyro.len(), 30);
+        for (k, g) in gyro.iter().enumerate() {
+            assert_eq!(g.header.step, k as u64);
+            assert_eq!(g.rate_b_rps, [k as f64, 0.5, -1.0]);
+        }
+        assert_eq!(c.metadata.get("seed").map(String::as_str), Some("7"));
+        // compacted: the same records and metadata, zstd chunks, and the
+        // derived channels beside them
+        let live = std::fs::metadata(&path).unwrap().len();
+        compact(&path, &LOOP, 10, &c).unwrap();
+        let d = read(&path).unwrap();
+        assert!(d.tail.is_none(), "{:?}", d.tail);
+        assert_eq!(d.records, c.records);
+        assert_eq!(d.metadata, c.metadata);
+        let bytes = std::fs::read(&path).unwrap();
+        let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+        let topics: Vec<&str> = summary
+            .channels
+            .values()
+            .map(|c| c.topic.as_str())
+            .collect();
+        for t in [TF_TOPIC, FIGURES_TOPIC, LATENCY_TOPIC, "/atitude/gyro"] {
+            assert!(topics.contains(&t), "{topics:?}");
+        }
+        assert!(bytes.len() as u64 > live / 10, "{} of {live}", bytes.len());
+        // a crash: the chunks finished at 1 s and 2 s (steps 0–20) are on
+        // disk, the rest was still in the writer
+        assert_eq!(write(&path, 30, true), 90);
         let c = read(&path).unwrap();
-        assert_eq!(c.records.len(), 9);
-        assert!(
-            c.tail.as_ref().unwrap().1.contains("incomplete record"),
-            "{:?}",
-            c.tail
-        );
-        // corrupt a byte of the last record's payload
-        let mut bad = full.clone();
-        let n = bad.len();
-        bad[n - 3] ^= 0xff;
-        std::fs::write(&path, &bad).unwrap();
+        let steps: Vec<u64> = messages::<Gyro>(&c.records)
+            .map(|g| g.header.step)
+            .collect();
+        assert_eq!(steps, (0..=20).collect::<Vec<_>>());
+        assert!(c.tail.is_some());
+        // cut anywhere: whole chunks are read, in order, and the tail is
+        // reported; never an error or a panic
+        let bytes = std::fs::read(&path).unwrap();
+        let mut seen = Vec::new();
+        for cut in MAGIC.len()..bytes.len() {
+            std::fs::write(&path, &bytes[..cut]).unwrap();
+            let c = read(&path).unwrap();
+            assert!(c.tail.is_some(), "cut at {cut}");
+            let steps: Vec<u64> = messages::<Gyro>(&c.records)
+                .map(|g| g.header.step)
+                .collect();
+            assert_eq!(
+                steps,
+                (0..steps.len() as u64).collect::<Vec<_>>(),
+                "cut at {cut}"
+            );
+            if seen.last() != Some(&steps.len()) {
+                seen.push(steps.len());
+            }
+        }
+        // whole messages: in uncompressed chunks, each one, in order
+        assert_eq!(seen.first(), Some(&0));
+        assert_eq!(seen.last(), Some(&21));
+        assert!(seen.windows(2).all(|w| w[0] < w[1]), "{seen:?}");
+        std::fs::write(&path, &bytes[..bytes.len() * 3 / 4]).unwrap();
         let c = read(&path).unwrap();
-        assert_eq!(c.records.len(), 9);
-        assert!(c.tail.unwrap().1.contains("checksum"));
-        let files = export_csv(&read(&path).unwrap().records, &dir).unwrap();
-        assert_eq!(files[0].1, 9);
+        let files = export_csv(&c.records, &dir).unwrap();
+        assert_eq!(files.len(), 3);
         let text = std::fs::read_to_string(dir.join("gyro.csv")).unwrap();
         assert!(
             text.starts_with("header_seq,header_step,header_t_sim_ns"),
             "{text}"
         );
-        assert!(
-            text.lines().nth(9).unwrap().contains(",8,0,0,0,0,8,0.5,-1"),
-            "{text}"
-        );
+        assert!(text.lines().count() > 1);
+        // not a flight log
+        std::fs::write(&path, b"ATTLOG01").unwrap();
+        assert!(matches!(read(&path), Err(LogError::Magic { .. })));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -1,9 +1,9 @@
 //! The recorder role: one stream per topic it reads in the loop's graph,
-//! every message written to the run log in arrival order, flushed after
-//! every batch, so that a crash of any process (the recorder included)
-//! leaves a log readable up to its last complete record. It publishes its
-//! progress, so the clock never runs more than a few control periods ahead
-//! of what is written.
+//! every message written to the run's flight log (`crate::log`, MCAP) in
+//! arrival order, a chunk finished at least every second of simulated time,
+//! so that a crash of any process (the recorder included) leaves a log
+//! readable up to its last chunk. It publishes its progress, so the clock
+//! never runs more than a few control periods ahead of what is written.
 
 use std::path::Path;
 use std::time::Duration;
@@ -15,14 +15,14 @@ use iceoryx2::port::listener::Listener;
 use super::{Ctx, Ipc, RoleError};
 use crate::convert::header;
 use crate::cycle::{CycleCfg, Flow, RunError, cycle};
-use crate::log::LogWriter;
+use crate::log::{FlightWriter, WriteError};
 use crate::port::Input;
 
 /// One logged topic: its input, drained into the log.
 trait Stream {
     fn topic(&self) -> TopicId;
     /// Drain what has arrived into `log`; how many.
-    fn take(&mut self, ctx: &Ctx, log: &mut LogWriter) -> Result<usize, RunError>;
+    fn take(&mut self, ctx: &Ctx, log: &mut FlightWriter) -> Result<usize, RunError>;
     fn received(&self) -> u64;
     fn last_seen(&self) -> bool;
     fn lost(&self) -> u64;
@@ -32,10 +32,10 @@ impl<T: Message> Stream for Input<Ipc, T> {
     fn topic(&self) -> TopicId {
         T::TOPIC
     }
-    fn take(&mut self, ctx: &Ctx, log: &mut LogWriter) -> Result<usize, RunError> {
+    fn take(&mut self, ctx: &Ctx, log: &mut FlightWriter) -> Result<usize, RunError> {
         let n = self.drain().map_err(|e| ctx.port(e))?;
         while let Some(m) = self.pop() {
-            log.append(&m).map_err(|e| io_err(ctx, log, e))?;
+            log.append(&m).map_err(|e| io_err(ctx, e))?;
         }
         Ok(n)
     }
@@ -50,8 +50,8 @@ impl<T: Message> Stream for Input<Ipc, T> {
     }
 }
 
-fn io_err(ctx: &Ctx, log: &LogWriter, e: std::io::Error) -> RunError {
-    ctx.fail(format!("writing {}: {e}", log.path().display()))
+fn io_err(ctx: &Ctx, e: WriteError) -> RunError {
+    ctx.fail(crate::exit::chain(&e))
 }
 
 /// Opens the input of one topic, with its listener.
@@ -76,14 +76,14 @@ struct Status {
 fn batch(
     ctx: &Ctx,
     streams: &mut [Box<dyn Stream>],
-    log: &mut LogWriter,
+    log: &mut FlightWriter,
 ) -> Result<Status, RunError> {
     let mut n = 0;
     for s in streams.iter_mut() {
         n += s.take(ctx, log)?;
     }
     if n > 0 {
-        log.flush().map_err(|e| io_err(ctx, log, e))?;
+        log.batch_done().map_err(|e| io_err(ctx, e))?;
     }
     let slowest = streams
         .iter()
@@ -100,11 +100,13 @@ fn batch(
 
 /// Run the recorder into the log at `path`.
 pub fn run(ctx: &Ctx, path: &Path) -> Result<(), RoleError> {
-    let mut log = LogWriter::create(path).map_err(|e| RoleError::Setup {
-        role: ctx.role.name,
-        what: format!("cannot create the log {}", path.display()),
-        source: Some(Box::new(e)),
-    })?;
+    let mode = crate::log::Mode::Live;
+    let mut log = FlightWriter::create(path, &LOOP, ctx.sc.ctl_steps(), metadata(ctx), mode)
+        .map_err(|e| RoleError::Setup {
+            role: ctx.role.name,
+            what: format!("cannot create the log {}", path.display()),
+            source: Some(Box::new(e)),
+        })?;
     let (mut streams, listeners): (Vec<_>, Vec<_>) = LOOP
         .logged()
         .into_iter()
@@ -149,11 +151,41 @@ pub fn run(ctx: &Ctx, path: &Path) -> Result<(), RoleError> {
             progressed: s.arrived > 0,
         })
     })?;
-    log.sync().map_err(|e| io_err(ctx, &log, e))?;
+    let records = log.records();
+    let mut counts = std::collections::BTreeMap::new();
+    for s in &streams {
+        counts.insert(s.topic().short().to_string(), s.received().to_string());
+        counts.insert(format!("{}.lost", s.topic().short()), s.lost().to_string());
+    }
+    log.add_metadata(crate::log::RECORDED, counts)
+        .map_err(|e| io_err(ctx, e))?;
+    log.finish().map_err(|e| io_err(ctx, e))?;
     let lost: u64 = streams.iter().map(|s| s.lost()).sum();
     if lost > 0 {
         tracing::warn!(lost, "messages overwritten before the recorder read them");
     }
-    tracing::info!(records = log.records(), lost, path = %path.display(), "log complete");
+    tracing::info!(records, lost, path = %path.display(), "log complete");
     Ok(())
+}
+
+/// The flight log's metadata: what ran, and with what.
+fn metadata(ctx: &Ctx) -> std::collections::BTreeMap<String, String> {
+    let sc = &ctx.sc;
+    [
+        ("name", sc.name.clone()),
+        ("scenario", sc.resolved_toml().unwrap_or_default()),
+        ("seed", sc.seed.to_string()),
+        ("duration_s", sc.duration_s.to_string()),
+        ("clock", format!("{:?}", sc.clock).to_lowercase()),
+        ("atitude_version", env!("CARGO_PKG_VERSION").to_string()),
+        ("iceoryx2_version", crate::ICEORYX2_VERSION.to_string()),
+        (
+            "layout_fingerprint",
+            format!("{:016x}", atitude_msgs::layout_fingerprint()),
+        ),
+        ("roles", LOOP.names().join(",")),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect()
 }

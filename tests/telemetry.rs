@@ -1,0 +1,479 @@
+//! The flight log is MCAP that tools other than atitude read: the Python
+//! `mcap` package with `mcap-ros2-support` (installed by launch/setup.sh,
+//! no atitude code) decodes every message of every channel, and what it
+//! decodes is what the run computed, to the last bit. A recorder killed
+//! mid-run, or a disk that fills up, leaves a file both readers read up to
+//! at most a second of simulated time before the end.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use atitude_msgs::Role;
+use atitude_msgs::graph::{LOOP, Rate};
+use common::{exported, nothing_left, python, root, scratch, wait_or_kill};
+use serde_json::Value;
+
+/// One multi-process run at a time (2 cores).
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// What tests/python/mcap_check.py reads in `log` (and, with the files of
+/// its run folder, how it compares with the trajectory and whether the
+/// layout's paths resolve).
+fn independent_read(log: &Path, run_dir: Option<&Path>) -> Value {
+    let mut cmd = Command::new(python());
+    cmd.arg(root().join("tests/python/mcap_check.py")).arg(log);
+    if let Some(d) = run_dir {
+        cmd.arg(d.join("trajectory.csv"))
+            .arg(d.join(atitude_analysis::layout::FILE));
+    }
+    let o = cmd.output().expect("python runs");
+    assert!(
+        o.status.success(),
+        "mcap_check.py {}: {}",
+        log.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).expect("mcap_check.py prints JSON")
+}
+
+fn count(v: &Value, channel: &str) -> u64 {
+    v["channels"][channel]["count"].as_u64().unwrap_or(0)
+}
+
+/// `atitude run` of `scenario` into `out` with `args`, waited for with a
+/// deadline: its exit code, stdout, stderr and pid.
+fn run(scenario: &Path, out: &Path, args: &[&str]) -> (Option<i32>, String, String, u32) {
+    let child = Command::new(env!("CARGO_BIN_EXE_atitude"))
+        .arg("run")
+        .arg(scenario)
+        .arg("--out")
+        .arg(out)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("atitude run starts");
+    let pid = child.id();
+    let o = wait_or_kill(child, Duration::from_secs(300), "atitude run");
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+        pid,
+    )
+}
+
+/// 300 s of the nominal loop in lockstep. The independent reader finds one
+/// channel per logged topic with its ros2msg schema and CDR, as many
+/// messages on each as the run made (3001 per base-step topic, 301
+/// commands) and as the recorder says it received, the log and publish
+/// times of every message equal to its header's simulated time and
+/// monotonic stamp, the frames orbit → body and orbit → body_estimated,
+/// every path of the Foxglove layout, and the run's metadata; the truth angles, estimated angles and applied
+/// commands it decodes equal trajectory.csv bit for bit.
+#[test]
+fn an_independent_decoder_reads_every_channel_as_the_run_computed_it() {
+    let _one = serial();
+    let dir = scratch("telemetry-read");
+    let out = dir.join("run");
+    let (code, stdout, stderr, pid) = run(
+        &root().join("launch/nominal.toml"),
+        &out,
+        &["--seed", "7", "--duration", "300"],
+    );
+    assert_eq!(code, Some(0), "{stdout}\n{stderr}");
+    nothing_left(pid, &out);
+    let v = independent_read(&out.join("flight.mcap"), Some(&out));
+
+    let (n_steps, n_ctl) = (3000u64, 300u64);
+    let mut logged_total = 0;
+    for t in LOOP.logged() {
+        let ch = format!("/atitude/{}", t.short());
+        let expected = match t.spec().rate {
+            Rate::Step => n_steps + 1,
+            Rate::Control => n_ctl + 1,
+            Rate::Signal => unreachable!("signals are not logged"),
+        };
+        assert_eq!(count(&v, &ch), expected, "{ch}");
+        let recorded = &v["metadata"]["atitude.recorded"];
+        assert_eq!(
+            recorded[t.short()].as_str(),
+            Some(expected.to_string().as_str()),
+            "the recorder's count of {ch}"
+        );
+        assert_eq!(recorded[format!("{}.lost", t.short())].as_str(), Some("0"));
+        let c = &v["channels"][&ch];
+        assert_eq!(c["schema_encoding"], "ros2msg", "{ch}");
+        assert_eq!(c["message_encoding"], "cdr", "{ch}");
+        assert_eq!(c["last_log_time_s"].as_f64(), Some(300.0), "{ch}");
+        logged_total += expected;
+    }
+    // the derived channels: a transform and an error per estimate, the
+    // latency per control period
+    assert_eq!(count(&v, "/atitude/tf"), n_steps + 1);
+    assert_eq!(count(&v, "/atitude/figures"), n_steps + 1);
+    assert_eq!(count(&v, "/atitude/latency"), n_ctl + 1);
+    assert_eq!(
+        v["channels"]["/atitude/tf"]["schema"],
+        "tf2_msgs/msg/TFMessage"
+    );
+    assert_eq!(
+        v["channels"].as_object().map(|c| c.len()),
+        Some(LOOP.logged().len() + 3),
+        "one channel per logged topic and three derived"
+    );
+    assert_eq!(v["stamped"].as_u64(), Some(logged_total));
+    assert_eq!(v["stamps_match"].as_u64(), Some(logged_total));
+    assert_eq!(
+        v["tf_frames"],
+        serde_json::json!([["orbit", "body"], ["orbit", "body_estimated"]])
+    );
+    assert!(v["tail_error"].is_null(), "{}", v["tail_error"]);
+
+    // the Foxglove layout plots fields the decoder finds
+    assert!(
+        v["layout_paths"].as_u64() >= Some(20),
+        "{}",
+        v["layout_paths"]
+    );
+    assert_eq!(v["layout_unresolved"], serde_json::json!([]));
+
+    let meta = &v["metadata"]["atitude"];
+    assert_eq!(meta["seed"], "7");
+    assert_eq!(meta["clock"], "lockstep");
+    assert_eq!(meta["iceoryx2_version"], "0.10.0");
+    assert_eq!(
+        meta["layout_fingerprint"].as_str(),
+        Some(format!("{:016x}", atitude_msgs::layout_fingerprint()).as_str())
+    );
+    let text = meta["scenario"].as_str().expect("the scenario text");
+    let sc = atitude_sim::Scenario::parse(text, Path::new("flight.mcap")).expect("it parses");
+    assert_eq!((sc.seed, sc.duration_s), (7, 300.0));
+
+    // the values: every row, every axis, to the bit
+    let cmp = &v["compare"];
+    assert_eq!(cmp["rows"].as_u64(), Some(n_steps + 1));
+    for what in ["truth_angles", "estimated_angles"] {
+        assert_eq!(
+            cmp[what]["compared"].as_u64(),
+            Some(3 * (n_steps + 1)),
+            "{what}"
+        );
+        assert_eq!(
+            cmp[what]["different"].as_u64(),
+            Some(0),
+            "{what}: {}",
+            cmp["first_difference"]
+        );
+    }
+    // the command applied over every step after the first (each base step
+    // of a period holds its command); no wheel reaches its limit here
+    assert_eq!(cmp["commands"]["compared"].as_u64(), Some(3 * n_steps));
+    assert_eq!(cmp["commands"]["momentum_limited"].as_u64(), Some(0));
+    assert_eq!(
+        cmp["commands"]["different"].as_u64(),
+        Some(0),
+        "{}",
+        cmp["first_difference"]
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The last simulated second (s) of the truth `atitude export` reads from
+/// `log`.
+fn exported_truth_end_s(log: &Path) -> f64 {
+    let rows = exported(log, "truth", &["header_t_sim_ns"]);
+    rows.iter().map(|r| r[0]).max().unwrap_or(0) as f64 * 1e-9
+}
+
+/// The recorder SIGKILLed at 300 s of a 6000 s lockstep run (a `kill`
+/// fault): the run stops naming the recorder alone, and both atitude's
+/// reader and the independent one read the truth up to at least 299 s.
+#[test]
+fn a_recorder_killed_at_300_s_leaves_a_log_read_to_299_s() {
+    let _one = serial();
+    let dir = scratch("telemetry-kill");
+    let out = dir.join("run");
+    let scenario = dir.join("kill-recorder.toml");
+    let nominal = std::fs::read_to_string(root().join("launch/nominal.toml")).expect("nominal");
+    std::fs::write(
+        &scenario,
+        format!("{nominal}\n[[faults]]\nkind = \"kill\"\nrole = \"recorder\"\nat_s = 300.0\n"),
+    )
+    .expect("scenario");
+    let (code, stdout, stderr, pid) = run(&scenario, &out, &["--duration", "6000"]);
+    assert_eq!(
+        code,
+        Some(Role::Recorder.spec().exit_code as i32),
+        "{stdout}\n{stderr}"
+    );
+    assert!(
+        stderr.contains("role `recorder` failed") && stderr.contains("SIGKILL"),
+        "{stderr}"
+    );
+    assert!(
+        !stderr.contains("stalled"),
+        "only the recorder is named: {stderr}"
+    );
+    nothing_left(pid, &out);
+    // the launcher kills the recorder once its progress says it has
+    // written every topic up to 300 s; the line says how far it had got
+    let events = std::fs::read_to_string(out.join("events.log")).expect("events.log");
+    let logged_s: f64 = events
+        .lines()
+        .find_map(|l| l.split("logged up to t = ").nth(1))
+        .and_then(|r| r.strip_suffix(" s)"))
+        .and_then(|x| x.parse().ok())
+        .unwrap_or_else(|| panic!("no injected-fault line in events.log:\n{events}"));
+    // (the launcher polls every millisecond while a fault is pending: a few
+    // simulated seconds of the lockstep loop)
+    assert!((300.0..350.0).contains(&logged_s), "killed at {logged_s} s");
+    let log = out.join("flight.mcap");
+    let ours = exported_truth_end_s(&log);
+    let v = independent_read(&log, None);
+    let theirs = v["channels"]["/atitude/truth"]["last_log_time_s"]
+        .as_f64()
+        .unwrap_or(0.0);
+    for (who, end) in [("atitude export", ours), ("the mcap package", theirs)] {
+        // at most a second (one chunk) before what it had written
+        assert!(
+            end >= 299.0 && end >= logged_s - 1.0 && end < 6000.0,
+            "{who} reads the truth up to {end} s, the recorder had logged {logged_s} s"
+        );
+    }
+    assert_eq!(ours, theirs, "both readers stop at the same message");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `unshare -m` works here (root, or a user namespace): a private mount
+/// namespace for a small tmpfs.
+fn can_unshare() -> bool {
+    Command::new("unshare")
+        .args(["-m", "sh", "-c", "mount -t tmpfs -o size=1m tmpfs /mnt"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// The run folder on a 4 MiB tmpfs (in a private mount namespace), which
+/// the log fills at about 350 s of simulated time: the run stops with the
+/// recorder's error naming `flight.mcap` and the full disk, no other role
+/// is blamed, and what was written reads in both readers.
+#[test]
+fn a_full_disk_names_the_log_and_what_was_written_stays_readable() {
+    let _one = serial();
+    if !can_unshare() {
+        eprintln!(
+            "skipped: `unshare -m` with a tmpfs mount is not allowed here (needs root or user namespaces)"
+        );
+        return;
+    }
+    let dir = scratch("telemetry-full");
+    let mnt = dir.join("small");
+    let kept = dir.join("kept");
+    std::fs::create_dir_all(&mnt).expect("mount point");
+    let script = r#"mount -t tmpfs -o size=4m tmpfs "$1" || exit 90
+"$2" run "$3" --out "$1/run" --duration 1000 >"$5.stdout" 2>"$5.stderr" &
+echo $! >"$5.pid"
+wait $!
+rc=$?
+cp -a "$1/run" "$4"
+exit $rc"#;
+    let child = Command::new("unshare")
+        .args(["-m", "sh", "-c", script, "sh"])
+        .arg(&mnt)
+        .arg(env!("CARGO_BIN_EXE_atitude"))
+        .arg(root().join("launch/nominal.toml"))
+        .arg(&kept)
+        .arg(dir.join("run"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("unshare runs");
+    let o = wait_or_kill(child, Duration::from_secs(300), "the full-disk run");
+    let stderr = std::fs::read_to_string(dir.join("run.stderr")).unwrap_or_default();
+    let stdout = std::fs::read_to_string(dir.join("run.stdout")).unwrap_or_default();
+    assert_eq!(
+        o.status.code(),
+        Some(Role::Recorder.spec().exit_code as i32),
+        "{stdout}\n{stderr}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        stderr.contains("role `recorder` failed")
+            && stderr.contains("flight.mcap")
+            && stderr.contains("No space left on device"),
+        "{stderr}"
+    );
+    assert!(
+        !stderr.contains("stalled"),
+        "only the recorder is named: {stderr}"
+    );
+    let pid: u32 = std::fs::read_to_string(dir.join("run.pid"))
+        .expect("pid")
+        .trim()
+        .parse()
+        .expect("a pid");
+    nothing_left(pid, &kept);
+    let log = kept.join("flight.mcap");
+    let ours = exported_truth_end_s(&log);
+    let v = independent_read(&log, None);
+    let theirs = v["channels"]["/atitude/truth"]["last_log_time_s"]
+        .as_f64()
+        .unwrap_or(0.0);
+    assert!(
+        ours > 100.0 && ours < 1000.0,
+        "atitude export reads to {ours} s"
+    );
+    assert_eq!(ours, theirs, "both readers stop at the same message");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The deadline misses of the loop's roles in a realtime run folder (the
+/// plant's late ticks and every role's late outputs), in all.
+fn loop_misses(run_dir: &Path) -> u64 {
+    let v = common::json(&run_dir.join("summary.json"));
+    v["latency"]["deadline_misses"]
+        .as_array()
+        .expect("deadline misses of a realtime run")
+        .iter()
+        .map(|m| m["misses"].as_u64().expect("misses"))
+        .sum()
+}
+
+/// `atitude run --live` answers a real client: a Python program that knows
+/// only the Foxglove WebSocket protocol (the `websockets` package) and the
+/// ROS 2 decoder connects during a realtime run (paced 20×, 15 s of wall
+/// time), subscribes to the estimate
+/// and the frames, decodes 200 messages (100 of each) and disconnects while
+/// the run goes on. The run ends well, the viewer counts what it sent that
+/// client, and the loop's deadline misses are no worse than in the same run
+/// without the viewer, within 10 of the 15 306 outputs judged (0.07 %: the
+/// spread of realtime runs on a 2-core machine; measured here at pace 20,
+/// 1 and 1 without the viewer, 0 and 0 with it). In lockstep the viewer
+/// changes nothing:
+/// the trajectory is the same to the byte.
+#[test]
+fn the_live_view_answers_a_foxglove_client_and_holds_nobody() {
+    let _one = serial();
+    let dir = scratch("telemetry-live");
+    // the shipped realtime scenario at pace 20 (a 5 ms tick): at pace 50 on
+    // two cores, ten processes and the Python client decoding compete for
+    // them, and the misses say more about the client than the viewer
+    let realtime = dir.join("realtime-20.toml");
+    let text = std::fs::read_to_string(root().join("launch/realtime.toml")).expect("realtime");
+    std::fs::write(&realtime, text.replace("pace = 50.0", "pace = 20.0")).expect("scenario");
+    let short = ["--duration", "300"];
+    let (code, stdout, stderr, _) = run(&realtime, &dir.join("without"), &short);
+    assert_eq!(code, Some(0), "{stdout}\n{stderr}");
+    let without = loop_misses(&dir.join("without"));
+
+    let port = common::port::free_port();
+    let addr = format!("127.0.0.1:{port}");
+    let with = dir.join("with");
+    let child = Command::new(env!("CARGO_BIN_EXE_atitude"))
+        .arg("run")
+        .arg(&realtime)
+        .arg("--out")
+        .arg(&with)
+        .args(short)
+        .args(["--live", &addr])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("atitude run --live starts");
+    let pid = child.id();
+    let client = Command::new(python())
+        .arg(root().join("tests/python/foxglove_client.py"))
+        .arg(format!("ws://{addr}"))
+        .arg("200")
+        .args(["/atitude/estimate", "/atitude/tf"])
+        .output()
+        .expect("the client runs");
+    let o = wait_or_kill(child, Duration::from_secs(300), "atitude run --live");
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert!(o.status.success(), "{stdout}\n{stderr}");
+    assert!(
+        client.status.success(),
+        "client: {}",
+        String::from_utf8_lossy(&client.stderr)
+    );
+    nothing_left(pid, &with);
+    let c: Value = serde_json::from_slice(&client.stdout).expect("the client's JSON");
+    assert_eq!(c["subprotocol"], "foxglove.sdk.v1");
+    // every stream and the derived channels are advertised, ROS 2 / CDR
+    let advertised: Vec<&str> = c["advertised"]
+        .as_array()
+        .expect("advertised")
+        .iter()
+        .filter_map(|a| a["topic"].as_str())
+        .collect();
+    for t in LOOP.logged() {
+        assert!(advertised.contains(&format!("/atitude/{}", t.short()).as_str()));
+    }
+    for t in ["/atitude/tf", "/atitude/figures", "/atitude/latency"] {
+        assert!(advertised.contains(&t), "{t} not in {advertised:?}");
+    }
+    assert!(
+        c["advertised"]
+            .as_array()
+            .expect("advertised")
+            .iter()
+            .all(|a| a["encoding"] == "cdr" && a["schemaEncoding"] == "ros2msg")
+    );
+    assert_eq!(c["decoded"]["/atitude/estimate"].as_u64(), Some(100));
+    assert_eq!(c["decoded"]["/atitude/tf"].as_u64(), Some(100));
+    assert_eq!(
+        c["frames"],
+        serde_json::json!([["orbit", "body"], ["orbit", "body_estimated"]])
+    );
+    // the estimates in order, and the client gone long before the end
+    // (step 3000)
+    let steps: Vec<u64> = c["estimate_steps"]
+        .as_array()
+        .expect("steps")
+        .iter()
+        .filter_map(Value::as_u64)
+        .collect();
+    assert!(steps.windows(2).all(|w| w[1] > w[0]), "{steps:?}");
+    assert!(
+        steps.last() < Some(&2500),
+        "the client left at step {:?}",
+        steps.last()
+    );
+    // the viewer's account of it
+    let v = common::json(&with.join("viewer.json"));
+    assert_eq!(v["clients_total"].as_u64(), Some(1));
+    assert!(v["clients"][0]["sent"].as_u64() >= Some(200), "{v}");
+    assert!(stdout.contains("live view: 1 client(s)"), "{stdout}");
+    let with_misses = loop_misses(&with);
+    assert!(
+        with_misses <= without + 10,
+        "deadline misses: {with_misses} with the viewer, {without} without"
+    );
+
+    // lockstep: the same trajectory with and without the viewer
+    let nominal = root().join("launch/nominal.toml");
+    let lock = ["--seed", "7", "--duration", "300"];
+    let (code, out1, err1, _) = run(&nominal, &dir.join("lock"), &lock);
+    assert_eq!(code, Some(0), "{out1}\n{err1}");
+    let addr = format!("127.0.0.1:{}", common::port::free_port());
+    let live_lock = [&lock[..], &["--live", &addr]].concat();
+    let (code, out2, err2, pid) = run(&nominal, &dir.join("lock-live"), &live_lock);
+    assert_eq!(code, Some(0), "{out2}\n{err2}");
+    nothing_left(pid, &dir.join("lock-live"));
+    let a = std::fs::read(dir.join("lock/trajectory.csv")).expect("trajectory");
+    let b = std::fs::read(dir.join("lock-live/trajectory.csv")).expect("trajectory");
+    assert!(a == b, "the viewer changed the lockstep trajectory");
+    let _ = std::fs::remove_dir_all(&dir);
+}
