@@ -11,7 +11,8 @@
 //!   on the registries this machine reaches).
 //!
 //! Phases come from the launcher's debug lines (`ATITUDE_LOG=
-//! atitude_launch=debug`); the loop's own time from the plant's log line.
+//! info,atitude_launch=debug`); the loop's own time from the plant's log
+//! line.
 
 use std::path::Path;
 use std::process::Command;
@@ -45,7 +46,7 @@ fn once(dir: &Path, i: usize) -> (f64, f64, Vec<(String, f64)>, u64, u64) {
         .arg(&sc)
         .arg("--out")
         .arg(&out)
-        .env("ATITUDE_LOG", "atitude_launch=debug")
+        .env("ATITUDE_LOG", "info,atitude_launch=debug")
         .output()
         .expect("atitude run");
     let wall = t0.elapsed().as_secs_f64();
@@ -63,11 +64,12 @@ fn once(dir: &Path, i: usize) -> (f64, f64, Vec<(String, f64)>, u64, u64) {
         "log compacted",
         "summary and trajectory",
         "latency",
+        "report",
     ]
     .iter()
     .filter_map(|name| {
-        // `… DEBUG atitude_launch::run: log read s=0.26`
-        let tag = format!(": {name} s=");
+        // `2026-…Z DEBUG log read s=0.26`
+        let tag = format!(" DEBUG {name} s=");
         let line = stderr.lines().find(|l| l.contains(&tag))?;
         let s = line
             .split(&tag)
@@ -149,12 +151,14 @@ fn main() {
     );
     println!("| the loop (seven processes) | {loop_s:.2} |");
     println!("| reading flight.mcap | {read:.2} |");
-    println!("| compacting it (zstd, derived channels) | {compact:.2} |");
-    println!("| summary and trajectory.csv, beside the compaction | {summary:.2} |");
+    println!("| compacting it (zstd, derived channels), beside the next three | {compact:.2} |");
+    println!("| summary and trajectory.csv | {summary:.2} |");
     println!("| latency analysis | {latency:.2} |");
+    let report = phase("report");
+    println!("| report.md and its 9 plots | {report:.2} |");
     println!(
-        "| start-up, shutdown, report plots, the rest | {:.2} |",
-        wall - loop_s - read - compact.max(summary) - latency
+        "| start-up and shutdown of the processes, the rest | {:.2} |",
+        wall - loop_s - read - compact.max(summary + latency + report)
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

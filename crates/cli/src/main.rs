@@ -357,19 +357,33 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
         host: a.host.as_deref(),
         progress: true,
         live: a.live.as_deref(),
+        report: true,
     };
     let outcome =
         atitude_launch::run_observed(&opts, &sc, &dir, &mut (), |line| println!("  {line}"))?;
     match outcome {
         Outcome::Ok(out) => {
-            let (summary, latency) = *out;
+            let atitude_launch::Finished {
+                summary,
+                latency,
+                report,
+                ..
+            } = *out;
             println!("{summary}");
             print!("{latency}");
             println!(
                 "wrote {}/{{flight.mcap,foxglove-layout.json,logs/,trajectory.csv,summary.txt,summary.json}}",
                 dir.display()
             );
-            auto_report(&dir, Some(&latency));
+            match report {
+                Some(Ok(files)) => println!(
+                    "wrote {} and {} plots",
+                    dir.join("report.md").display(),
+                    files.len().saturating_sub(1)
+                ),
+                Some(Err(e)) => eprintln!("warning: no report: {e}"),
+                None => {}
+            }
             finish(&a.common, &summary, Some(&dir))
         }
         Outcome::Failed { role, message } => {

@@ -34,6 +34,7 @@ impl RunOne for MultiProcess {
             host: None,
             progress: false,
             live: None,
+            report: false,
         };
         match run_observed(&opts, sc, &dir, obs, |_| {}) {
             Ok(Outcome::Ok(_)) => Ok(()),

@@ -25,4 +25,4 @@ pub mod specs;
 pub mod supervisor;
 pub mod watchdog;
 
-pub use run::{Options, Outcome, run, run_observed};
+pub use run::{Finished, Options, Outcome, run, run_observed};

@@ -27,7 +27,7 @@ use crate::watchdog::{Stride, watched};
 /// How a run ended.
 pub enum Outcome {
     /// Every process exited 0; the outputs are written.
-    Ok(Box<(Summary, LatencyReport)>),
+    Ok(Box<Finished>),
     /// A role failed first.
     Failed { role: String, message: String },
     /// Ctrl-C or SIGTERM.
@@ -43,6 +43,16 @@ pub enum Outcome {
     },
 }
 
+/// What a run that went well made.
+pub struct Finished {
+    pub summary: Summary,
+    pub latency: LatencyReport,
+    /// With [`Options::report`]: the report's files, or why there is none.
+    pub report: Option<Result<Vec<std::path::PathBuf>, String>>,
+    /// Messages the recorder logged.
+    pub logged: usize,
+}
+
 /// What to run and how.
 pub struct Options<'a> {
     /// The loop's graph ([`atitude_msgs::LOOP`], or it with roles of your own).
@@ -55,6 +65,8 @@ pub struct Options<'a> {
     /// Serve the run live (Foxglove WebSocket) on this address: the graph
     /// runs with the viewer role ([`atitude_msgs::graph::VIEWER`]).
     pub live: Option<&'a str>,
+    /// Make the run's report (`report.md` and its plots) too.
+    pub report: bool,
 }
 
 /// Run the loop of `sc` into `dir`; `say` receives one line per event.
@@ -70,6 +82,7 @@ pub fn run(
         host,
         progress: true,
         live: None,
+        report: false,
     };
     run_observed(&opts, sc, dir, &mut (), say)
 }
@@ -178,15 +191,15 @@ pub fn run_observed(
             wall_s: wall,
         });
     }
-    let (summary, latency) = outputs(graph, sc, &rd, &report, extra, &mut say)?;
+    let finished = outputs(graph, sc, &rd, &report, extra, opts.report, &mut say)?;
     say(&format!(
         "{} processes, {} messages logged, {:.2} s wall ({:.0} simulated s per wall s)",
         specs.len(),
-        latency.1,
+        finished.logged,
         wall,
         sc.duration_s / wall
     ));
-    Ok(Outcome::Ok(Box::new((summary, latency.0))))
+    Ok(Outcome::Ok(Box::new(finished)))
 }
 
 /// What the live viewer said it did (its `viewer.json`), in one line.
@@ -213,15 +226,18 @@ fn viewer_line(rd: &RunDir) -> Option<String> {
 }
 
 /// The summary, trajectory and latency of a finished run, from the
-/// recorder's log; and the number of messages logged.
+/// recorder's log, and with `make_report` its report; and the number of
+/// messages logged. The log's compaction runs beside all of it, on the
+/// other core.
 fn outputs(
     graph: &Graph,
     sc: &Scenario,
     rd: &RunDir,
     report: &Report,
     extra: &mut dyn Observer,
+    make_report: bool,
     say: &mut dyn FnMut(&str),
-) -> anyhow::Result<(Summary, (LatencyReport, usize))> {
+) -> anyhow::Result<Finished> {
     let realtime = sc.clock == Clock::Realtime;
     let t0 = Instant::now();
     let contents = atitude_runtime::log::read(&rd.log())?;
@@ -232,30 +248,43 @@ fn outputs(
             rd.log().display()
         ));
     }
-    // beside the summary and trajectory: the recorder's log compressed,
-    // with the derived channels for viewers
     let mut left_out = 0;
-    let (compacted, summary) = std::thread::scope(|s| {
+    let (compacted, done) = std::thread::scope(|s| {
+        // the recorder's log compressed, with the derived channels for
+        // viewers
         let compacting = s.spawn(|| {
             let t = Instant::now();
             let r = atitude_runtime::log::compact(&rd.log(), graph, sc.ctl_steps(), &contents);
             tracing::debug!(s = t.elapsed().as_secs_f64(), "log compacted");
             r
         });
-        let t = Instant::now();
-        let summary = runlog::outputs(sc, Some(&rd.dir), |obs| {
-            left_out = runlog::replay(
-                &contents.records,
-                sc.n_steps(),
-                realtime,
-                &mut runlog::Tee(obs, extra),
-            )?;
-            Ok(())
-        });
-        tracing::debug!(s = t.elapsed().as_secs_f64(), "summary and trajectory");
-        (compacting.join(), summary)
+        let done = (|| -> anyhow::Result<_> {
+            let t = Instant::now();
+            let summary = runlog::outputs(sc, Some(&rd.dir), |obs| {
+                left_out = runlog::replay(
+                    &contents.records,
+                    sc.n_steps(),
+                    realtime,
+                    &mut runlog::Tee(obs, extra),
+                )?;
+                Ok(())
+            })?;
+            tracing::debug!(s = t.elapsed().as_secs_f64(), "summary and trajectory");
+            let t = Instant::now();
+            let latency = atitude_analysis::latency::of_run(sc, &contents.records);
+            tracing::debug!(s = t.elapsed().as_secs_f64(), "latency");
+            runlog::write_summary(&rd.dir, sc, &summary, Some(&latency))?;
+            let t = Instant::now();
+            let files = make_report.then(|| {
+                atitude_analysis::report::report_with(&rd.dir, Some(&latency))
+                    .map_err(|e| format!("{e:#}"))
+            });
+            tracing::debug!(s = t.elapsed().as_secs_f64(), "report");
+            Ok((summary, latency, files))
+        })();
+        (compacting.join(), done)
     });
-    let summary = summary?;
+    let (summary, latency, report_files) = done?;
     match compacted {
         Ok(Ok(())) => {}
         // the recorder's log is whole and readable: only smaller and
@@ -284,11 +313,12 @@ fn outputs(
             list.join(", ")
         ));
     }
-    let t = Instant::now();
-    let latency = atitude_analysis::latency::of_run(sc, &contents.records);
-    tracing::debug!(s = t.elapsed().as_secs_f64(), "latency");
-    runlog::write_summary(&rd.dir, sc, &summary, Some(&latency))?;
-    Ok((summary, (latency, contents.records.len())))
+    Ok(Finished {
+        summary,
+        latency,
+        report: report_files,
+        logged: contents.records.len(),
+    })
 }
 
 /// What to tell a user whose run failed: the role, how, its last error
