@@ -191,7 +191,9 @@ impl FlightWriter {
             .profile("ros2")
             .library(format!("atitude {}", env!("CARGO_PKG_VERSION")));
         let opts = match mode {
-            Mode::Live => opts.compression(None),
+            // message indexes only speed up seeking, and the compaction
+            // writes them; without, the recorder has less to do per chunk
+            Mode::Live => opts.compression(None).emit_message_indexes(false),
             // the loop is over: both cores may compress
             Mode::Compact => opts
                 .compression(Some(mcap::Compression::Zstd))
