@@ -82,7 +82,7 @@ fn write_runs_csv(dir: &Path, c: &Campaign) -> anyhow::Result<PathBuf> {
         ",settling_s,saturated_fraction,max_wheel_momentum_nms,nees_mean,requirements_met,error";
     writeln!(f, "{head}")?;
     for r in &c.runs {
-        match &r.summary {
+        match &r.figures {
             Some(s) => {
                 let p = s.pointing_p997_deg;
                 let q = s.rate_p997_deg_s;
@@ -196,7 +196,7 @@ fn plots(dir: &Path, c: &Campaign) -> anyhow::Result<Vec<(PathBuf, String)>> {
             "Estimation error of every run (envelope) against ±3√P".into(),
         ));
     }
-    if let (Some((angles, rates)), Some(s)) = (&c.window_samples, &c.pooled)
+    if let (Some((angles, rates)), Some(s)) = (&c.distributions, &c.pooled)
         && !angles[0].is_empty()
     {
         let p = dir.join("histograms.png");
@@ -375,20 +375,13 @@ fn hist_panel(
     area: &Area<'_>,
     title: &str,
     xlabel: &str,
-    samples: &[Vec<f64>; 3],
+    buckets: &[Vec<(f64, u64)>; 3],
     limits: &[f64; 3],
     p997: &[f64; 3],
 ) -> anyhow::Result<()> {
-    let lo_v = samples
-        .iter()
-        .flat_map(|s| s.iter().copied())
-        .filter(|v| *v > 0.0)
-        .fold(f64::INFINITY, f64::min);
-    let hi_v = samples
-        .iter()
-        .flat_map(|s| s.iter().copied())
-        .chain(limits.iter().copied())
-        .fold(0.0, f64::max);
+    let values = || buckets.iter().flat_map(|s| s.iter().map(|b| b.0));
+    let lo_v = values().filter(|v| *v > 0.0).fold(f64::INFINITY, f64::min);
+    let hi_v = values().chain(limits.iter().copied()).fold(0.0, f64::max);
     let x0 = 10f64.powf((lo_v.max(hi_v * 1e-4)).log10().floor());
     let x1 = 10f64.powf((hi_v * 1.5).log10().ceil());
     let nb = 60usize;
@@ -397,14 +390,15 @@ fn hist_panel(
         .collect();
     let mut curves = Vec::new();
     let mut ymax = 1.0f64;
-    for s in samples {
-        let mut counts = vec![0usize; nb];
+    for s in buckets {
+        // the sketch's buckets (2⁻¹⁰ wide) into 60 log bins
+        let mut counts = vec![0u64; nb];
         let lk = (x1 / x0).ln();
-        for &v in s {
+        for &(v, c) in s {
             let k = ((v.max(x0) / x0).ln() / lk * nb as f64).floor() as usize;
-            counts[k.min(nb - 1)] += 1;
+            counts[k.min(nb - 1)] += c;
         }
-        let n = s.len().max(1) as f64;
+        let n = counts.iter().sum::<u64>().max(1) as f64;
         let pts: Vec<(f64, f64)> = edges
             .windows(2)
             .zip(&counts)

@@ -33,6 +33,7 @@ fn main() {
         for jobs in [1usize, 2] {
             let plan = Plan {
                 runs,
+                range: 0..runs,
                 jobs,
                 multiprocess: mp.then(|| tmp.join(format!("j{jobs}"))),
                 verbose: false,

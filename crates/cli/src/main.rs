@@ -48,6 +48,11 @@ reported and left out of the statistics; the campaign goes on.\n\nWith --matrix 
 every case of the robustness matrix is a campaign, and one table compares each with method.md §9's verdict.\n\n\
 Writes to --out [default runs/mc-<scenario> or runs/matrix]: campaign.json, runs.csv, epochs.csv, report.md, \
 nees.png, envelopes.png, histograms.png (matrix: matrix.md, matrix.json and one folder per case).\n\n\
+With --shard I/K (I from 0 to K-1, or auto/K to take I from $ATITUDE_SHARD_INDEX, $SLURM_ARRAY_TASK_ID or \
+$JOB_COMPLETION_INDEX), only the I-th of K blocks of the runs is run, and its mergeable state is written to \
+--out/shard-IIII-of-KKKK.mcshard; `atitude mc merge DIR...` turns a whole set of shards into the campaign folder, \
+the same byte for byte as the unsharded campaign's campaign.json. docs/campaigns.md shows it on Slurm, \
+Kubernetes and GNU parallel.\n\n\
 Exit codes: 0 done, 1 with --check when T4/T5 fail (or a matrix verdict is not as expected) or a run failed, \
 2 bad arguments or files, 130 interrupted."
     )]
@@ -136,10 +141,16 @@ struct ReportArgs {
 }
 
 #[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 struct McArgs {
+    #[command(subcommand)]
+    cmd: Option<McCmd>,
     /// Scenario file (TOML), e.g. launch/nominal.toml; not with --matrix.
     #[arg(required_unless_present = "matrix", conflicts_with = "matrix")]
     scenario: Option<PathBuf>,
+    /// Run only shard I of K (0 ≤ I < K; `auto/K` reads I from $ATITUDE_SHARD_INDEX, $SLURM_ARRAY_TASK_ID or $JOB_COMPLETION_INDEX) and write its state to --out/shard-IIII-of-KKKK.mcshard, for `atitude mc merge`.
+    #[arg(long, value_name = "I/K", conflicts_with = "matrix")]
+    shard: Option<String>,
     /// A robustness matrix (e.g. launch/matrix.toml) instead of one scenario.
     #[arg(long)]
     matrix: Option<PathBuf>,
@@ -165,6 +176,33 @@ struct McArgs {
     #[arg(long, short)]
     verbose: bool,
     /// Exit with status 1 when a T4/T5 criterion fails, a run fails, or a matrix verdict is not as expected.
+    #[arg(long)]
+    check: bool,
+}
+
+#[derive(Subcommand)]
+enum McCmd {
+    /// Merge the shards of a campaign (`atitude mc --shard I/K`) into its campaign folder.
+    #[command(
+        long_about = "Merge the shard files of one campaign (written by `atitude mc SCENARIO --runs N --shard I/K`) \
+into the campaign folder: campaign.json, runs.csv, epochs.csv, report.md and the plots. The merge is exact: \
+campaign.json is the unsharded campaign's byte for byte, whatever K and the order of the shards.\n\n\
+Refused, naming the shard and the reason: a shard missing or given twice, shards of another scenario, seed, \
+number of runs or of shards, or made by another atitude version, a file cut short or corrupt.\n\n\
+Exit codes: 0 done, 1 with --check when T4/T5 fail or a run failed, 2 a refused or unreadable shard."
+    )]
+    Merge(MergeArgs),
+}
+
+#[derive(clap::Args)]
+struct MergeArgs {
+    /// Shard files, or folders whose *.mcshard files are all taken.
+    #[arg(required = true, value_name = "DIR_OR_FILE")]
+    shards: Vec<PathBuf>,
+    /// Campaign folder [default: the folder of the first shard].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Exit with status 1 when a T4/T5 criterion fails or a run failed.
     #[arg(long)]
     check: bool,
 }
@@ -487,6 +525,9 @@ fn auto_report(dir: &Path, latency: Option<&atitude_analysis::latency::LatencyRe
 fn mc(a: McArgs) -> anyhow::Result<End> {
     use atitude_launch::campaign::{Plan, run_campaign};
     use atitude_launch::matrix;
+    if let Some(McCmd::Merge(m)) = a.cmd {
+        return mc_merge(m);
+    }
     let jobs = a
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -499,6 +540,7 @@ fn mc(a: McArgs) -> anyhow::Result<End> {
     };
     let plan = |runs: usize, dir: &Path| Plan {
         runs,
+        range: 0..runs,
         jobs,
         multiprocess: a.multiprocess.then(|| dir.join("runs")),
         verbose: a.verbose,
@@ -562,6 +604,13 @@ fn mc(a: McArgs) -> anyhow::Result<End> {
         .out
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(format!("mc-{}", sc.name)));
+    if let Some(text) = &a.shard {
+        let spec = match atitude_launch::shard::ShardSpec::parse(text, |v| std::env::var(v).ok()) {
+            Ok(s) => s,
+            Err(e) => return Ok(End::Config(e)),
+        };
+        return mc_shard(&sc, runs, spec, &dir, plan(runs, &dir));
+    }
     println!(
         "{} — campaign of {runs} runs on {jobs} jobs{}, folder {}",
         runlog::header(&sc),
@@ -582,11 +631,126 @@ fn mc(a: McArgs) -> anyhow::Result<End> {
         runs as f64 / ran.wall_s * 60.0
     );
     let files = atitude_analysis::campaign::write_outputs(&dir, &sc, c)?;
-    println!("wrote {} files to {}", files.len(), dir.display());
+    println!(
+        "wrote {} files to {}{}",
+        files.len(),
+        dir.display(),
+        peak_memory()
+    );
     if ran.interrupted {
         eprintln!("interrupted: every process stopped, shared memory removed");
         return Ok(End::Interrupted);
     }
+    Ok(if a.check && !c.passed() {
+        End::RequirementsNotMet
+    } else {
+        End::Ok
+    })
+}
+
+/// `, peak memory N MB` (the process's high-water resident set), or
+/// nothing where /proc does not say.
+fn peak_memory() -> String {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find_map(|l| l.strip_prefix("VmHWM:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        })
+        .map_or(String::new(), |kb| {
+            format!(", peak memory {:.0} MB", kb / 1024.0)
+        })
+}
+
+/// `atitude mc SCENARIO --shard I/K`: run the shard's runs, write its state.
+fn mc_shard(
+    sc: &Scenario,
+    runs: usize,
+    spec: atitude_launch::shard::ShardSpec,
+    dir: &Path,
+    plan: atitude_launch::campaign::Plan,
+) -> anyhow::Result<End> {
+    use atitude_launch::{campaign::Plan, campaign::run_runs, shard};
+    let range = spec.range(runs);
+    println!(
+        "{} — shard {spec} of a campaign of {runs} runs: runs {}–{} (seeds {}–{}), {} jobs, folder {}",
+        runlog::header(sc),
+        range.start,
+        range.end.saturating_sub(1),
+        sc.seed.wrapping_add(range.start as u64),
+        sc.seed.wrapping_add(range.end.saturating_sub(1) as u64),
+        plan.jobs,
+        dir.display()
+    );
+    let ran = run_runs(
+        sc,
+        &Plan {
+            range: range.clone(),
+            ..plan
+        },
+    );
+    if ran.interrupted {
+        eprintln!(
+            "interrupted: no shard file written; every process stopped, shared memory removed"
+        );
+        return Ok(End::Interrupted);
+    }
+    let failed = ran.state.failed_runs();
+    let path = match shard::write(dir, sc, runs, spec, ran.state) {
+        Ok(p) => p,
+        Err(e) => return Ok(End::Config(e.to_string())),
+    };
+    println!(
+        "shard {spec}: {} runs in {:.1} s wall ({:.0} runs per minute), {failed} failed; wrote {}{}",
+        range.len(),
+        ran.wall_s,
+        range.len() as f64 / ran.wall_s.max(1e-9) * 60.0,
+        path.display(),
+        peak_memory()
+    );
+    println!(
+        "when every shard is done: atitude mc merge {}",
+        dir.display()
+    );
+    Ok(End::Ok)
+}
+
+/// `atitude mc merge DIR...`.
+fn mc_merge(a: MergeArgs) -> anyhow::Result<End> {
+    use atitude_launch::shard;
+    let merged = shard::find(&a.shards).and_then(|files| {
+        let m = shard::merge(&files)?;
+        Ok((files, m))
+    });
+    let (files, m) = match merged {
+        Ok(x) => x,
+        Err(e) => return Ok(End::Config(e.to_string())),
+    };
+    let dir = a.out.clone().unwrap_or_else(|| {
+        let first = &a.shards[0];
+        if first.is_dir() {
+            first.clone()
+        } else {
+            first.parent().map(Path::to_owned).unwrap_or_default()
+        }
+    });
+    let c = &m.campaign;
+    println!(
+        "{} — {} shards merged ({} files): campaign of {} runs",
+        runlog::header(&m.scenario),
+        m.shards,
+        files.len(),
+        c.runs_requested
+    );
+    print!("{c}");
+    let written = atitude_analysis::campaign::write_outputs(&dir, &m.scenario, c)?;
+    println!(
+        "wrote {} files to {}{}",
+        written.len(),
+        dir.display(),
+        peak_memory()
+    );
     Ok(if a.check && !c.passed() {
         End::RequirementsNotMet
     } else {

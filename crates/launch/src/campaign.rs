@@ -8,7 +8,9 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use atitude_msgs::LOOP;
 use atitude_scenario::Scenario;
-use atitude_sim::campaign::{Campaign, InProcess, RunOne, RunRow, campaign};
+use atitude_sim::campaign::{
+    Campaign, CampaignState, InProcess, RunOne, RunRow, finish, run_state,
+};
 use atitude_sim::harness::Observer;
 
 use crate::run::{Options, Outcome, run_observed};
@@ -54,7 +56,10 @@ impl RunOne for MultiProcess {
 
 /// How to run a campaign.
 pub struct Plan {
+    /// The runs of the whole campaign.
     pub runs: usize,
+    /// The runs to run here (all of them, or one shard's).
+    pub range: std::ops::Range<usize>,
     pub jobs: usize,
     /// Each run as a multi-process loop, its folder under this one.
     pub multiprocess: Option<PathBuf>,
@@ -69,9 +74,32 @@ pub struct Ran {
     pub wall_s: f64,
 }
 
-/// Run the campaign of `sc` with a progress bar.
+/// Run the whole campaign of `sc` (`plan.range` is ignored) with a
+/// progress bar.
 pub fn run_campaign(sc: &Scenario, plan: &Plan) -> Ran {
-    let bar = crate::progress::RunsBar::new(plan.runs);
+    let plan = Plan {
+        range: 0..plan.runs,
+        multiprocess: plan.multiprocess.clone(),
+        ..*plan
+    };
+    let r = run_runs(sc, &plan);
+    Ran {
+        campaign: finish(sc, plan.runs, r.state),
+        interrupted: r.interrupted,
+        wall_s: r.wall_s,
+    }
+}
+
+/// Outcome of [`run_runs`]: the mergeable state of the runs.
+pub struct RanState {
+    pub state: CampaignState,
+    pub interrupted: bool,
+    pub wall_s: f64,
+}
+
+/// Run the runs `plan.range` of the campaign of `sc`, with a progress bar.
+pub fn run_runs(sc: &Scenario, plan: &Plan) -> RanState {
+    let bar = crate::progress::RunsBar::new(plan.range.len());
     let failed = AtomicUsize::new(0);
     let done = |_: usize, row: &RunRow| {
         if let Some(e) = &row.error {
@@ -83,7 +111,7 @@ pub fn run_campaign(sc: &Scenario, plan: &Plan) -> Ran {
             bar.done(n);
         } else {
             if plan.verbose
-                && let Some(s) = &row.summary
+                && let Some(s) = &row.figures
             {
                 bar.println(&format!(
                     "  run {:>4} seed {:>6}: pointing p99.7 {:.4}/{:.4}/{:.4} deg, rate p99.7 {:.2e}/{:.2e}/{:.2e} deg/s, NEES {:.2}",
@@ -111,20 +139,21 @@ pub fn run_campaign(sc: &Scenario, plan: &Plan) -> Ran {
         ));
     }
     let t0 = std::time::Instant::now();
-    let (campaign, interrupted) = match &plan.multiprocess {
-        None => (campaign(sc, plan.runs, plan.jobs, &InProcess, &done), false),
+    let range = plan.range.clone();
+    let (state, interrupted) = match &plan.multiprocess {
+        None => (run_state(sc, range, plan.jobs, &InProcess, &done), false),
         Some(dir) => {
             let mp = MultiProcess {
                 dir: dir.clone(),
                 interrupted: AtomicBool::new(false),
             };
-            let c = campaign(sc, plan.runs, plan.jobs, &mp, &done);
+            let c = run_state(sc, range, plan.jobs, &mp, &done);
             (c, mp.interrupted.load(Ordering::Relaxed))
         }
     };
     bar.finish();
-    Ran {
-        campaign,
+    RanState {
+        state,
         interrupted,
         wall_s: t0.elapsed().as_secs_f64(),
     }

@@ -11,7 +11,7 @@
 //! - [`run`]: `atitude run` from start to outcome;
 //! - [`replay`]: one role fed its recorded inputs again;
 //! - [`campaign`], [`matrix`]: Monte Carlo campaigns and the robustness
-//!   matrix;
+//!   matrix; [`shard`]: a campaign split into shards, and their exact merge;
 //! - [`progress`]: the progress bars.
 
 pub mod campaign;
@@ -21,6 +21,7 @@ pub mod replay;
 pub mod run;
 pub mod rundir;
 pub mod session;
+pub mod shard;
 pub mod specs;
 pub mod supervisor;
 pub mod watchdog;

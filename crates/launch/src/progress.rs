@@ -74,6 +74,7 @@ impl atitude_sim::harness::Observer for Follow<'_> {
 /// The bar of a campaign: runs done, failures so far.
 pub struct RunsBar {
     bar: ProgressBar,
+    start: Instant,
 }
 
 impl RunsBar {
@@ -91,15 +92,27 @@ impl RunsBar {
             )
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
         );
-        Self { bar }
+        Self {
+            bar,
+            start: Instant::now(),
+        }
     }
 
-    /// One more run finished; `failed` so far.
+    /// One more run finished; `failed` so far. Off a terminal (a batch
+    /// job's log), a line at every tenth of the runs.
     pub fn done(&self, failed: usize) {
         if failed > 0 {
             self.bar.set_message(format!("({failed} failed)"));
         }
         self.bar.inc(1);
+        let (pos, len) = (self.bar.position(), self.bar.length().unwrap_or(0));
+        if self.bar.is_hidden() && len >= 20 && (pos * 10).is_multiple_of(len) {
+            println!(
+                "  {pos}/{len} runs ({} %), {failed} failed, {:.0} s",
+                pos * 100 / len,
+                self.start.elapsed().as_secs_f64()
+            );
+        }
     }
 
     /// Print a line above the bar.

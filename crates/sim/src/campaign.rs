@@ -20,17 +20,21 @@
 //! - T5: the pooled p99.7 of the [`Summary`] (same definition as one run),
 //!   and no single run above 2× a limit.
 //!
-//! The campaign runs on `jobs` threads; results are merged in run order,
-//! so every figure is the same whatever `jobs` is.
+//! The campaign runs on `jobs` threads. Every pooled figure comes from a
+//! [`CampaignState`] whose merge is exact (integer counts, order-free
+//! maxima, [`ExactSum`]s, an HDR sketch for the percentiles), so every
+//! figure is the same bit for bit whatever `jobs` is, and whatever split
+//! into shards (`atitude mc --shard`) and merge order made it.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::mpsc;
 
 use atitude_model::{DEG, DEG_PER_H};
 use serde::{Deserialize, Serialize};
 
+use crate::exact::ExactSum;
 use crate::harness::{Observer, StepRecord};
+use crate::pool::{Pool, Sketch, max_f64, min_f64};
 use crate::summary::{Accumulator, Summary, quad_form_inv};
 use atitude_scenario::Scenario;
 
@@ -53,8 +57,9 @@ pub fn mean_band_95(dof: f64, n: f64) -> (f64, f64) {
     (lo / n, hi / n)
 }
 
-/// Pooled steady-state samples per axis: |angle| in deg, |rate| in deg/s.
-pub type WindowSamples = ([Vec<f64>; 3], [Vec<f64>; 3]);
+/// The pooled distributions of the steady-state |angle| (deg) and |rate|
+/// (deg/s) per axis, as the sketch's buckets: (bucket's top value, count).
+pub type Distributions = ([Vec<(f64, u64)>; 3], [Vec<(f64, u64)>; 3]);
 
 /// One filter-update epoch of one run.
 #[derive(Debug, Clone, Copy)]
@@ -148,19 +153,63 @@ impl Observer for EpochSeries {
     }
 }
 
-/// The campaign-wide figures of one epoch.
-#[derive(Debug, Clone, Default)]
+/// The campaign-wide figures of one epoch: exact sums, so the order in
+/// which runs and shards are merged changes no bit.
+#[derive(Debug, Clone, Serialize, Deserialize)]
 struct EpochAgg {
     t_s: f64,
     in_window: bool,
     runs: u64,
-    nees_sum: f64,
-    nis_sum: f64,
+    nees_sum: ExactSum,
+    nis_sum: ExactSum,
     dof_sum: u64,
     err_min: [f64; 6],
     err_max: [f64; 6],
-    err_sq_sum: [f64; 6],
-    var_sum: [f64; 6],
+    err_sq_sum: [ExactSum; 6],
+    var_sum: [ExactSum; 6],
+}
+
+impl EpochAgg {
+    fn new(t_s: f64, in_window: bool) -> Self {
+        Self {
+            t_s,
+            in_window,
+            runs: 0,
+            nees_sum: ExactSum::new(),
+            nis_sum: ExactSum::new(),
+            dof_sum: 0,
+            err_min: [f64::INFINITY; 6],
+            err_max: [f64::NEG_INFINITY; 6],
+            err_sq_sum: Default::default(),
+            var_sum: Default::default(),
+        }
+    }
+
+    fn add(&mut self, ep: &Epoch) {
+        self.runs += 1;
+        self.nees_sum.add(ep.nees);
+        self.nis_sum.add(ep.nis);
+        self.dof_sum += ep.dof as u64;
+        for i in 0..6 {
+            self.err_min[i] = min_f64(self.err_min[i], ep.err[i]);
+            self.err_max[i] = max_f64(self.err_max[i], ep.err[i]);
+            self.err_sq_sum[i].add(ep.err[i] * ep.err[i]);
+            self.var_sum[i].add(ep.var[i]);
+        }
+    }
+
+    fn merge(&mut self, o: &EpochAgg) {
+        self.runs += o.runs;
+        self.nees_sum.merge(&o.nees_sum);
+        self.nis_sum.merge(&o.nis_sum);
+        self.dof_sum += o.dof_sum;
+        for i in 0..6 {
+            self.err_min[i] = min_f64(self.err_min[i], o.err_min[i]);
+            self.err_max[i] = max_f64(self.err_max[i], o.err_max[i]);
+            self.err_sq_sum[i].merge(&o.err_sq_sum[i]);
+            self.var_sum[i].merge(&o.var_sum[i]);
+        }
+    }
 }
 
 /// One row of the per-epoch table (`epochs.csv`, the NEES and envelope plots).
@@ -237,14 +286,61 @@ pub struct Settling {
     pub max_s: Option<f64>,
 }
 
-/// One run of the campaign.
+/// What a campaign keeps of one run: its seed and figures (`runs.csv`,
+/// the worst run, the settling distribution), a few hundred bytes.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RunRow {
     pub index: usize,
     pub seed: u64,
-    /// The run's own summary, or why it failed.
-    pub summary: Option<Summary>,
+    /// The run's own figures, or why it failed.
+    pub figures: Option<RunFigures>,
     pub error: Option<String>,
+}
+
+/// One run's figures, from its own summary (exact percentiles).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunFigures {
+    pub pointing_p997_deg: [f64; 3],
+    pub rate_p997_deg_s: [f64; 3],
+    pub settling_s: Option<f64>,
+    pub saturated_fraction: f64,
+    pub max_wheel_momentum_nms: f64,
+    pub nees_mean: f64,
+    pub requirements_met: bool,
+}
+
+impl From<&Summary> for RunFigures {
+    fn from(s: &Summary) -> Self {
+        Self {
+            pointing_p997_deg: s.pointing_p997_deg,
+            rate_p997_deg_s: s.rate_p997_deg_s,
+            settling_s: s.settling_s,
+            saturated_fraction: s.saturated_fraction,
+            max_wheel_momentum_nms: s.max_wheel_momentum_nms,
+            nees_mean: s.nees_mean,
+            requirements_met: s.requirements_met,
+        }
+    }
+}
+
+/// How the pooled percentiles are computed (written into `campaign.json`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PercentileMethod {
+    pub sketch: String,
+    /// `exact ≤ reported < exact·(1 + relative_error) + absolute_error`.
+    pub relative_error: f64,
+    /// rad (pointing) or rad/s (rate).
+    pub absolute_error: f64,
+}
+
+impl Default for PercentileMethod {
+    fn default() -> Self {
+        Self {
+            sketch: "HDR histogram, 3 significant digits (hdrhistogram crate), nearest rank, bucket's highest value".into(),
+            relative_error: crate::pool::SKETCH_RELATIVE_ERROR,
+            absolute_error: crate::pool::SKETCH_UNIT,
+        }
+    }
 }
 
 /// The result of a campaign.
@@ -255,8 +351,9 @@ pub struct Campaign {
     pub runs_ok: usize,
     pub runs_failed: usize,
     pub seed: u64,
-    /// The pooled summary of the successful runs.
+    /// The pooled summary of the successful runs (p99.7 from the sketch).
     pub pooled: Option<Summary>,
+    pub percentiles: PercentileMethod,
     pub consistency: Option<Consistency>,
     pub requirements: Option<Requirements>,
     pub settling: Settling,
@@ -265,10 +362,9 @@ pub struct Campaign {
     pub runs: Vec<RunRow>,
     #[serde(skip)]
     pub epochs: Vec<EpochRow>,
-    /// Pooled steady-state |angle| (deg) and |rate| (deg/s) samples per axis,
-    /// for the histograms.
+    /// The pooled distributions, for the histograms.
     #[serde(skip)]
-    pub window_samples: Option<WindowSamples>,
+    pub distributions: Option<Distributions>,
 }
 
 /// Runs one member of a campaign: drive the loop of `sc` (whose seed is the
@@ -314,42 +410,75 @@ fn one(runner: &dyn RunOne, index: usize, sc: &Scenario) -> RunResult {
     }
 }
 
-/// Merges runs in order into the campaign figures.
-struct Merger {
-    pool: Option<Accumulator>,
+/// The mergeable state of any set of runs of a campaign: the pooled
+/// figures ([`Pool`]), the per-epoch sums, and one [`RunRow`] per run. Its
+/// size grows with the runs only by their rows. Merging is exact:
+/// any split of the runs into states, merged in any order, gives the same
+/// [`Campaign`] bit for bit.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct CampaignState {
+    pool: Pool,
     epochs: BTreeMap<u64, EpochAgg>,
     rows: Vec<RunRow>,
 }
 
-impl Merger {
-    /// Pool run `row.index` (its summary already in `row`).
-    fn add(&mut self, row: RunRow, r: RunResult) {
-        if let Ok((acc, series)) = r {
-            for ep in &series.epochs {
-                let a = self.epochs.entry(ep.step).or_insert_with(|| EpochAgg {
-                    t_s: ep.t_s,
-                    in_window: ep.in_window,
-                    err_min: [f64::INFINITY; 6],
-                    err_max: [f64::NEG_INFINITY; 6],
-                    ..EpochAgg::default()
-                });
-                a.runs += 1;
-                a.nees_sum += ep.nees;
-                a.nis_sum += ep.nis;
-                a.dof_sum += ep.dof as u64;
-                for i in 0..6 {
-                    a.err_min[i] = a.err_min[i].min(ep.err[i]);
-                    a.err_max[i] = a.err_max[i].max(ep.err[i]);
-                    a.err_sq_sum[i] += ep.err[i] * ep.err[i];
-                    a.var_sum[i] += ep.var[i];
+impl CampaignState {
+    /// Pool run `index` (seed `seed`).
+    fn add(&mut self, index: usize, seed: u64, r: RunResult) -> &RunRow {
+        let row = match r {
+            Ok((mut acc, series)) => {
+                for ep in &series.epochs {
+                    self.epochs
+                        .entry(ep.step)
+                        .or_insert_with(|| EpochAgg::new(ep.t_s, ep.in_window))
+                        .add(ep);
+                }
+                // the sums of squares in sample order, before the summary
+                // reorders the samples
+                let settling = acc.settling();
+                self.pool.add_run(&acc, settling);
+                RunRow {
+                    index,
+                    seed,
+                    figures: Some(RunFigures::from(&acc.summary())),
+                    error: None,
                 }
             }
-            match &mut self.pool {
-                None => self.pool = Some(acc),
-                Some(p) => p.merge(&acc),
+            Err(e) => RunRow {
+                index,
+                seed,
+                figures: None,
+                error: Some(e),
+            },
+        };
+        self.rows.push(row);
+        self.rows.last().expect("just pushed")
+    }
+
+    /// Pool the runs of `o` too.
+    pub fn merge(&mut self, o: CampaignState) {
+        self.pool.merge(&o.pool);
+        for (step, a) in o.epochs {
+            match self.epochs.entry(step) {
+                std::collections::btree_map::Entry::Vacant(v) => {
+                    v.insert(a);
+                }
+                std::collections::btree_map::Entry::Occupied(mut e) => e.get_mut().merge(&a),
             }
         }
-        self.rows.push(row);
+        self.rows.extend(o.rows);
+    }
+
+    /// How many of its runs failed.
+    pub fn failed_runs(&self) -> usize {
+        self.rows.iter().filter(|r| r.error.is_some()).count()
+    }
+
+    /// The indices of the runs pooled, in order.
+    pub fn run_indices(&self) -> Vec<usize> {
+        let mut v: Vec<usize> = self.rows.iter().map(|r| r.index).collect();
+        v.sort_unstable();
+        v
     }
 }
 
@@ -363,67 +492,60 @@ pub fn campaign(
     runner: &dyn RunOne,
     done: &(dyn Fn(usize, &RunRow) + Sync),
 ) -> Campaign {
-    let jobs = jobs.clamp(1, runs.max(1));
-    let next = AtomicUsize::new(0);
-    let mut m = Merger {
-        pool: None,
-        epochs: BTreeMap::new(),
-        rows: Vec::with_capacity(runs),
-    };
-    let seed_of = |i: usize| sc.seed.wrapping_add(i as u64);
-    std::thread::scope(|scope| {
-        let (tx, rx) = mpsc::channel::<(RunRow, RunResult)>();
-        for _ in 0..jobs {
-            let tx = tx.clone();
-            let next = &next;
-            scope.spawn(move || {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    if i >= runs {
-                        break;
-                    }
-                    let mut s = sc.clone();
-                    s.seed = seed_of(i);
-                    let r = one(runner, i, &s);
-                    // the run's own summary, once, on the worker thread
-                    let row = match &r {
-                        Ok((acc, _)) => RunRow {
-                            index: i,
-                            seed: s.seed,
-                            summary: Some(acc.clone().summary()),
-                            error: None,
-                        },
-                        Err(e) => RunRow {
-                            index: i,
-                            seed: s.seed,
-                            summary: None,
-                            error: Some(e.clone()),
-                        },
-                    };
-                    if tx.send((row, r)).is_err() {
-                        break;
-                    }
-                }
-            });
-        }
-        drop(tx);
-        // merge in run order, whatever order the runs finish in
-        let mut pending: BTreeMap<usize, (RunRow, RunResult)> = BTreeMap::new();
-        let mut want = 0;
-        for (row, r) in rx {
-            done(row.index, &row);
-            pending.insert(row.index, (row, r));
-            while let Some((row, r)) = pending.remove(&want) {
-                m.add(row, r);
-                want += 1;
-            }
-        }
-    });
-    finish(sc, runs, m)
+    finish(sc, runs, run_state(sc, 0..runs, jobs, runner, done))
 }
 
-fn finish(sc: &Scenario, runs: usize, mut m: Merger) -> Campaign {
-    let ok: Vec<&Summary> = m.rows.iter().filter_map(|r| r.summary.as_ref()).collect();
+/// Run the members `range` of the campaign of `sc` on `jobs` threads, into
+/// their mergeable state. Each thread pools the runs it ran; the threads'
+/// states are merged at the end (exactly, so which thread ran which run
+/// changes nothing).
+pub fn run_state(
+    sc: &Scenario,
+    range: std::ops::Range<usize>,
+    jobs: usize,
+    runner: &dyn RunOne,
+    done: &(dyn Fn(usize, &RunRow) + Sync),
+) -> CampaignState {
+    let jobs = jobs.clamp(1, range.len().max(1));
+    let next = AtomicUsize::new(range.start);
+    let seed_of = |i: usize| sc.seed.wrapping_add(i as u64);
+    let states: Vec<CampaignState> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..jobs)
+            .map(|_| {
+                let (next, end) = (&next, range.end);
+                scope.spawn(move || {
+                    let mut state = CampaignState::default();
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        if i >= end {
+                            break;
+                        }
+                        let mut s = sc.clone();
+                        s.seed = seed_of(i);
+                        let r = one(runner, i, &s);
+                        done(i, state.add(i, s.seed, r));
+                    }
+                    state
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .map(|w| w.join().unwrap_or_default())
+            .collect()
+    });
+    let mut all = CampaignState::default();
+    for s in states {
+        all.merge(s);
+    }
+    all
+}
+
+/// The campaign's figures from the state of all its runs (`runs`
+/// requested).
+pub fn finish(sc: &Scenario, runs: usize, mut m: CampaignState) -> Campaign {
+    m.rows.sort_by_key(|r| r.index);
+    let ok: Vec<&RunFigures> = m.rows.iter().filter_map(|r| r.figures.as_ref()).collect();
     let n_ok = ok.len();
     let n = n_ok as f64;
     let mut epochs = Vec::with_capacity(m.epochs.len());
@@ -433,10 +555,12 @@ fn finish(sc: &Scenario, runs: usize, mut m: Merger) -> Campaign {
     let mut sig = [0.0f64; 6];
     for a in m.epochs.values() {
         let r = a.runs as f64;
-        let nees_mean = a.nees_sum / r;
+        let nees_mean = a.nees_sum.value() / r;
         let nees_band = mean_band_95(6.0, r);
-        let nis_mean = a.nis_sum / r;
+        let nis_mean = a.nis_sum.value() / r;
         let nis_band = mean_band_95(a.dof_sum as f64 / r, r);
+        let err_sq: [f64; 6] = std::array::from_fn(|i| a.err_sq_sum[i].value());
+        let var: [f64; 6] = std::array::from_fn(|i| a.var_sum[i].value());
         if a.in_window && a.runs as usize == n_ok {
             n_win += 1;
             nees_acc += nees_mean;
@@ -449,8 +573,8 @@ fn finish(sc: &Scenario, runs: usize, mut m: Merger) -> Campaign {
                 nis_in += 1;
             }
             for i in 0..6 {
-                sq[i] += a.err_sq_sum[i];
-                sig[i] += a.var_sum[i];
+                sq[i] += err_sq[i];
+                sig[i] += var[i];
             }
         }
         epochs.push(EpochRow {
@@ -463,12 +587,21 @@ fn finish(sc: &Scenario, runs: usize, mut m: Merger) -> Campaign {
             nis_band: [nis_band.0, nis_band.1],
             err_min: a.err_min,
             err_max: a.err_max,
-            err_rms: std::array::from_fn(|i| (a.err_sq_sum[i] / r).sqrt()),
-            sigma_rms: std::array::from_fn(|i| (a.var_sum[i] / r).sqrt()),
+            err_rms: std::array::from_fn(|i| (err_sq[i] / r).sqrt()),
+            sigma_rms: std::array::from_fn(|i| (var[i] / r).sqrt()),
         });
     }
-    let pooled = m.pool.as_mut().map(Accumulator::summary);
-    let window_samples = m.pool.as_mut().map(Accumulator::take_window_samples);
+    let pooled = (m.pool.runs() > 0).then(|| m.pool.summary(&sc.summary));
+    let distributions = pooled.as_ref().map(|_| {
+        let (a, r) = m.pool.sketches();
+        let deg = |s: &Sketch| -> Vec<(f64, u64)> {
+            s.buckets().into_iter().map(|(v, c)| (v / DEG, c)).collect()
+        };
+        (
+            std::array::from_fn(|i| deg(&a[i])),
+            std::array::from_fn(|i| deg(&r[i])),
+        )
+    });
     let consistency = pooled.as_ref().filter(|_| n_win > 0).map(|p| {
         let w = n_win as f64;
         let rms_over_sigma: [f64; 6] = std::array::from_fn(|i| (sq[i] / sig[i]).sqrt());
@@ -501,8 +634,8 @@ fn finish(sc: &Scenario, runs: usize, mut m: Merger) -> Campaign {
         }
     });
     let requirements = pooled.as_ref().map(|p| {
-        let worst = |f: fn(&Summary) -> [f64; 3]| -> [f64; 3] {
-            std::array::from_fn(|i| ok.iter().map(|s| f(s)[i]).fold(0.0, f64::max))
+        let worst = |f: fn(&RunFigures) -> [f64; 3]| -> [f64; 3] {
+            std::array::from_fn(|i| ok.iter().map(|s| f(s)[i]).fold(0.0, max_f64))
         };
         let wp = worst(|s| s.pointing_p997_deg);
         let wr = worst(|s| s.rate_p997_deg_s);
@@ -538,14 +671,15 @@ fn finish(sc: &Scenario, runs: usize, mut m: Merger) -> Campaign {
         runs_ok: n_ok,
         runs_failed: runs - n_ok,
         seed: sc.seed,
-        worst_saturated_fraction: ok.iter().map(|s| s.saturated_fraction).fold(0.0, f64::max),
+        worst_saturated_fraction: ok.iter().map(|s| s.saturated_fraction).fold(0.0, max_f64),
         pooled,
         consistency,
         requirements,
         settling,
         runs: m.rows,
         epochs,
-        window_samples,
+        distributions,
+        percentiles: PercentileMethod::default(),
     }
 }
 

@@ -4,7 +4,9 @@
 //! same components and feeds the same [`Observer`]s from its log.
 
 pub mod campaign;
+pub mod exact;
 pub mod harness;
+pub mod pool;
 pub mod profile;
 pub mod summary;
 pub mod trajectory;

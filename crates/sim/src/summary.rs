@@ -24,37 +24,37 @@ use atitude_scenario::SummaryCfg;
 /// Accumulates the statistics of one or more runs.
 #[derive(Debug, Clone)]
 pub struct Accumulator {
-    cfg: SummaryCfg,
-    start_ns: u64,
-    end_ns: u64,
+    pub(crate) cfg: SummaryCfg,
+    pub(crate) start_ns: u64,
+    pub(crate) end_ns: u64,
     /// Window samples of |angle| (rad) and |rate relative to O| (rad/s);
     /// converted to degrees only for the figures, off the per-step path.
-    angle_rad: [Vec<f64>; 3],
-    rate_rps: [Vec<f64>; 3],
+    pub(crate) angle_rad: [Vec<f64>; 3],
+    pub(crate) rate_rps: [Vec<f64>; 3],
     /// Σ (â − a)², rad².
-    est_err_sq_rad2: [f64; 3],
-    within1: [u64; 3],
-    within3: [u64; 3],
-    n_est: u64,
-    nees_sum: f64,
-    nees_n: u64,
-    nis_sum: f64,
-    nis_dof: u64,
-    ctl_n: u64,
-    sat_n: u64,
-    max_h: f64,
-    rejected: [u64; 3],
-    safe_cmds: u64,
-    runs: u64,
+    pub(crate) est_err_sq_rad2: [f64; 3],
+    pub(crate) within1: [u64; 3],
+    pub(crate) within3: [u64; 3],
+    pub(crate) n_est: u64,
+    pub(crate) nees_sum: f64,
+    pub(crate) nees_n: u64,
+    pub(crate) nis_sum: f64,
+    pub(crate) nis_dof: u64,
+    pub(crate) ctl_n: u64,
+    pub(crate) sat_n: u64,
+    pub(crate) max_h: f64,
+    pub(crate) rejected: [u64; 3],
+    pub(crate) safe_cmds: u64,
+    pub(crate) runs: u64,
     /// Per run: time of the last sample outside the settling threshold.
-    unsettled_s: Vec<Option<f64>>,
-    step_s: f64,
-    last_t_s: f64,
+    pub(crate) unsettled_s: Vec<Option<f64>>,
+    pub(crate) step_s: f64,
+    pub(crate) last_t_s: f64,
     /// End-of-run figures of the runs merged so far (worst per component).
-    drift_err_end: [f64; 3],
-    sqrt_p_end: [f64; 6],
-    last: Option<([f64; 3], [f64; 3], [f64; 6])>,
-    drift_err_1000: Vec<[f64; 3]>,
+    pub(crate) drift_err_end: [f64; 3],
+    pub(crate) sqrt_p_end: [f64; 6],
+    pub(crate) last: Option<([f64; 3], [f64; 3], [f64; 6])>,
+    pub(crate) drift_err_1000: Vec<[f64; 3]>,
 }
 
 /// `xᵀ P⁻¹ x` for a symmetric positive-definite 6×6 `P` (row-major), by an
@@ -140,7 +140,7 @@ impl Accumulator {
     }
 
     /// The end-of-run figures from the last step seen.
-    fn end_figures(&self) -> ([f64; 3], [f64; 6]) {
+    pub(crate) fn end_figures(&self) -> ([f64; 3], [f64; 6]) {
         match self.last {
             None => (self.drift_err_end, self.sqrt_p_end),
             Some((est, truth, var)) => (
@@ -148,16 +148,6 @@ impl Accumulator {
                 std::array::from_fn(|i| var[i].sqrt() / if i < 3 { DEG } else { DEG_PER_H }),
             ),
         }
-    }
-
-    /// Move out the pooled steady-state samples: |angle| in deg and |rate
-    /// relative to O| in deg/s, per axis (for histograms).
-    pub fn take_window_samples(&mut self) -> crate::campaign::WindowSamples {
-        let deg = |v: Vec<f64>| v.into_iter().map(|x| x / DEG).collect();
-        (
-            std::mem::take(&mut self.angle_rad).map(deg),
-            std::mem::take(&mut self.rate_rps).map(deg),
-        )
     }
 
     /// Pool another run into this one.
@@ -199,6 +189,19 @@ impl Accumulator {
         }
     }
 
+    /// The settling time (the worst run's when pooled), or `None` if a run
+    /// never settled.
+    pub fn settling(&self) -> Option<f64> {
+        self.unsettled_s
+            .iter()
+            .map(|u| match u {
+                None => Some(0.0),
+                Some(t) if *t + self.step_s <= self.last_t_s => Some(t + self.step_s),
+                Some(_) => None,
+            })
+            .try_fold(0.0f64, |acc, s| s.map(|s| acc.max(s)))
+    }
+
     /// Compute the summary. (Reorders the stored samples, which changes
     /// nothing for later calls.)
     pub fn summary(&mut self) -> Summary {
@@ -226,18 +229,7 @@ impl Accumulator {
         let rate_ok: [bool; 3] =
             std::array::from_fn(|i| rate_p997[i] <= self.cfg.rate_limit_deg_s[i]);
         let samples = self.angle_rad[0].len() as u64;
-        let settled: Vec<Option<f64>> = self
-            .unsettled_s
-            .iter()
-            .map(|u| match u {
-                None => Some(0.0),
-                Some(t) if *t + self.step_s <= self.last_t_s => Some(t + self.step_s),
-                Some(_) => None,
-            })
-            .collect();
-        let settling_s = settled
-            .iter()
-            .try_fold(0.0f64, |acc, s| s.map(|s| acc.max(s)));
+        let settling_s = self.settling();
         let drift_1000 = if self.drift_err_1000.is_empty() {
             None
         } else {
@@ -262,18 +254,10 @@ impl Accumulator {
             pointing_ok,
             rate_ok,
             requirements_met: samples > 0 && pointing_ok.iter().chain(rate_ok.iter()).all(|&b| b),
-            requirements: match (samples > 0, pointing_ok.iter().chain(&rate_ok).all(|&b| b)) {
-                (false, _) => Verdict::NotJudged,
-                (true, true) => Verdict::Met,
-                (true, false) => Verdict::NotMet,
-            },
+            requirements: Verdict::of(samples > 0, pointing_ok.iter().chain(&rate_ok).all(|&b| b)),
             settling_threshold_deg: self.cfg.settling_threshold_deg,
             settling_s,
-            saturated_fraction: if self.ctl_n == 0 {
-                0.0
-            } else {
-                self.sat_n as f64 / self.ctl_n as f64
-            },
+            saturated_fraction: fraction(self.sat_n, self.ctl_n),
             max_wheel_momentum_nms: self.max_h,
             inputs_rejected: self.rejected,
             safe_mode_commands: self.safe_cmds,
@@ -454,6 +438,23 @@ pub enum Verdict {
     #[default]
     #[serde(rename = "not judged (no sample in the window)")]
     NotJudged,
+}
+
+impl Verdict {
+    /// `judged`: there is a sample in the window; `all_ok`: every axis is
+    /// within its limits.
+    pub fn of(judged: bool, all_ok: bool) -> Self {
+        match (judged, all_ok) {
+            (false, _) => Verdict::NotJudged,
+            (true, true) => Verdict::Met,
+            (true, false) => Verdict::NotMet,
+        }
+    }
+}
+
+/// `n / d`, 0 when `d` is 0.
+pub(crate) fn fraction(n: u64, d: u64) -> f64 {
+    if d == 0 { 0.0 } else { n as f64 / d as f64 }
 }
 
 impl std::fmt::Display for Verdict {
