@@ -7,6 +7,11 @@ rustup component add rustfmt clippy >/dev/null 2>&1 || true
 if [ ! -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] && [ -z "${ATITUDE_FONT:-}" ] && command -v apt-get >/dev/null 2>&1; then
   apt-get update -qq && apt-get install -y -qq fonts-dejavu-core >/dev/null
 fi
+# GNU parallel, for the sharded campaign of launch/campaign-parallel.sh
+# (tests/campaign.rs runs it)
+if ! command -v parallel >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1; then
+  apt-get update -qq && apt-get install -y -qq parallel >/dev/null
+fi
 # Python: a venv with the iceoryx2 package of the same version as the Rust
 # crate, for the Python example component (examples/python/requirements.txt),
 # and the independent readers the tests use (tests/python/requirements.txt).

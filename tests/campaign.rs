@@ -270,3 +270,436 @@ fn bad_matrix_file_is_refused_with_file_and_case() {
     assert!(err.contains("line 5") && err.contains("`maybe`"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `atitude mc …` in `dir` (the repository root when `None`): its exit
+/// code, stdout and stderr.
+fn mc_in(args: &[&str], envs: &[(&str, &str)], dir: Option<&Path>) -> (i32, String, String) {
+    let o = atitude()
+        .arg("mc")
+        .args(args)
+        .envs(envs.iter().copied())
+        .current_dir(dir.map_or_else(root, Path::to_owned))
+        .output()
+        .expect("atitude mc runs");
+    let (out, err) = (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    );
+    assert!(!err.contains("panicked"), "a panic: {err}");
+    (o.status.code().unwrap_or(-1), out, err)
+}
+
+fn path(p: &Path) -> &str {
+    p.to_str().expect("a UTF-8 path")
+}
+
+/// Issue 21: a 40-run campaign run as 4 shards, each in its own process at
+/// the same time, merged in a shuffled order, and as 3 shards merged in
+/// reverse, gives the unsharded campaign's `campaign.json` byte for byte
+/// (and the same runs.csv and epochs.csv); every bad set of shards is
+/// refused with exit code 2 and a message that names the shard and why.
+#[test]
+fn sharded_campaign_merges_to_the_unsharded_one_byte_for_byte() {
+    let dir = scratch("shards");
+    let nominal = root().join("launch/nominal.toml");
+    let common_args = |out: &Path| -> Vec<String> {
+        vec![
+            path(&nominal).into(),
+            "--runs".into(),
+            "40".into(),
+            "--jobs".into(),
+            "1".into(),
+            "--out".into(),
+            path(out).into(),
+        ]
+    };
+    let whole = dir.join("whole");
+    let (code, _, err) = mc_in(
+        &common_args(&whole)
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+        &[],
+        None,
+    );
+    assert_eq!(code, 0, "{err}");
+    let want = std::fs::read(whole.join("campaign.json")).expect("campaign.json");
+    // 4 shards, 4 processes at once
+    let shards4 = dir.join("k4");
+    let children: Vec<_> = (0..4)
+        .map(|i| {
+            atitude()
+                .arg("mc")
+                .args(common_args(&shards4))
+                .args(["--shard", &format!("{i}/4")])
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .expect("a shard starts")
+        })
+        .collect();
+    for c in children {
+        let o = c.wait_with_output().expect("a shard ends");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let shard = |k: usize, i: usize| {
+        shards4
+            .with_file_name(format!("k{k}"))
+            .join(format!("shard-{i:04}-of-{k:04}.mcshard"))
+    };
+    let merged = dir.join("merged4");
+    let order = [2usize, 0, 3, 1];
+    let mut args = vec!["merge".to_string()];
+    args.extend(order.iter().map(|&i| path(&shard(4, i)).to_string()));
+    args.extend(["--out".into(), path(&merged).into()]);
+    let (code, out, err) = mc_in(
+        &args.iter().map(String::as_str).collect::<Vec<_>>(),
+        &[],
+        None,
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("4 shards merged"), "{out}");
+    let got = std::fs::read(merged.join("campaign.json")).expect("merged campaign.json");
+    assert!(
+        got == want,
+        "4 shards merged as {order:?}: campaign.json differs"
+    );
+    for f in ["runs.csv", "epochs.csv"] {
+        assert_eq!(
+            std::fs::read(merged.join(f)).expect("merged"),
+            std::fs::read(whole.join(f)).expect("whole"),
+            "{f}"
+        );
+    }
+    // 3 shards (blocks of 13, 13, 14 runs), merged from their folder in
+    // reverse, with two jobs each
+    for i in 0..3 {
+        let mut a = common_args(&dir.join("k3"));
+        a[4] = "2".into();
+        a.extend(["--shard".into(), format!("{i}/3")]);
+        let (code, _, err) = mc_in(&a.iter().map(String::as_str).collect::<Vec<_>>(), &[], None);
+        assert_eq!(code, 0, "{err}");
+    }
+    let m3 = dir.join("merged3");
+    let (code, _, err) = mc_in(
+        &[
+            "merge",
+            path(&shard(3, 2)),
+            path(&shard(3, 1)),
+            path(&shard(3, 0)),
+            "--out",
+            path(&m3),
+        ],
+        &[],
+        None,
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        std::fs::read(m3.join("campaign.json")).expect("campaign.json") == want,
+        "3 shards merged in reverse: campaign.json differs"
+    );
+
+    // the refusals
+    let refuse = |files: &[&Path], says: &[&str]| {
+        let mut a = vec!["merge".to_string()];
+        a.extend(files.iter().map(|p| path(p).to_string()));
+        a.extend(["--out".into(), path(&dir.join("refused")).into()]);
+        let (code, out, err) = mc_in(&a.iter().map(String::as_str).collect::<Vec<_>>(), &[], None);
+        assert_eq!(code, 2, "{files:?} accepted: {out}{err}");
+        for s in says {
+            assert!(err.contains(s), "{files:?}: `{s}` not in: {err}");
+        }
+        assert!(
+            !dir.join("refused/campaign.json").exists(),
+            "a refused merge wrote campaign.json"
+        );
+    };
+    let (s0, s1, s2, s3) = (shard(4, 0), shard(4, 1), shard(4, 2), shard(4, 3));
+    refuse(&[&s0, &s2, &s3], &["shard 1/4 is missing", "runs 10–19"]);
+    refuse(&[&s0, &s1, &s1, &s2, &s3], &["shard 1/4 is given twice"]);
+    // a shard of another seed, and of another scenario (another duration)
+    for (name, extra) in [
+        ("seed", ["--seed", "999"]),
+        ("scenario", ["--duration", "1400"]),
+    ] {
+        let d = dir.join(name);
+        let mut a = common_args(&d);
+        a.extend(["--shard".into(), "1/4".into()]);
+        a.extend(extra.iter().map(|x| x.to_string()));
+        let (code, _, err) = mc_in(&a.iter().map(String::as_str).collect::<Vec<_>>(), &[], None);
+        assert_eq!(code, 0, "{err}");
+        let foreign = d.join("shard-0001-of-0004.mcshard");
+        let why = if name == "seed" {
+            "was run with seed 999"
+        } else {
+            "was run with another scenario"
+        };
+        refuse(&[&s0, &foreign, &s2, &s3], &["shard 1/4", why]);
+    }
+    // another atitude version: the header's version rewritten
+    let text = std::fs::read(&s1).expect("shard");
+    let version = env!("CARGO_PKG_VERSION");
+    let at = text
+        .windows(version.len() + 2)
+        .position(|w| w == format!("\"{version}\"").as_bytes())
+        .expect("the version in the header");
+    let mut other = text.clone();
+    other.splice(
+        at..at + version.len() + 2,
+        b"\"9.9.9-other\"".iter().copied(),
+    );
+    let other_path = dir.join("other-version.mcshard");
+    std::fs::write(&other_path, &other).expect("write");
+    refuse(
+        &[&s0, &other_path, &s2, &s3],
+        &["shard 1/4", "made by atitude 9.9.9-other"],
+    );
+    refuse(
+        &[&other_path],
+        &["shard 1/4", "made by atitude 9.9.9-other"],
+    );
+    // cut short, a byte changed, not a shard at all
+    let cut = dir.join("cut.mcshard");
+    std::fs::write(&cut, &text[..text.len() * 2 / 3]).expect("write");
+    refuse(
+        &[&s0, &cut, &s2, &s3],
+        &["cut.mcshard", "shard 1/4 is cut short"],
+    );
+    let mut flipped = text.clone();
+    let n = flipped.len();
+    flipped[n - 100] ^= 0x40;
+    let bad = dir.join("flipped.mcshard");
+    std::fs::write(&bad, &flipped).expect("write");
+    refuse(
+        &[&s0, &bad, &s2, &s3],
+        &["flipped.mcshard", "shard 1/4 is corrupt", "CRC-32"],
+    );
+    let junk = dir.join("junk.mcshard");
+    std::fs::write(&junk, b"hello\n").expect("write");
+    refuse(&[&junk], &["junk.mcshard", "not an atitude campaign shard"]);
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).expect("mkdir");
+    refuse(&[&empty], &["no shard file"]);
+    // a bad --shard is refused before anything runs
+    for (spec, says) in [
+        ("4/4", "must be below 4"),
+        ("auto/4", "none of $ATITUDE_SHARD_INDEX"),
+    ] {
+        let (code, _, err) = mc_in(
+            &[
+                path(&nominal),
+                "--runs",
+                "4",
+                "--shard",
+                spec,
+                "--out",
+                path(&dir.join("x")),
+            ],
+            &[],
+            None,
+        );
+        assert_eq!(code, 2, "{spec}: {err}");
+        assert!(err.contains(says), "{spec}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 21: the pooled p99.7 from the sketch against the exact
+/// nearest-rank p99.7 of every steady-state sample of the same 20 runs,
+/// per axis: exact ≤ sketch < exact·(1 + 2⁻¹⁰) + 1e-15 rad (the bound
+/// campaign.json states). The other pooled figures agree with the exact
+/// pooling to 1e-12 (the sums are rounded once instead of run after run).
+#[test]
+fn pooled_p997_from_the_sketch_is_within_its_stated_error() {
+    let sc = scenario("launch/nominal.toml");
+    let c = campaign(&sc, 20, 2, &InProcess, &|_, _| {});
+    let (exact, _) = common::pooled(&sc, (0..20).map(|i| sc.seed + i));
+    let p = c.pooled.as_ref().expect("pooled");
+    let (rel, abs_rad) = (c.percentiles.relative_error, c.percentiles.absolute_error);
+    assert_eq!(rel, 1.0 / 1024.0);
+    let abs_deg = abs_rad.to_degrees();
+    for i in 0..3 {
+        for (what, s, x) in [
+            (
+                "pointing",
+                p.pointing_p997_deg[i],
+                exact.pointing_p997_deg[i],
+            ),
+            ("rate", p.rate_p997_deg_s[i], exact.rate_p997_deg_s[i]),
+        ] {
+            println!(
+                "{what} axis {i}: sketch {s:.9e}, exact {x:.9e}, {:.2e} relative",
+                s / x - 1.0
+            );
+            assert!(
+                s >= x && s < x * (1.0 + rel) + abs_deg,
+                "{what} axis {i}: sketch {s}, exact {x}"
+            );
+        }
+        assert_eq!(p.pointing_max_deg[i], exact.pointing_max_deg[i]);
+        assert_eq!(p.within_1sigma_fraction[i], exact.within_1sigma_fraction[i]);
+        let close = |a: f64, b: f64| ((a - b) / b).abs() < 1e-12;
+        assert!(close(p.pointing_rms_deg[i], exact.pointing_rms_deg[i]));
+        assert!(close(p.rate_rms_deg_s[i], exact.rate_rms_deg_s[i]));
+        assert!(close(
+            p.estimation_error_rms_deg[i],
+            exact.estimation_error_rms_deg[i]
+        ));
+    }
+    assert_eq!(p.steady_state_samples, exact.steady_state_samples);
+    assert!(((p.nees_mean - exact.nees_mean) / exact.nees_mean).abs() < 1e-12);
+    assert_eq!(p.settling_s, exact.settling_s);
+}
+
+/// Issue 21: launch/campaign-parallel.sh runs a campaign as shards under
+/// GNU parallel and merges them; the result is the unsharded campaign.
+#[test]
+fn gnu_parallel_script_runs_a_sharded_campaign() {
+    assert!(
+        Command::new("parallel").arg("--version").output().is_ok(),
+        "GNU parallel is not installed: run launch/setup.sh"
+    );
+    let dir = scratch("parallel");
+    let out = dir.join("mc");
+    let o = Command::new(root().join("launch/campaign-parallel.sh"))
+        .args(["launch/nominal.toml", "12", "4"])
+        .arg(&out)
+        .args(["--duration", "700"])
+        .env("ATITUDE", env!("CARGO_BIN_EXE_atitude"))
+        .current_dir(root())
+        .output()
+        .expect("the script runs");
+    assert!(
+        o.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    for i in 0..4 {
+        assert!(out.join(format!("shard-{i:04}-of-0004.mcshard")).exists());
+    }
+    let (code, _, err) = mc_in(
+        &[
+            "launch/nominal.toml",
+            "--runs",
+            "12",
+            "--duration",
+            "700",
+            "--out",
+            path(&dir.join("whole")),
+        ],
+        &[],
+        None,
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        std::fs::read(out.join("campaign.json")).expect("merged")
+            == std::fs::read(dir.join("whole/campaign.json")).expect("whole"),
+        "the GNU parallel campaign differs from the unsharded one"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 21: the Slurm and Kubernetes files cannot run here. Their syntax
+/// is checked (bash -n; the YAML parsed by PyYAML), the shard count agrees
+/// with the array size and with `completions`, and their atitude command
+/// runs as is, but for fewer and shorter runs, with the engine's index
+/// variable set.
+#[test]
+fn slurm_and_kubernetes_scripts_are_valid_and_their_command_runs() {
+    let dir = scratch("engines");
+    let slurm =
+        std::fs::read_to_string(root().join("launch/campaign-slurm.sh")).expect("slurm script");
+    let o = Command::new("bash")
+        .args(["-n", "launch/campaign-slurm.sh"])
+        .current_dir(root())
+        .output()
+        .expect("bash");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let last = slurm
+        .lines()
+        .find_map(|l| l.strip_prefix("#SBATCH --array=0-"))
+        .and_then(|n| n.trim().parse::<usize>().ok())
+        .expect("#SBATCH --array=0-N");
+    let k = last + 1;
+    let line = slurm
+        .lines()
+        .find(|l| l.starts_with("atitude mc "))
+        .expect("the atitude line");
+    assert!(
+        line.contains(&format!(
+            "--shard \"auto/${{SLURM_ARRAY_TASK_COUNT:-{k}}}\""
+        )),
+        "{line}"
+    );
+    // the same line, with 16 runs of 600 s, run by bash as Slurm would
+    let small = line
+        .replace("--runs 10000", &format!("--runs {}", 2 * k))
+        .replace("--duration 6180", "--duration 600")
+        .replace("runs/mc-slurm", path(&dir.join("slurm")))
+        .replacen("atitude", env!("CARGO_BIN_EXE_atitude"), 1);
+    let o = Command::new("bash")
+        .args(["-c", &small])
+        .envs([
+            ("SLURM_ARRAY_TASK_ID", "3"),
+            ("SLURM_ARRAY_TASK_COUNT", &k.to_string()),
+            ("SLURM_CPUS_PER_TASK", "1"),
+        ])
+        .current_dir(root())
+        .output()
+        .expect("bash");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        dir.join(format!("slurm/shard-0003-of-{k:04}.mcshard"))
+            .exists()
+    );
+
+    // Kubernetes: the Indexed Job's container command
+    let o = Command::new(common::python())
+        .args([
+            "-c",
+            "import json, sys, yaml; print(json.dumps(yaml.safe_load(open(sys.argv[1]))))",
+            "launch/campaign-k8s.yaml",
+        ])
+        .current_dir(root())
+        .output()
+        .expect("python");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let job: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    assert_eq!(job["kind"], "Job");
+    assert_eq!(job["spec"]["completionMode"], "Indexed");
+    let k = job["spec"]["completions"].as_u64().expect("completions") as usize;
+    let container = &job["spec"]["template"]["spec"]["containers"][0];
+    let mut cmd: Vec<String> = container["command"]
+        .as_array()
+        .expect("command")
+        .iter()
+        .map(|v| v.as_str().expect("a string").to_string())
+        .collect();
+    assert_eq!(cmd[..2], ["atitude".to_string(), "mc".to_string()]);
+    let shard_at = cmd.iter().position(|a| a == "--shard").expect("--shard");
+    assert_eq!(cmd[shard_at + 1], format!("auto/{k}"));
+    for (flag, value) in [
+        ("--runs", (2 * k).to_string()),
+        ("--duration", "600".into()),
+        ("--out", path(&dir.join("k8s")).into()),
+    ] {
+        let at = cmd
+            .iter()
+            .position(|a| a == flag)
+            .unwrap_or_else(|| panic!("{flag}"));
+        cmd[at + 1] = value;
+    }
+    let o = Command::new(env!("CARGO_BIN_EXE_atitude"))
+        .args(&cmd[1..])
+        .env("JOB_COMPLETION_INDEX", "5")
+        .current_dir(root())
+        .output()
+        .expect("atitude");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        dir.join(format!("k8s/shard-0005-of-{k:04}.mcshard"))
+            .exists()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
