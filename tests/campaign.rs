@@ -205,7 +205,9 @@ fn mc_command_writes_the_campaign_folder() {
 
 /// `--multiprocess`: each run is the seven-process loop in its own
 /// iceoryx2 domain, two at a time; lockstep makes every figure equal to the
-/// in-process campaign's, and nothing is left behind.
+/// in-process campaign's, and nothing is left behind. The multi-process
+/// campaign is run as two shards (issue 21), merged, and compared with the
+/// unsharded in-process one.
 #[test]
 fn multiprocess_campaign_equals_the_in_process_one() {
     let dir = scratch("mp");
@@ -225,7 +227,12 @@ fn multiprocess_campaign_equals_the_in_process_one() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         pid
     };
-    let pid = run(&["--multiprocess"], &dir.join("mp"));
+    let pids = [
+        run(&["--multiprocess", "--shard", "1/2"], &dir.join("mp")),
+        run(&["--multiprocess", "--shard", "0/2"], &dir.join("mp")),
+    ];
+    let (code, _, err) = mc_in(&["merge", path(&dir.join("mp"))], &[], None);
+    assert_eq!(code, 0, "{err}");
     run(&[], &dir.join("ip"));
     let a = std::fs::read_to_string(dir.join("mp/campaign.json")).expect("campaign.json");
     let b = std::fs::read_to_string(dir.join("ip/campaign.json")).expect("campaign.json");
@@ -233,7 +240,9 @@ fn multiprocess_campaign_equals_the_in_process_one() {
     for i in 0..3 {
         assert!(dir.join(format!("mp/runs/run-{i:04}/flight.mcap")).exists());
     }
-    common::nothing_left(pid, &dir);
+    for pid in pids {
+        common::nothing_left(pid, &dir);
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

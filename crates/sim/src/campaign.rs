@@ -427,7 +427,20 @@ impl CampaignState {
     fn add(&mut self, index: usize, seed: u64, r: RunResult) -> &RunRow {
         let row = match r {
             Ok((mut acc, series)) => {
-                for ep in &series.epochs {
+                // the runs' epochs are mostly the same steps, in order: walk
+                // both in step, and insert only the new ones
+                let mut new = Vec::new();
+                if let Some(first) = series.epochs.first() {
+                    let mut have = self.epochs.range_mut(first.step..).peekable();
+                    for ep in &series.epochs {
+                        while have.next_if(|(k, _)| **k < ep.step).is_some() {}
+                        match have.next_if(|(k, _)| **k == ep.step) {
+                            Some((_, a)) => a.add(ep),
+                            None => new.push(ep),
+                        }
+                    }
+                }
+                for ep in new {
                     self.epochs
                         .entry(ep.step)
                         .or_insert_with(|| EpochAgg::new(ep.t_s, ep.in_window))
