@@ -635,12 +635,7 @@ fn slurm_and_kubernetes_scripts_are_valid_and_their_command_runs() {
         .lines()
         .find(|l| l.starts_with("atitude mc "))
         .expect("the atitude line");
-    assert!(
-        line.contains(&format!(
-            "--shard \"auto/${{SLURM_ARRAY_TASK_COUNT:-{k}}}\""
-        )),
-        "{line}"
-    );
+    assert!(line.contains(&format!("--shard auto/{k} ")), "{line}");
     // the same line, with 16 runs of 600 s, run by bash as Slurm would
     let small = line
         .replace("--runs 10000", &format!("--runs {}", 2 * k))
@@ -649,11 +644,7 @@ fn slurm_and_kubernetes_scripts_are_valid_and_their_command_runs() {
         .replacen("atitude", env!("CARGO_BIN_EXE_atitude"), 1);
     let o = Command::new("bash")
         .args(["-c", &small])
-        .envs([
-            ("SLURM_ARRAY_TASK_ID", "3"),
-            ("SLURM_ARRAY_TASK_COUNT", &k.to_string()),
-            ("SLURM_CPUS_PER_TASK", "1"),
-        ])
+        .envs([("SLURM_ARRAY_TASK_ID", "3"), ("SLURM_CPUS_PER_TASK", "1")])
         .current_dir(root())
         .output()
         .expect("bash");

@@ -149,7 +149,7 @@ struct McArgs {
     #[arg(required_unless_present = "matrix", conflicts_with = "matrix")]
     scenario: Option<PathBuf>,
     /// Run only shard I of K (0 ≤ I < K; `auto/K` reads I from $ATITUDE_SHARD_INDEX, $SLURM_ARRAY_TASK_ID or $JOB_COMPLETION_INDEX) and write its state to --out/shard-IIII-of-KKKK.mcshard, for `atitude mc merge`.
-    #[arg(long, value_name = "I/K", conflicts_with = "matrix")]
+    #[arg(long, value_name = "I/K", conflicts_with_all = ["matrix", "check"])]
     shard: Option<String>,
     /// A robustness matrix (e.g. launch/matrix.toml) instead of one scenario.
     #[arg(long)]
@@ -732,7 +732,10 @@ fn mc_merge(a: MergeArgs) -> anyhow::Result<End> {
         if first.is_dir() {
             first.clone()
         } else {
-            first.parent().map(Path::to_owned).unwrap_or_default()
+            first
+                .parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .map_or_else(|| PathBuf::from("."), Path::to_owned)
         }
     });
     let c = &m.campaign;

@@ -106,7 +106,7 @@ impl RunsBar {
         }
         self.bar.inc(1);
         let (pos, len) = (self.bar.position(), self.bar.length().unwrap_or(0));
-        if self.bar.is_hidden() && len >= 20 && (pos * 10).is_multiple_of(len) {
+        if self.bar.is_hidden() && len >= 20 && pos * 10 / len > (pos - 1) * 10 / len {
             println!(
                 "  {pos}/{len} runs ({} %), {failed} failed, {:.0} s",
                 pos * 100 / len,

@@ -32,8 +32,8 @@ pub struct ShardSpec {
     pub count: usize,
 }
 
-/// Environment variables that carry a batch engine's task index, in the
-/// order `--shard auto/K` reads them.
+/// Environment variables that carry a batch engine's task index, that
+/// `--shard auto/K` reads (if several are set, they must agree).
 pub const INDEX_VARIABLES: [&str; 3] = [
     "ATITUDE_SHARD_INDEX",
     "SLURM_ARRAY_TASK_ID",
@@ -54,9 +54,25 @@ impl ShardSpec {
             .filter(|&k| k >= 1)
             .ok_or_else(|| format!("--shard {text}: K must be a whole number ≥ 1"))?;
         let (index_text, from) = if i.trim() == "auto" {
-            INDEX_VARIABLES
+            let set: Vec<(&str, String)> = INDEX_VARIABLES
                 .iter()
-                .find_map(|v| env(v).map(|x| (x, format!(" (from ${v})"))))
+                .filter_map(|v| env(v).map(|x| (*v, x)))
+                .collect();
+            // two engines' indices that disagree (an index exported in the
+            // shell that submitted the job): say so rather than pick one
+            if let Some((a, b)) = set
+                .iter()
+                .zip(set.iter().skip(1))
+                .find(|(a, b)| a.1.trim() != b.1.trim())
+            {
+                return Err(format!(
+                    "--shard {text}: ${}={} and ${}={} disagree; unset one",
+                    a.0, a.1, b.0, b.1
+                ));
+            }
+            set.into_iter()
+                .next()
+                .map(|(v, x)| (x, format!(" (from ${v})")))
                 .ok_or_else(|| {
                     format!(
                         "--shard {text}: none of {} is set",
@@ -245,7 +261,7 @@ pub fn write(
     .into_bytes();
     bytes.extend_from_slice(&payload);
     let path = dir.join(spec.file_name());
-    let tmp = dir.join(format!(".{}.tmp", spec.file_name()));
+    let tmp = dir.join(format!(".{}.{}.tmp", spec.file_name(), std::process::id()));
     let written = std::fs::write(&tmp, &bytes).and_then(|()| std::fs::rename(&tmp, &path));
     if let Err(e) = written {
         let _ = std::fs::remove_file(&tmp);
@@ -293,6 +309,29 @@ pub fn read(path: &Path) -> Result<Shard, ShardError> {
         why: e.to_string(),
     })?;
     let shard = format!("{}/{}", header.shard, header.shards);
+    // the header is not under the CRC: its fields must agree with each other
+    let spec = ShardSpec {
+        index: header.shard,
+        count: header.shards,
+    };
+    if header.shards == 0 || header.shard >= header.shards {
+        return Err(ShardError::Header {
+            path: path.to_owned(),
+            why: format!("shard {shard} is not a shard index below its count"),
+        });
+    }
+    if spec.range(header.runs) != (header.first_run..header.end_run) {
+        return Err(ShardError::Header {
+            path: path.to_owned(),
+            why: format!(
+                "runs {}..{} are not those of shard {shard} of {} runs ({:?})",
+                header.first_run,
+                header.end_run,
+                header.runs,
+                spec.range(header.runs)
+            ),
+        });
+    }
     let payload = &bytes[at..];
     let got = payload.len() as u64;
     if got < header.payload_bytes {
@@ -329,8 +368,7 @@ pub fn read(path: &Path) -> Result<Shard, ShardError> {
             "the scenario does not match its fingerprint".into(),
         ));
     }
-    let want: Vec<usize> = (header.first_run..header.end_run).collect();
-    if p.state.run_indices() != want {
+    if !p.state.holds_exactly(header.first_run..header.end_run) {
         return Err(corrupt(format!(
             "it holds other runs than {}–{}",
             header.first_run,
@@ -386,6 +424,9 @@ pub struct Merged {
 /// Read the shard files `files`, check that they are every shard of one
 /// campaign, once, made by this atitude, and merge them in the order given.
 pub fn merge(files: &[PathBuf]) -> Result<Merged, ShardError> {
+    if files.is_empty() {
+        return Err(ShardError::NoShards { dirs: Vec::new() });
+    }
     let mut shards: Vec<Shard> = Vec::with_capacity(files.len());
     for f in files {
         let s = read(f)?;
@@ -526,6 +567,11 @@ mod tests {
         }
         let e = ShardSpec::parse("auto/2", &slurm).unwrap_err();
         assert!(e.contains("(from $SLURM_ARRAY_TASK_ID)"), "{e}");
+        let both = env(&[("SLURM_ARRAY_TASK_ID", "3"), ("ATITUDE_SHARD_INDEX", "1")]);
+        let e = ShardSpec::parse("auto/4", &both).unwrap_err();
+        assert!(e.contains("disagree"), "{e}");
+        let same = env(&[("SLURM_ARRAY_TASK_ID", "2"), ("ATITUDE_SHARD_INDEX", "2")]);
+        assert_eq!(ShardSpec::parse("auto/4", &same).map(|s| s.index), Ok(2));
     }
 
     /// The shards' blocks cover every run once, for any K.

@@ -487,11 +487,14 @@ impl CampaignState {
         self.rows.iter().filter(|r| r.error.is_some()).count()
     }
 
-    /// The indices of the runs pooled, in order.
-    pub fn run_indices(&self) -> Vec<usize> {
+    /// The state holds exactly the runs `range`, once each.
+    pub fn holds_exactly(&self, range: std::ops::Range<usize>) -> bool {
+        if self.rows.len() != range.len() {
+            return false;
+        }
         let mut v: Vec<usize> = self.rows.iter().map(|r| r.index).collect();
         v.sort_unstable();
-        v
+        v.into_iter().eq(range)
     }
 }
 
@@ -542,9 +545,11 @@ pub fn run_state(
                 })
             })
             .collect();
+        // a panic outside a run (the pooling, `done`) is a bug: it goes on
+        // up, rather than leave that thread's runs out unsaid
         workers
             .into_iter()
-            .map(|w| w.join().unwrap_or_default())
+            .map(|w| w.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
             .collect()
     });
     let mut all = CampaignState::default();

@@ -79,11 +79,12 @@ impl ExactSum {
     /// Add every value of `o` (exactly).
     pub fn merge(&mut self, o: &ExactSum) {
         self.special += o.special;
+        let mut o = o.clone();
+        o.normalise();
+        // a sum that cancelled to exactly zero has no digits left
         if o.digits.is_empty() {
             return;
         }
-        let mut o = o.clone();
-        o.normalise();
         self.normalise();
         let hi = o.low + o.digits.len() as u32 - 1;
         self.reserve(o.low, hi);
@@ -307,6 +308,29 @@ mod tests {
         // and it is the correctly rounded sum: closer than the naive one
         let naive: f64 = xs.iter().sum();
         assert!((naive - want).abs() <= 1e-12 * want.abs().max(1e-15));
+    }
+
+    /// Merging a sum that cancelled to zero, or one of tiny values (its
+    /// lowest digit at the bottom of the range), changes nothing.
+    #[test]
+    fn merging_zero_and_tiny_sums() {
+        let mut zero = ExactSum::new();
+        zero.add(1.0);
+        zero.add(-1.0);
+        let mut a = ExactSum::new();
+        a.merge(&zero);
+        assert_eq!(a.value(), 0.0);
+        a.add(2.5);
+        a.merge(&zero);
+        assert_eq!(a.value(), 2.5);
+        let mut tiny = ExactSum::new();
+        tiny.add(f64::from_bits(1));
+        tiny.add(f64::from_bits(3));
+        a.merge(&tiny);
+        let mut b = tiny.clone();
+        b.add(2.5);
+        assert_eq!(a.value().to_bits(), b.value().to_bits());
+        assert_eq!(tiny.value(), f64::from_bits(4));
     }
 
     #[test]
