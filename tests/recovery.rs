@@ -349,6 +349,58 @@ fn a_hung_role_is_named_when_the_loop_stalls() {
 /// killed and (with `on_failure = "restart"`) started again; it publishes
 /// to the end of the run, and nobody else is blamed. Without a restart
 /// policy the run stops with the gyro's exit code and the same reason.
+/// Issue 22's soak: the controller hung at 121 s, then its input, the
+/// estimator, killed at 149 s and restarted. The hang is found after the
+/// estimator is back and the controller is restarted too, long before the
+/// run's end (300 s); the controller commands again up to the end.
+#[test]
+fn a_hang_is_found_while_another_role_restarts() {
+    let _one = serial();
+    let dir = scratch("hang-restart");
+    let sc = common::root().join("launch/faults/hang-during-restart.toml");
+    let out = dir.join("run");
+    let (_, pid) = run_ok(&sc, &out);
+    let events = std::fs::read_to_string(out.join("events.log")).expect("events.log");
+    assert!(
+        events.contains("restarting `estimator` (restart 1 of"),
+        "{events}"
+    );
+    let found: Vec<&str> = events
+        .lines()
+        .filter(|l| l.contains("stopped answering"))
+        .collect();
+    assert_eq!(found.len(), 1, "{events}");
+    assert!(
+        found[0].starts_with(
+            "`controller` stopped answering: nothing on `atitude/command` after step 1210"
+        ),
+        "{events}"
+    );
+    // found at the estimator's step past its return, well before the end
+    // (3000): it went on to step N when the controller was named
+    let at: u64 = found[0]
+        .split("went on to step ")
+        .nth(1)
+        .and_then(|r| r.split(':').next())
+        .and_then(|x| x.parse().ok())
+        .expect("the estimator's step");
+    assert!(
+        (1500..2600).contains(&at),
+        "named at step {at}: {}",
+        found[0]
+    );
+    assert!(
+        events.contains("restarting `controller` (restart 1 of"),
+        "{events}"
+    );
+    export(&out);
+    let cmd = column(&out.join("export/command.csv"), "header_step");
+    let last = cmd.iter().map(|(k, _)| *k).max().expect("commands");
+    assert_eq!(last, 3000, "the restarted controller did not reach the end");
+    nothing_left(pid, &out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn a_hung_role_in_realtime_is_found_killed_and_restarted() {
     let _one = serial();

@@ -179,6 +179,7 @@ impl Watchdog {
         running: &dyn Fn(&str) -> bool,
     ) -> Option<(&'static str, String)> {
         let lasts: Vec<_> = self.slots.iter().map(|s| s.last).collect();
+        let restarted: Vec<_> = self.slots.iter().map(|s| s.restarted_ns).collect();
         let table = &self.table;
         let slots = &mut self.slots;
         let (after, ctl_steps) = (self.after, self.ctl_steps);
@@ -198,6 +199,18 @@ impl Watchdog {
                 slots[i].due = None;
                 continue;
             };
+            // an input whose publisher is down, or started again and not
+            // back yet: the role cannot be judged now, but what it owed
+            // before stands (a role hung before its upstream died is named
+            // as soon as the upstream is back, not `after` later)
+            let paused = w.inputs.iter().any(|t| {
+                table.iter().position(|x| x.topic == *t).is_some_and(|j| {
+                    !running(table[j].role) || (lasts[j].is_none() && restarted[j] > 0)
+                })
+            });
+            if paused {
+                continue;
+            }
             // its next message: every input must have gone past it, and
             // still be going, for the role to owe it; a role that waits for
             // a silent input is not the one that is stuck
@@ -279,6 +292,8 @@ mod tests {
         t0: Instant,
         poll: u64,
         reports: Vec<(u64, &'static str, String)>,
+        /// A role that is down (dead, waiting for its restart) over steps.
+        down: Option<(&'static str, std::ops::Range<u64>)>,
     }
 
     impl Sim {
@@ -288,6 +303,7 @@ mod tests {
                 t0: Instant::now(),
                 poll,
                 reports: Vec::new(),
+                down: None,
             }
         }
 
@@ -301,7 +317,14 @@ mod tests {
                     }
                 }
                 if k % self.poll == 0 {
-                    while let Some((role, why)) = self.w.hung(now, &all) {
+                    let down = self.down.clone();
+                    let running = |r: &str| {
+                        all(r)
+                            && !down
+                                .as_ref()
+                                .is_some_and(|(d, ks)| *d == r && ks.contains(&k))
+                    };
+                    while let Some((role, why)) = self.w.hung(now, &running) {
                         self.reports.push((k, role, why));
                     }
                 }
@@ -362,6 +385,48 @@ mod tests {
             sim.reports.iter().map(|r| r.1).collect::<Vec<_>>(),
             ["gyro", "gyro"]
         );
+    }
+
+    /// The soak of issue 22: the controller hangs, then the estimator is
+    /// killed and started again. The hung controller is named when the
+    /// estimator is back, as soon as it would have been without the kill,
+    /// not a whole `after` later (which, at pace 50, was past the run's
+    /// end); and a healthy controller is not named after such a restart.
+    #[test]
+    fn a_hang_is_not_forgotten_when_an_upstream_role_restarts() {
+        let estimator_killed = |t: T, k: u64| t == T::Estimate && (60..80).contains(&k);
+        let without = {
+            let mut sim = Sim::new(500, 5);
+            sim.run(0..300, |t, k| t == T::Command && k > 40);
+            sim.reports[0].0
+        };
+        let mut sim = Sim::new(500, 5);
+        sim.down = Some(("estimator", 60..75));
+        sim.run(0..75, |t, k| {
+            (t == T::Command && k > 40) || estimator_killed(t, k)
+        });
+        sim.w.restarted("estimator", ns(75));
+        sim.run(75..300, |t, k| {
+            (t == T::Command && k > 40) || estimator_killed(t, k)
+        });
+        let found: Vec<_> = sim.reports.iter().map(|r| (r.0, r.1)).collect();
+        assert_eq!(
+            found,
+            [(without.max(80), "controller")],
+            "{:?}",
+            sim.reports
+        );
+        // healthy: the same restart names nobody
+        let mut sim = Sim::new(500, 5);
+        sim.down = Some(("estimator", 60..75));
+        sim.run(0..75, |t, k| {
+            estimator_killed(t, k) || (t == T::Command && (60..80).contains(&k))
+        });
+        sim.w.restarted("estimator", ns(75));
+        sim.run(75..400, |t, k| {
+            estimator_killed(t, k) || (t == T::Command && (60..80).contains(&k))
+        });
+        assert!(sim.reports.is_empty(), "{:?}", sim.reports);
     }
 
     #[test]
