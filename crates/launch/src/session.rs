@@ -374,8 +374,11 @@ impl Watch for Session<'_> {
             }
             Event::Exited { .. } => {}
             Event::Restarted { role, pid, n, max } => {
-                self.watchdog
-                    .restarted(role, atitude_runtime::monotonic_ns());
+                self.watchdog.restarted(
+                    role,
+                    atitude_runtime::monotonic_ns(),
+                    std::time::Instant::now(),
+                );
                 self.hung_notes.retain(|(r, _)| r != role);
                 self.say(&format!(
                     "restarting `{role}` (restart {n} of {max}, pid {pid}): it rejoins the running loop"

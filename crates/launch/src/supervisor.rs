@@ -132,10 +132,51 @@ pub enum SuperviseError {
     Cpus { role: String, cpus: String },
 }
 
-fn kill(pid: u32, sig: i32) {
-    // SAFETY: plain kill(2) on a child we have not reaped yet.
-    unsafe {
-        libc::kill(pid as i32, sig);
+/// A started child, signalled through a pidfd: a signal can reach only
+/// that process, never another one given its pid after its reaper thread
+/// has waited for it (pid reuse).
+struct Proc {
+    pid: u32,
+    /// `None` where the kernel has no pidfd (before Linux 5.3).
+    fd: Option<std::os::fd::OwnedFd>,
+}
+
+impl Proc {
+    /// Open the pidfd of `child` before anyone can wait for it, while its
+    /// pid is certainly still its own (a zombie at worst).
+    fn of(child: &Child) -> Self {
+        let pid = child.id();
+        let fd = rustix::process::Pid::from_raw(pid as i32).and_then(|p| {
+            rustix::process::pidfd_open(p, rustix::process::PidfdFlags::empty()).ok()
+        });
+        Self { pid, fd }
+    }
+
+    /// Send `sig` (SIGKILL, SIGTERM or SIGSTOP). A process that has already
+    /// ended and been reaped gets nothing (ESRCH), and nor does anyone else.
+    fn signal(&self, sig: i32) {
+        use rustix::process::Signal;
+        let Some(fd) = &self.fd else {
+            // SAFETY: kill(2) on our child's pid; without a pidfd this is
+            // the best there is (the kernel is older than 5.3).
+            unsafe {
+                libc::kill(self.pid as i32, sig);
+            }
+            return;
+        };
+        let s = match sig {
+            libc::SIGKILL => Signal::KILL,
+            libc::SIGTERM => Signal::TERM,
+            libc::SIGSTOP => Signal::STOP,
+            _ => Signal::KILL,
+        };
+        if let Err(e) = rustix::process::pidfd_send_signal(fd, s) {
+            tracing::debug!(
+                pid = self.pid,
+                sig = signal_name(sig),
+                "no signal sent: {e}"
+            );
+        }
     }
 }
 
@@ -311,18 +352,18 @@ pub fn run(
     watch: &mut dyn Watch,
 ) -> Result<Report, SuperviseError> {
     let (tx, rx) = mpsc::channel::<(usize, Option<ExitStatus>)>();
-    let mut pids = Vec::new();
+    let mut procs: Vec<Proc> = Vec::new();
     let mut threads = Vec::new();
     for (i, spec) in specs.iter().enumerate() {
         match spawn(spec, false) {
             Ok(c) => {
-                pids.push(c.id());
+                procs.push(Proc::of(&c));
                 threads.push(reaper(i, c, tx.clone()));
             }
             Err(e) => {
                 // stop what was started, then report
-                for &pid in &pids {
-                    kill(pid, libc::SIGKILL);
+                for p in &procs {
+                    p.signal(libc::SIGKILL);
                 }
                 drop(tx);
                 for t in threads {
@@ -404,7 +445,7 @@ pub fn run(
                 match spawn(spec, true) {
                     Ok(c) => {
                         restarted[i] += 1;
-                        pids[i] = c.id();
+                        procs[i] = Proc::of(&c);
                         watch.event(Event::Restarted {
                             role: &spec.role,
                             pid: c.id(),
@@ -449,7 +490,7 @@ pub fn run(
                             "injected fault"
                         };
                         tracing::info!(role, sig = signal_name(sig), "{why}");
-                        kill(pids[i], sig);
+                        procs[i].signal(sig);
                     }
                 }
             }
@@ -462,7 +503,7 @@ pub fn run(
         if stopping.is_none() && (first_failure.is_some() || was_interrupted || timed_out) {
             stopping = Some(Instant::now());
             for i in (0..n).filter(|&i| running(i)) {
-                kill(pids[i], libc::SIGTERM);
+                procs[i].signal(libc::SIGTERM);
             }
         }
         if let Some(s) = stopping
@@ -471,7 +512,7 @@ pub fn run(
         {
             killed = true;
             for i in (0..n).filter(|&i| running(i)) {
-                kill(pids[i], libc::SIGKILL);
+                procs[i].signal(libc::SIGKILL);
             }
         }
     }
@@ -494,6 +535,26 @@ pub fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A signal through the pidfd of a child that has ended and been
+    /// reaped goes nowhere (the kernel says ESRCH), where kill(2) on its
+    /// pid would hit whichever process has that pid now.
+    #[test]
+    fn a_reaped_child_gets_no_signal_and_nor_does_its_pid() {
+        let mut child = Command::new("sleep").arg("30").spawn().expect("sleep");
+        let p = Proc::of(&child);
+        assert!(p.fd.is_some(), "this kernel has pidfds");
+        p.signal(libc::SIGKILL);
+        let st = child.wait().expect("reaped");
+        assert_eq!(
+            std::os::unix::process::ExitStatusExt::signal(&st),
+            Some(libc::SIGKILL)
+        );
+        let fd = p.fd.as_ref().expect("pidfd");
+        let e = rustix::process::pidfd_send_signal(fd, rustix::process::Signal::TERM)
+            .expect_err("a reaped process");
+        assert_eq!(e, rustix::io::Errno::SRCH);
+    }
 
     fn spec(
         role: &str,

@@ -86,7 +86,13 @@ struct Slot {
     /// Started again at (CLOCK_MONOTONIC, ns): messages of the dead process
     /// published before that, still in the launcher's queue, do not count.
     restarted_ns: u64,
+    /// Started again at (the launcher's clock), and not heard from since.
+    joining: Option<Instant>,
 }
+
+/// A restarted process has this many times `after` to publish its first
+/// message: it starts, opens its services and joins the running loop first.
+pub const JOIN_AFTERS: u32 = 4;
 
 /// Per-topic last steps, who owes a message since when, and who has been
 /// reported.
@@ -153,12 +159,13 @@ impl Watchdog {
         s.ended |= ended;
     }
 
-    /// `role` was started again at `t_mono_ns` (CLOCK_MONOTONIC): it is
-    /// judged again from its first new message (a process that hangs before
-    /// that is left to the roles' own timeouts), and its old messages,
-    /// including those still queued, no longer count as its topic going on
-    /// for the roles downstream.
-    pub fn restarted(&mut self, role: &str, t_mono_ns: u64) {
+    /// `role` was started again at `t_mono_ns` (CLOCK_MONOTONIC), `now` on
+    /// the launcher's clock: it is judged again from its first new message,
+    /// and must send that within [`JOIN_AFTERS`] × `after` while its inputs
+    /// go on (a process that hangs before its first message is found too).
+    /// Its old messages, including those still queued, no longer count as
+    /// its topic going on for the roles downstream.
+    pub fn restarted(&mut self, role: &str, t_mono_ns: u64, now: Instant) {
         for (i, w) in self.table.iter().enumerate() {
             if w.role == role {
                 let s = &mut self.slots[i];
@@ -166,6 +173,7 @@ impl Watchdog {
                 s.due = None;
                 s.last = None;
                 s.restarted_ns = t_mono_ns;
+                s.joining = Some(now);
             }
         }
     }
@@ -191,6 +199,41 @@ impl Watchdog {
         };
         for (i, w) in table.iter().enumerate() {
             let s = slots[i];
+            // started again, silent since, while its inputs go on: it has
+            // JOIN_AFTERS × `after` to send its first message
+            if let Some(t0) = s
+                .joining
+                .filter(|_| s.last.is_none() && !s.reported && !s.ended && running(w.role))
+            {
+                let going = w.inputs.iter().all(|t| {
+                    input(*t).is_some_and(|(_, atin)| now.saturating_duration_since(atin) <= after)
+                });
+                let waited = now.saturating_duration_since(t0);
+                if going && waited > after * JOIN_AFTERS + s.allowance {
+                    slots[i].reported = true;
+                    let ahead: Vec<String> = w
+                        .inputs
+                        .iter()
+                        .filter_map(|t| {
+                            input(*t).map(|(kin, _)| format!("`{t}` went on to step {kin}"))
+                        })
+                        .collect();
+                    return Some((
+                        w.role,
+                        format!(
+                            "`{}` stopped answering: started again {:.1} s ago, it has published nothing on `{}`{}",
+                            w.role,
+                            waited.as_secs_f64(),
+                            w.topic,
+                            if ahead.is_empty() {
+                                String::new()
+                            } else {
+                                format!(", while {}", ahead.join(", "))
+                            }
+                        ),
+                    ));
+                }
+            }
             // not started yet (start-up has its own timeout), ended, down
             let Some((k, at)) = s
                 .last
@@ -361,7 +404,7 @@ mod tests {
         for poll in [1, 3, 5, 7] {
             let mut s = Sim::new(500, poll);
             s.run(0..120, late);
-            s.w.restarted("gyro", ns(120));
+            s.w.restarted("gyro", ns(120), s.t0 + 1200 * MS);
             s.reports.clear();
             s.run(120..400, late);
             assert!(s.reports.is_empty(), "poll {poll}: {:?}", s.reports);
@@ -371,13 +414,13 @@ mod tests {
         // 1.5 s after the restart, it is not named
         let mut s = Sim::new(500, 5);
         s.run(0..120, |t, k| gyro_stuck(t, k, 41, 1000));
-        s.w.restarted("gyro", ns(120));
+        s.w.restarted("gyro", ns(120), s.t0 + 1200 * MS);
         s.w.saw(T::Gyro, 41, false, ns(41), s.t0 + 1200 * MS);
         s.reports.clear();
         s.run(120..400, |t, k| gyro_stuck(t, k, 41, 270));
         assert!(s.reports.is_empty(), "{:?}", s.reports);
         // the restarted gyro stuck again: named again
-        sim.w.restarted("gyro", ns(120));
+        sim.w.restarted("gyro", ns(120), sim.t0 + 1200 * MS);
         sim.run(120..400, |t, k| {
             gyro_stuck(t, k, 41, 1000) && !(130..200).contains(&k)
         });
@@ -405,7 +448,7 @@ mod tests {
         sim.run(0..75, |t, k| {
             (t == T::Command && k > 40) || estimator_killed(t, k)
         });
-        sim.w.restarted("estimator", ns(75));
+        sim.w.restarted("estimator", ns(75), sim.t0 + 750 * MS);
         sim.run(75..300, |t, k| {
             (t == T::Command && k > 40) || estimator_killed(t, k)
         });
@@ -422,11 +465,31 @@ mod tests {
         sim.run(0..75, |t, k| {
             estimator_killed(t, k) || (t == T::Command && (60..80).contains(&k))
         });
-        sim.w.restarted("estimator", ns(75));
+        sim.w.restarted("estimator", ns(75), sim.t0 + 750 * MS);
         sim.run(75..400, |t, k| {
             estimator_killed(t, k) || (t == T::Command && (60..80).contains(&k))
         });
         assert!(sim.reports.is_empty(), "{:?}", sim.reports);
+    }
+
+    /// A role started again that hangs before its first message is named
+    /// JOIN_AFTERS × `after` after its restart, and nobody downstream is.
+    #[test]
+    fn a_restarted_role_that_never_publishes_is_named() {
+        let mut sim = Sim::new(500, 5);
+        sim.run(0..120, |t, k| gyro_stuck(t, k, 41, 1000));
+        assert_eq!(sim.reports.len(), 1, "{:?}", sim.reports);
+        sim.w.restarted("gyro", ns(120), sim.t0 + 1200 * MS);
+        sim.reports.clear();
+        sim.run(120..500, |t, k| gyro_stuck(t, k, 41, 1000));
+        let found: Vec<_> = sim.reports.iter().map(|r| (r.0, r.1)).collect();
+        // 4 × 500 ms after step 120, at the next poll
+        assert_eq!(found, [(325, "gyro")], "{:?}", sim.reports);
+        assert!(
+            sim.reports[0].2.contains("started again 2.0 s ago, it has published nothing on `atitude/gyro`, while `atitude/truth` went on to step 325"),
+            "{}",
+            sim.reports[0].2
+        );
     }
 
     #[test]
