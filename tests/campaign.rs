@@ -67,6 +67,14 @@ fn t4_baseline_two_hundred_runs() {
     let t4 = c.consistency.as_ref().expect("T4 figures");
     println!("{c}");
     assert!(t4.consistent, "{t4:?}");
+    // and the integrity monitor never trips on them (issue 22: its false
+    // alarms, docs/components/estimator.md)
+    let pooled = c.pooled.as_ref().expect("pooled");
+    assert_eq!(
+        pooled.integrity_alarms, 0,
+        "{:?}",
+        pooled.first_integrity_alarm_s
+    );
     for (i, r) in t4.rms_over_sigma.iter().enumerate() {
         assert!((0.8..=1.25).contains(r), "state {i}: rms(e)/rms(√P) {r}");
     }

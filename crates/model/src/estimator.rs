@@ -7,6 +7,7 @@
 
 use nalgebra::Vector3;
 
+use crate::integrity::{Alarm, NisWindow};
 use crate::kf::Kf;
 use crate::params::Params;
 use crate::types::{Estimate, GyroSample, HorizonSample, SunSample, status};
@@ -34,6 +35,8 @@ pub struct Rejections {
     pub gyro_missing_steps: u64,
     /// Gaps too long to coast over, after which the filter started again.
     pub restarted: u64,
+    /// Times the integrity monitor tripped (and the covariance was inflated).
+    pub integrity_alarms: u64,
 }
 
 impl Rejections {
@@ -73,6 +76,9 @@ pub struct EstimatorModel {
     last_horizon_ns: u64,
     last_sun_ns: u64,
     gated_in_row: [u32; 3],
+    integrity: NisWindow,
+    /// The integrity monitor's last alarm, and the step it came at.
+    pub last_alarm: Option<(u64, Alarm)>,
     /// What was refused so far.
     pub rejected: Rejections,
 }
@@ -109,6 +115,8 @@ impl EstimatorModel {
             last_horizon_ns: 0,
             last_sun_ns: 0,
             gated_in_row: [0; 3],
+            integrity: NisWindow::new(e.integrity_window as usize, e.integrity_alpha),
+            last_alarm: None,
             rejected: Rejections::default(),
         }
     }
@@ -224,6 +232,19 @@ impl EstimatorModel {
                 }
             }
             upd = self.kf.update(y, use_);
+            if let Some(a) = self.integrity.push(
+                gyro.t_ns,
+                upd.nis,
+                upd.n_obs,
+                upd.innovation_rad,
+                upd.innovation_var_rad2,
+            ) {
+                self.kf
+                    .inflate_by(a.angle_var_added_rad2, a.drift_var_added_rps2);
+                self.rejected.integrity_alarms += 1;
+                self.last_alarm = Some((gyro.k, a));
+                st |= status::INTEGRITY_ALARM;
+            }
             if use_[0] || use_[1] {
                 st |= status::HORIZON_USED;
                 self.last_horizon_ns = gyro.t_ns;
@@ -287,9 +308,11 @@ mod tests {
     fn covariance_matches_the_deterministic_table_within_one_percent() {
         // the covariance alone: the data here (an inertially fixed truth
         // that the filter's kinematics do not expect) would trip the
-        // data-dependent outlier gate, which T3 is not about
+        // data-dependent outlier gate and the integrity monitor, which T3
+        // is not about
         let mut p = Params::default();
         p.estimator.nis_gate = 0.0;
+        p.estimator.integrity_window = 0;
         let mut est = EstimatorModel::new(&p);
         let mut gyro = GyroModel::new(&p, stream(1, "gyro"));
         let mut hor = HorizonModel::new(&p, stream(1, "horizon"));

@@ -140,6 +140,15 @@ impl Kf {
         self.p[(i, i)] += nu * nu;
     }
 
+    /// Add `angles_rad2` to the angles' variances and `drifts_rps2` to the
+    /// drifts' (the integrity monitor's answer to an alarm).
+    pub fn inflate_by(&mut self, angles_rad2: [f64; 3], drifts_rps2: [f64; 3]) {
+        for i in 0..3 {
+            self.p[(i, i)] += angles_rad2[i];
+            self.p[(3 + i, 3 + i)] += drifts_rps2[i];
+        }
+    }
+
     pub fn update(&mut self, y_rad: [f64; 3], observed: [bool; 3]) -> Update {
         let mut out = Update::default();
         // H has a zero row for an unobserved axis, so that axis decouples:

@@ -17,6 +17,7 @@ pub mod control;
 pub mod discrete;
 pub mod estimator;
 pub mod faults;
+pub mod integrity;
 pub mod kf;
 pub mod params;
 pub mod plant;

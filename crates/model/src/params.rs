@@ -236,6 +236,11 @@ pub struct Estimator {
     pub nis_gate: f64,
     /// An input with no usable observation for this long is reported stale, s.
     pub stale_after_s: f64,
+    /// Updates in the integrity monitor's window (the sum of their NIS
+    /// against its χ² bound); 0 disables the monitor.
+    pub integrity_window: u32,
+    /// False-alarm probability of one window test of the integrity monitor.
+    pub integrity_alpha: f64,
 }
 
 impl Default for Estimator {
@@ -251,6 +256,8 @@ impl Default for Estimator {
             trapezoidal: false,
             nis_gate: 16.0,
             stale_after_s: 3.0,
+            integrity_window: 60,
+            integrity_alpha: 1e-9,
         }
     }
 }
@@ -560,6 +567,18 @@ impl Params {
             p.estimator.stale_after_s,
             p.estimator.stale_after_s > 0.0,
             "must be > 0 s",
+        )?;
+        check(
+            "estimator.integrity_alpha",
+            p.estimator.integrity_alpha,
+            p.estimator.integrity_alpha > 0.0 && p.estimator.integrity_alpha < 0.5,
+            "must be in (0, 0.5)",
+        )?;
+        check(
+            "estimator.integrity_window",
+            f64::from(p.estimator.integrity_window),
+            p.estimator.integrity_window != 1 && p.estimator.integrity_window <= 100_000,
+            "must be 0 (off) or 2 to 100000 updates",
         )?;
         for (i, f) in p.faults.iter().enumerate() {
             f.validate(i)?;

@@ -117,6 +117,14 @@ pub(crate) fn min_f64(a: f64, b: f64) -> f64 {
     if b.total_cmp(&a).is_lt() { b } else { a }
 }
 
+/// The earlier of two optional times, order-free.
+fn earliest(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(min_f64(a, b)),
+        (a, b) => a.or(b),
+    }
+}
+
 /// The pooled figures of a set of runs (see the module's text).
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct Pool {
@@ -142,6 +150,8 @@ pub struct Pool {
     max_h: f64,
     rejected: [u64; 3],
     safe_cmds: u64,
+    integrity_alarms: u64,
+    first_alarm_s: Option<f64>,
     /// Worst settling time of the settled runs, and how many never settled.
     settled_max_s: f64,
     unsettled_runs: u64,
@@ -185,6 +195,8 @@ impl Pool {
         self.sat_n += acc.sat_n;
         self.max_h = max_f64(self.max_h, acc.max_h);
         self.safe_cmds += acc.safe_cmds;
+        self.integrity_alarms += acc.integrity_alarms;
+        self.first_alarm_s = earliest(self.first_alarm_s, acc.first_alarm_s);
         match settling_s {
             Some(s) => self.settled_max_s = max_f64(self.settled_max_s, s),
             None => self.unsettled_runs += 1,
@@ -234,6 +246,8 @@ impl Pool {
         self.sat_n += o.sat_n;
         self.max_h = max_f64(self.max_h, o.max_h);
         self.safe_cmds += o.safe_cmds;
+        self.integrity_alarms += o.integrity_alarms;
+        self.first_alarm_s = earliest(self.first_alarm_s, o.first_alarm_s);
         self.settled_max_s = max_f64(self.settled_max_s, o.settled_max_s);
         self.unsettled_runs += o.unsettled_runs;
         self.drift_1000_n += o.drift_1000_n;
@@ -291,6 +305,8 @@ impl Pool {
             max_wheel_momentum_nms: self.max_h,
             inputs_rejected: self.rejected,
             safe_mode_commands: self.safe_cmds,
+            integrity_alarms: self.integrity_alarms,
+            first_integrity_alarm_s: self.first_alarm_s,
             estimation_error_rms_deg: per_axis(&|i| {
                 (self.est_err_sq_rad2[i].value() / n_est).sqrt() / DEG
             }),

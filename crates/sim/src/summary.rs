@@ -45,6 +45,8 @@ pub struct Accumulator {
     pub(crate) max_h: f64,
     pub(crate) rejected: [u64; 3],
     pub(crate) safe_cmds: u64,
+    pub(crate) integrity_alarms: u64,
+    pub(crate) first_alarm_s: Option<f64>,
     pub(crate) runs: u64,
     /// Per run: time of the last sample outside the settling threshold.
     pub(crate) unsettled_s: Vec<Option<f64>>,
@@ -128,6 +130,8 @@ impl Accumulator {
             max_h: 0.0,
             rejected: [0; 3],
             safe_cmds: 0,
+            integrity_alarms: 0,
+            first_alarm_s: None,
             runs: 1,
             unsettled_s: vec![None],
             step_s: 0.0,
@@ -176,6 +180,11 @@ impl Accumulator {
             self.rejected[i] += o.rejected[i];
         }
         self.safe_cmds += o.safe_cmds;
+        self.integrity_alarms += o.integrity_alarms;
+        self.first_alarm_s = match (self.first_alarm_s, o.first_alarm_s) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
         self.runs += o.runs;
         self.unsettled_s.extend_from_slice(&o.unsettled_s);
         self.drift_err_1000.extend_from_slice(&o.drift_err_1000);
@@ -261,6 +270,8 @@ impl Accumulator {
             max_wheel_momentum_nms: self.max_h,
             inputs_rejected: self.rejected,
             safe_mode_commands: self.safe_cmds,
+            integrity_alarms: self.integrity_alarms,
+            first_integrity_alarm_s: self.first_alarm_s,
             estimation_error_rms_deg: std::array::from_fn(|i| {
                 (self.est_err_sq_rad2[i] / n_est).sqrt() / DEG
             }),
@@ -321,6 +332,10 @@ impl Observer for Accumulator {
             .is_some_and(|c| c.status & cmd_status::SAFE != 0)
         {
             self.safe_cmds += 1;
+        }
+        if rec.estimate.status & status::INTEGRITY_ALARM != 0 {
+            self.integrity_alarms += 1;
+            self.first_alarm_s.get_or_insert(t_s);
         }
         for h in t.h_wheel_b_nms {
             self.max_h = self.max_h.max(h.abs());
@@ -414,6 +429,13 @@ pub struct Summary {
     /// whole run.
     #[serde(default)]
     pub safe_mode_commands: u64,
+    /// Times the estimator's integrity monitor tripped (its windowed NIS
+    /// test), whole run; 0 on a nominal run.
+    #[serde(default)]
+    pub integrity_alarms: u64,
+    /// When it first tripped, s (the earliest over pooled runs).
+    #[serde(default)]
+    pub first_integrity_alarm_s: Option<f64>,
     pub estimation_error_rms_deg: [f64; 3],
     pub within_1sigma_fraction: [f64; 3],
     pub within_3sigma_fraction: [f64; 3],
@@ -634,6 +656,15 @@ impl std::fmt::Display for Summary {
                 self.inputs_rejected[1],
                 self.inputs_rejected[2],
                 self.safe_mode_commands
+            )?;
+        }
+        if self.integrity_alarms > 0 {
+            writeln!(
+                f,
+                "  integrity monitor: {} alarm(s), the first at {} s (windowed NIS above its χ² bound: covariance inflated)",
+                self.integrity_alarms,
+                self.first_integrity_alarm_s
+                    .map_or("-".into(), |t| format!("{t:.1}"))
             )?;
         }
         writeln!(

@@ -26,11 +26,32 @@ const REJECTED: [(u32, atitude_msgs::TopicId, &str); 3] = [
     ),
 ];
 
+/// `x/y/z` of variances, in the unit whose size is `unit`.
+fn triple(v: [f64; 3], unit: f64) -> String {
+    v.map(|x| format!("{:.3e}", x / (unit * unit))).join("/")
+}
+
 fn main() -> std::process::ExitCode {
     role::main(Role::Estimator.spec(), |ctx| {
         let mut est = EstimatorModel::new(&ctx.sc.params());
         role::estimator_role(ctx, |g, h, s| {
             let e = est.step(g, h, s);
+            if e.status & status::INTEGRITY_ALARM != 0
+                && let Some((_, a)) = est.last_alarm
+            {
+                tracing::warn!(
+                    step = e.k,
+                    t_s = atitude_model::ns_to_s(e.t_ns),
+                    "integrity monitor: Σ NIS = {:.1} over the last {} updates ({:.0} s, {} dof) > its bound {:.1}; covariance inflated: angles by {} deg², drifts by {} (deg/h)²",
+                    a.nis_sum,
+                    a.updates,
+                    a.window_s,
+                    a.dof,
+                    a.bound,
+                    triple(a.angle_var_added_rad2, atitude_model::DEG),
+                    triple(a.drift_var_added_rps2, atitude_model::DEG_PER_H),
+                );
+            }
             for (bit, topic, what) in REJECTED.iter().filter(|r| e.status & r.0 != 0) {
                 tracing::warn!(
                     topic = topic.name(),
@@ -51,6 +72,7 @@ fn main() -> std::process::ExitCode {
             reacquired = r.reacquired,
             gyro_missing_steps = r.gyro_missing_steps,
             restarted = r.restarted,
+            integrity_alarms = r.integrity_alarms,
             "inputs rejected: {}",
             r.total()
         );

@@ -1,0 +1,251 @@
+//! Filter integrity monitoring: a windowed NIS test, and what the filter
+//! does when it trips (docs/components/estimator.md, "Integrity monitor").
+//!
+//! A consistent filter's normalised innovations squared, summed over the
+//! last `W` updates, follow χ²(D), D the sum of their degrees of freedom
+//! (3 with horizon and Sun, 2 in eclipse). A model error the filter does not
+//! know of (a gyro bias step, a sensor bias) makes the innovations too
+//! large for their covariance, and the sum leaves its χ² bound. The test
+//! trips when the sum exceeds the `1 − α` quantile of χ²(D) (Wilson–Hilferty,
+//! relative error below 1e-3 at D ≥ 10).
+//!
+//! When it trips, the filter is told how wrong it is, from the same
+//! window:
+//! - per observed angle `i`, the mean excess `eᵢ² = mean(νᵢ² − Sᵢ)` over the
+//!   window (`E[ν²] = S + e²` for an error `e` the filter does not carry)
+//!   is added to `Pᵢᵢ`, so that its √P covers the error it has now;
+//! - the variance of drift `i` gets `(eᵢ / T)²` added, T the window's
+//!   length in seconds: the rate that would have built angle `i`'s error
+//!   within the window (roll ← x, pitch ← y, yaw ← z), an upper bound on
+//!   the unmodelled drift, since the error has grown for at least T.
+//!
+//! The window is then emptied: the next test comes `W` updates later.
+
+use std::collections::VecDeque;
+
+/// What the test saw when it tripped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Alarm {
+    /// Updates in the window, and their summed dof.
+    pub updates: u32,
+    pub dof: u32,
+    /// Σ NIS over the window, and the bound it exceeded.
+    pub nis_sum: f64,
+    pub bound: f64,
+    /// Window length, s.
+    pub window_s: f64,
+    /// Variance added to each angle, rad², and to each drift, (rad/s)².
+    pub angle_var_added_rad2: [f64; 3],
+    pub drift_var_added_rps2: [f64; 3],
+}
+
+/// One update in the window.
+#[derive(Debug, Clone, Copy)]
+struct Entry {
+    t_ns: u64,
+    nis: f64,
+    dof: u32,
+    /// νᵢ² − Sᵢ per observed axis, with whether it was observed.
+    excess_rad2: [f64; 3],
+    observed: [bool; 3],
+}
+
+/// The windowed NIS test.
+#[derive(Debug, Clone)]
+pub struct NisWindow {
+    len: usize,
+    z: f64,
+    entries: VecDeque<Entry>,
+}
+
+/// The standard normal quantile `Φ⁻¹(1 − α)` for small α (Acklam's
+/// rational approximation of the tail, relative error below 1.2e-9).
+pub fn normal_upper_quantile(alpha: f64) -> f64 {
+    let p = alpha.clamp(1e-300, 0.5);
+    const C: [f64; 6] = [
+        -7.784_894_002_430_293e-3,
+        -3.223_964_580_411_365e-1,
+        -2.400_758_277_161_838,
+        -2.549_732_539_343_734,
+        4.374_664_141_464_968,
+        2.938_163_982_698_783,
+    ];
+    const D: [f64; 4] = [
+        7.784_695_709_041_462e-3,
+        3.224_671_290_700_398e-1,
+        2.445_134_137_142_996,
+        3.754_408_661_907_416,
+    ];
+    if p < 0.02425 {
+        let q = (-2.0 * p.ln()).sqrt();
+        -(((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    } else {
+        // central region: Acklam's central form
+        const A: [f64; 6] = [
+            -3.969_683_028_665_376e1,
+            2.209_460_984_245_205e2,
+            -2.759_285_104_469_687e2,
+            1.383_577_518_672_69e2,
+            -3.066_479_806_614_716e1,
+            2.506_628_277_459_239,
+        ];
+        const B: [f64; 5] = [
+            -5.447_609_879_822_406e1,
+            1.615_858_368_580_409e2,
+            -1.556_989_798_598_866e2,
+            6.680_131_188_771_972e1,
+            -1.328_068_155_288_572e1,
+        ];
+        let q = 0.5 - p;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    }
+}
+
+/// The `1 − α` quantile of χ²(k) (Wilson–Hilferty), from `z = Φ⁻¹(1 − α)`.
+pub fn chi2_upper(k: f64, z: f64) -> f64 {
+    let a = 2.0 / (9.0 * k);
+    k * (1.0 - a + z * a.sqrt()).powi(3).max(0.0)
+}
+
+impl NisWindow {
+    /// A test over `len` updates at false-alarm probability `alpha` per
+    /// test; `len == 0` disables it.
+    pub fn new(len: usize, alpha: f64) -> Self {
+        Self {
+            len,
+            z: normal_upper_quantile(alpha),
+            entries: VecDeque::with_capacity(len),
+        }
+    }
+
+    /// Add the update at `t_ns` (its NIS, dof, innovations and their
+    /// variances); returns an alarm when the window, full, exceeds its
+    /// bound. The caller applies the alarm's inflation to the filter.
+    pub fn push(
+        &mut self,
+        t_ns: u64,
+        nis: f64,
+        dof: u32,
+        innovation_rad: [f64; 3],
+        innovation_var_rad2: [f64; 3],
+    ) -> Option<Alarm> {
+        if self.len == 0 || dof == 0 || !nis.is_finite() {
+            return None;
+        }
+        let observed: [bool; 3] = std::array::from_fn(|i| innovation_var_rad2[i] > 0.0);
+        if self.entries.len() == self.len {
+            self.entries.pop_front();
+        }
+        self.entries.push_back(Entry {
+            t_ns,
+            nis,
+            dof,
+            excess_rad2: std::array::from_fn(|i| {
+                innovation_rad[i] * innovation_rad[i] - innovation_var_rad2[i]
+            }),
+            observed,
+        });
+        if self.entries.len() < self.len {
+            return None;
+        }
+        let nis_sum: f64 = self.entries.iter().map(|e| e.nis).sum();
+        let dof: u32 = self.entries.iter().map(|e| e.dof).sum();
+        let bound = chi2_upper(f64::from(dof), self.z);
+        if nis_sum <= bound {
+            return None;
+        }
+        let first = self.entries.front().map_or(t_ns, |e| e.t_ns);
+        // the window spans its updates' interval plus one update period
+        let n = self.entries.len() as f64;
+        let window_s = (t_ns - first) as f64 * 1e-9 * n / (n - 1.0).max(1.0);
+        let angle_var_added_rad2: [f64; 3] = std::array::from_fn(|i| {
+            let (s, k) = self
+                .entries
+                .iter()
+                .filter(|e| e.observed[i])
+                .fold((0.0, 0u32), |(s, k), e| (s + e.excess_rad2[i], k + 1));
+            if k == 0 {
+                0.0
+            } else {
+                (s / f64::from(k)).max(0.0)
+            }
+        });
+        // the drift of axis i builds the error of angle i (roll ← x,
+        // pitch ← y, yaw ← z, to first order over a window much shorter
+        // than the orbit)
+        let drift_var_added_rps2: [f64; 3] = std::array::from_fn(|i| {
+            if window_s > 0.0 {
+                angle_var_added_rad2[i] / (window_s * window_s)
+            } else {
+                0.0
+            }
+        });
+        self.entries.clear();
+        Some(Alarm {
+            updates: n as u32,
+            dof,
+            nis_sum,
+            bound,
+            window_s,
+            angle_var_added_rad2,
+            drift_var_added_rps2,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_against_tables() {
+        // Φ⁻¹(1 − α): 1.959964 (0.025), 3.090232 (1e-3), 4.753424 (1e-6),
+        // 5.997807 (1e-9)
+        for (a, z) in [
+            (0.025, 1.959_964),
+            (1e-3, 3.090_232),
+            (1e-6, 4.753_424),
+            (1e-9, 5.997_807),
+        ] {
+            assert!((normal_upper_quantile(a) - z).abs() < 1e-5, "{a}");
+        }
+        // χ²₀.₉₉₉(90) = 137.208, χ²₀.₉₉₉(60) = 99.607 (tables)
+        let z = normal_upper_quantile(1e-3);
+        assert!((chi2_upper(90.0, z) / 137.208 - 1.0).abs() < 1e-3);
+        assert!((chi2_upper(60.0, z) / 99.607 - 1.0).abs() < 1e-3);
+    }
+
+    /// Consistent innovations (NIS at its mean) never trip; a window of
+    /// innovations three times too large does, and says how much.
+    #[test]
+    fn trips_on_too_large_innovations_only() {
+        let mut w = NisWindow::new(30, 1e-9);
+        let s = 1e-6; // S = (1 mrad)²
+        for k in 0..100u64 {
+            let nu = 1e-3; // ν²/S = 1 per axis
+            assert_eq!(w.push(k * 1_000_000_000, 3.0, 3, [nu; 3], [s; 3]), None);
+        }
+        let mut alarm = None;
+        for k in 100..200u64 {
+            let nu = 3e-3; // ν²/S = 9 per axis
+            if let Some(a) = w.push(k * 1_000_000_000, 27.0, 3, [nu; 3], [s; 3]) {
+                alarm = Some((k, a));
+                break;
+            }
+        }
+        let (k, a) = alarm.expect("tripped");
+        // the window holds 30 updates: 30 × 3 ≤ bound until enough are large
+        assert!(k < 130, "tripped at {k}");
+        assert_eq!(a.dof, 90);
+        assert!(a.nis_sum > a.bound);
+        // e² = ν² − S, on a mix of old and new updates
+        assert!(a.angle_var_added_rad2[0] > 0.0 && a.angle_var_added_rad2[0] <= 8e-6 + 1e-18);
+        assert!((a.window_s - 30.0).abs() < 1e-9, "{}", a.window_s);
+        for i in 0..3 {
+            assert!((a.drift_var_added_rps2[i] - a.angle_var_added_rad2[i] / 900.0).abs() < 1e-18);
+        }
+    }
+}
