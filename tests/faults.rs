@@ -459,15 +459,7 @@ fn sigkill_of_each_role_stops_the_run_cleanly() {
         )
         .expect("scenario");
         let out = dir.join(role);
-        let child = std::process::Command::new(env!("CARGO_BIN_EXE_atitude"))
-            .arg("run")
-            .arg(&sc)
-            .arg("--out")
-            .arg(&out)
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .expect("atitude run");
+        let child = common::spawn_run(&sc, &out);
         let pid = child.id();
         let o = common::wait_or_kill(child, std::time::Duration::from_secs(180), role);
         let err = String::from_utf8_lossy(&o.stderr);

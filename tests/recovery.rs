@@ -349,6 +349,50 @@ fn a_hung_role_is_named_when_the_loop_stalls() {
 /// killed and (with `on_failure = "restart"`) started again; it publishes
 /// to the end of the run, and nobody else is blamed. Without a restart
 /// policy the run stops with the gyro's exit code and the same reason.
+/// Issue 22's soak, its second finding: the Sun hung at 60 s (the
+/// recorder's log then waits for it and lags the loop) and the gyro killed
+/// at 69 s. The kill strikes at 69 s of the loop's clock, while the log is
+/// still at the Sun's last step, and the gyro is restarted; the Sun is
+/// found hung and restarted too; the run ends normally.
+#[test]
+fn a_kill_strikes_on_the_loops_clock_while_the_log_lags() {
+    let _one = serial();
+    let dir = scratch("kill-lag");
+    let sc = common::root().join("launch/faults/kill-while-sensor-hung.toml");
+    let out = dir.join("run");
+    let (_, pid) = run_ok(&sc, &out);
+    let events = std::fs::read_to_string(out.join("events.log")).expect("events.log");
+    let kill = events
+        .lines()
+        .find(|l| l.starts_with("injected fault: SIGKILL to `gyro`"))
+        .unwrap_or_else(|| panic!("no kill: {events}"));
+    let loop_s: f64 = kill
+        .split("loop at t = ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|x| x.parse().ok())
+        .expect("the loop's time");
+    let logged_s: f64 = kill
+        .split("logged up to t = ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|x| x.parse().ok())
+        .expect("the log's time");
+    // the loop's clock, not the log's: the log is held at the Sun's hang
+    assert!((69.0..75.0).contains(&loop_s), "{kill}");
+    assert!(logged_s < 69.0, "{kill}");
+    assert!(
+        events.contains("restarting `gyro` (restart 1 of"),
+        "{events}"
+    );
+    assert!(
+        events.contains("restarting `sun` (restart 1 of"),
+        "{events}"
+    );
+    nothing_left(pid, &out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Issue 22's soak: the controller hung at 121 s, then its input, the
 /// estimator, killed at 149 s and restarted. The hang is found after the
 /// estimator is back and the controller is restarted too, long before the

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod port;
+pub mod soak;
 
 use std::path::{Path, PathBuf};
 
@@ -146,6 +147,19 @@ pub fn scratch(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).expect("scratch");
     d
+}
+
+/// Start `atitude run SCENARIO --out OUT`, its output piped.
+pub fn spawn_run(scenario: &Path, out: &Path) -> std::process::Child {
+    std::process::Command::new(env!("CARGO_BIN_EXE_atitude"))
+        .arg("run")
+        .arg(scenario)
+        .arg("--out")
+        .arg(out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("atitude run starts")
 }
 
 /// Run `atitude ARGS` to its end: its output, and the pid it ran as (the

@@ -124,6 +124,8 @@ pub struct Session<'s> {
     pub bar: Bar,
     injections: Vec<Injection>,
     logged_step: u64,
+    /// The newest step of the loop's clock seen on its stream (realtime).
+    loop_step: u64,
     step_s: f64,
     polls: u64,
     // the launcher's node last: its ports are dropped before it
@@ -207,6 +209,7 @@ impl<'s> Session<'s> {
             bar,
             injections,
             logged_step: 0,
+            loop_step: 0,
             step_s: atitude_model::ns_to_s(sc.params().base_step_ns()),
             polls: 0,
             _node: node,
@@ -249,6 +252,9 @@ impl<'s> Session<'s> {
         let now = Instant::now();
         for t in self.taps.iter_mut() {
             if let Some((k, ended, t_pub)) = t.newest() {
+                if t.topic() == TopicId::Truth {
+                    self.loop_step = self.loop_step.max(k);
+                }
                 self.watchdog.saw(t.topic(), k, ended, t_pub, now);
                 if ended {
                     self.run_ended.get_or_insert(now);
@@ -283,17 +289,35 @@ impl<'s> Session<'s> {
         })
     }
 
-    /// An injected kill or hang whose time the recorder has logged.
+    /// An injected kill or hang whose time has come: in lockstep, once the
+    /// recorder has logged it; in realtime, once the loop's clock has
+    /// reached it. (The recorder's log lags the loop in realtime while a
+    /// stream it waits for is silent, a hung sensor's, and a fault timed
+    /// by it struck late, at the run's end, when a killed role is no
+    /// longer restarted: the soak of issue 22.)
     fn injection(&mut self) -> Option<Poll> {
+        let now_step = if self.realtime {
+            self.loop_step.max(self.logged_step)
+        } else {
+            self.logged_step
+        };
         let i = self
             .injections
             .iter()
-            .position(|f| self.logged_step as f64 * self.step_s >= f.at_s)?;
+            .position(|f| now_step as f64 * self.step_s >= f.at_s)?;
         let f = self.injections.remove(i);
         let sig = if f.hang { "SIGSTOP" } else { "SIGKILL" };
         let logged_s = self.logged_step as f64 * self.step_s;
+        let when = if self.realtime {
+            format!(
+                "loop at t = {:.1} s, logged up to t = {logged_s:.1} s",
+                now_step as f64 * self.step_s
+            )
+        } else {
+            format!("logged up to t = {logged_s:.1} s")
+        };
         self.say(&format!(
-            "injected fault: {sig} to `{}` at t ≥ {} s (logged up to t = {logged_s:.1} s)",
+            "injected fault: {sig} to `{}` at t ≥ {} s ({when})",
             f.role, f.at_s
         ));
         Some(if f.hang {

@@ -1,0 +1,273 @@
+//! The soak of issue 22: short realtime runs of the nominal loop, each with
+//! one random role killed and one random role hung at random times, and
+//! `on_failure = "restart"` where a role may restart. Every run must end
+//! either normally or with a named cause; none otherwise, and none may
+//! leave a file in /dev/shm or a process behind. Used by `tests/soak.rs`
+//! (10 runs, in CI) and `cargo bench --workspace --bench soak` (100 runs,
+//! the table of docs/reliability.md).
+
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use rand::{RngExt, SeedableRng};
+
+/// The loop's roles that a fault may strike.
+const ROLES: [&str; 7] = [
+    "plant",
+    "gyro",
+    "horizon",
+    "sun",
+    "estimator",
+    "controller",
+    "recorder",
+];
+
+/// The roles that may be restarted in realtime.
+const RESTARTABLE: [&str; 5] = ["gyro", "horizon", "sun", "estimator", "controller"];
+
+/// Simulated length of a run, s, and its pace.
+pub const DURATION_S: f64 = 120.0;
+pub const PACE: f64 = 50.0;
+
+/// One planned run.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    pub index: usize,
+    pub seed: u64,
+    pub kill: (&'static str, f64),
+    pub hang: (&'static str, f64),
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Ending {
+    /// Exit 0, requirements met over the window.
+    Met,
+    /// Exit 0, requirements not met (a fault left its mark).
+    NotMet,
+    /// A non-zero exit with an error that names its cause.
+    Named(String),
+    /// Anything else: a signal, a panic, a hang of the launcher, an exit
+    /// without a reason. There must be none.
+    Unexplained(String),
+}
+
+/// What a run did.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub plan: Plan,
+    pub ending: Ending,
+    pub exit_code: Option<i32>,
+    pub leaked_files: Vec<String>,
+    pub leftover_processes: Vec<(u32, String)>,
+    pub wall_s: f64,
+}
+
+/// `n` runs drawn from `seed`: the faults' roles uniformly among the seven,
+/// their times uniformly in [20, 100] s of the 120 s run.
+pub fn plans(seed: u64, n: usize) -> Vec<Plan> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
+        .map(|index| Plan {
+            index,
+            seed: 1000 + index as u64,
+            kill: (
+                ROLES[rng.random_range(0..ROLES.len())],
+                rng.random_range(20.0..100.0_f64).round(),
+            ),
+            hang: (
+                ROLES[rng.random_range(0..ROLES.len())],
+                rng.random_range(20.0..100.0_f64).round(),
+            ),
+        })
+        .collect()
+}
+
+/// The scenario of a planned run.
+pub fn scenario(p: &Plan) -> String {
+    let mut s = format!(
+        "name = \"soak-{}\"\nseed = {}\nduration_s = {DURATION_S}\nclock = \"realtime\"\n\n\
+         [runtime]\npace = {PACE}\ntimeout_s = 2.0\n\n[summary]\nsteady_state_start_s = 60.0\n",
+        p.index, p.seed
+    );
+    for r in RESTARTABLE {
+        let _ = write!(s, "\n[roles.{r}]\non_failure = \"restart\"\n");
+    }
+    let _ = write!(
+        s,
+        "\n[[faults]]\nkind = \"kill\"\nrole = \"{}\"\nat_s = {}\n\n[[faults]]\nkind = \"hang\"\nrole = \"{}\"\nat_s = {}\n",
+        p.kill.0, p.kill.1, p.hang.0, p.hang.1
+    );
+    s
+}
+
+/// Run one planned run in `dir` (its own run folder and iceoryx2 domain),
+/// with a deadline: a run still going after `deadline` is killed and
+/// counted as unexplained.
+pub fn run(p: &Plan, dir: &Path, deadline: Duration) -> Outcome {
+    let sc = dir.join(format!("soak-{}.toml", p.index));
+    std::fs::write(&sc, scenario(p)).expect("scenario written");
+    let out = dir.join(format!("run-{}", p.index));
+    let t0 = Instant::now();
+    let child = super::spawn_run(&sc, &out);
+    let pid = child.id();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let waiter = std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output());
+    });
+    let (ending, exit_code) = match rx.recv_timeout(deadline) {
+        Ok(Ok(o)) => {
+            let _ = waiter.join();
+            let err = String::from_utf8_lossy(&o.stderr).into_owned();
+            (classify(o.status.code(), &err, &out), o.status.code())
+        }
+        Ok(Err(e)) => (Ending::Unexplained(format!("waiting for it: {e}")), None),
+        Err(_) => {
+            // SAFETY: SIGKILL to our own child, not reaped yet (the
+            // waiter thread still waits for it).
+            unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+            let _ = waiter.join();
+            (
+                Ending::Unexplained(format!("still running after {deadline:?}: killed")),
+                None,
+            )
+        }
+    };
+    Outcome {
+        plan: p.clone(),
+        ending,
+        exit_code,
+        leaked_files: super::leftovers(pid),
+        leftover_processes: super::processes_mentioning(&out.to_string_lossy()),
+        wall_s: t0.elapsed().as_secs_f64(),
+    }
+}
+
+fn classify(code: Option<i32>, stderr: &str, out: &Path) -> Ending {
+    if stderr.contains("panicked") {
+        return Ending::Unexplained(format!("a panic: {}", first_error(stderr)));
+    }
+    match code {
+        Some(0) => {
+            let met = std::fs::read_to_string(out.join("summary.json"))
+                .ok()
+                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+                .and_then(|v| v["requirements_met"].as_bool());
+            match met {
+                Some(true) => Ending::Met,
+                Some(false) => Ending::NotMet,
+                None => Ending::Unexplained("exit 0 without a summary.json".into()),
+            }
+        }
+        Some(c) => {
+            let mut e = first_error(stderr);
+            // where the loop stalled, when the launcher found it in the log
+            if let Some(stall) = stderr.lines().find_map(|l| {
+                let l = l.trim();
+                l.starts_with("the loop stalled at").then(|| l.to_string())
+            }) {
+                e += &format!("; {stall}");
+            }
+            // a cause is named: a role, the recorder's log, the bridge
+            if e.contains("role `") || e.contains("`atitude/") || e.contains("stopped answering") {
+                Ending::Named(format!("exit {c}: {e}"))
+            } else {
+                Ending::Unexplained(format!("exit {c}: {e}"))
+            }
+        }
+        None => Ending::Unexplained("ended by a signal".into()),
+    }
+}
+
+/// The first `error:` line of stderr (or its first line).
+fn first_error(stderr: &str) -> String {
+    stderr
+        .lines()
+        .find(|l| l.starts_with("error:"))
+        .or_else(|| stderr.lines().next())
+        .unwrap_or("(nothing on stderr)")
+        .trim_start_matches("error: ")
+        .to_string()
+}
+
+/// The cause of a named ending, without its run-specific numbers: `role
+/// \`gyro\` failed: killed by signal 9 (SIGKILL)` and the like.
+fn cause(e: &str) -> String {
+    let e = e.split_once(": ").map_or(e, |(_, rest)| rest);
+    let head = e.split(['(', ',', ';']).next().unwrap_or(e).trim();
+    match e.split_once("the loop stalled at ") {
+        Some((_, at)) => format!(
+            "{head}; the loop stalled at {}",
+            at.split(':').next().unwrap_or(at)
+        ),
+        None => head.to_string(),
+    }
+}
+
+/// The table of a soak: counts per ending, the named causes, any
+/// unexplained ending, and what was left behind.
+pub fn table(outcomes: &[Outcome]) -> String {
+    let n = outcomes.len();
+    let count = |f: &dyn Fn(&Ending) -> bool| outcomes.iter().filter(|o| f(&o.ending)).count();
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{n} realtime runs of {DURATION_S} s at pace {PACE}, each with one role killed and one hung at random (roles, times in docs/reliability.md)\n"
+    );
+    let _ = writeln!(s, "| ending | runs |\n|---|---|");
+    let _ = writeln!(
+        s,
+        "| completed, requirements met | {} |",
+        count(&|e| *e == Ending::Met)
+    );
+    let _ = writeln!(
+        s,
+        "| completed, requirements not met | {} |",
+        count(&|e| *e == Ending::NotMet)
+    );
+    let _ = writeln!(
+        s,
+        "| stopped with a named cause | {} |",
+        count(&|e| matches!(e, Ending::Named(_)))
+    );
+    let _ = writeln!(
+        s,
+        "| anything else | {} |",
+        count(&|e| matches!(e, Ending::Unexplained(_)))
+    );
+    let mut causes: std::collections::BTreeMap<String, usize> = Default::default();
+    for o in outcomes {
+        if let Ending::Named(e) = &o.ending {
+            *causes.entry(cause(e)).or_default() += 1;
+        }
+    }
+    if !causes.is_empty() {
+        let _ = writeln!(s, "\n| named cause | runs |\n|---|---|");
+        for (c, k) in &causes {
+            let _ = writeln!(s, "| {} | {k} |", c.replace('|', "\\|"));
+        }
+    }
+    for o in outcomes {
+        if let Ending::Unexplained(e) = &o.ending {
+            let _ = writeln!(
+                s,
+                "\nunexplained: run {} (seed {}, kill {} at {} s, hang {} at {} s): {e}",
+                o.plan.index,
+                o.plan.seed,
+                o.plan.kill.0,
+                o.plan.kill.1,
+                o.plan.hang.0,
+                o.plan.hang.1
+            );
+        }
+    }
+    let files: usize = outcomes.iter().map(|o| o.leaked_files.len()).sum();
+    let procs: usize = outcomes.iter().map(|o| o.leftover_processes.len()).sum();
+    let wall: f64 = outcomes.iter().map(|o| o.wall_s).sum();
+    let _ = writeln!(
+        s,
+        "\nleft behind: {files} files in /dev/shm, {procs} processes; {wall:.0} s of wall time"
+    );
+    s
+}
