@@ -255,6 +255,27 @@ pub fn axis_colours() -> [[u8; 3]; 3] {
     atitude_analysis::plot::COLORS.map(|c| [c.0, c.1, c.2])
 }
 
+/// Wait for `child` to end, at most `within`: its output, or `None` once
+/// it has been killed past that.
+pub fn wait_within(
+    child: std::process::Child,
+    within: std::time::Duration,
+) -> Option<std::io::Result<std::process::Output>> {
+    let pid = child.id();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let waiter = std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output());
+    });
+    let r = rx.recv_timeout(within).ok();
+    if r.is_none() {
+        // SAFETY: SIGKILL to our own child, which has not been reaped
+        // (the waiter thread still waits for it).
+        unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+    }
+    let _ = waiter.join();
+    r
+}
+
 /// Wait for `child` to end, at most `within`: its output, or, past that,
 /// it is killed and the test fails naming `what` (a hang must not stall
 /// the suite).
@@ -263,22 +284,8 @@ pub fn wait_or_kill(
     within: std::time::Duration,
     what: &str,
 ) -> std::process::Output {
-    let pid = child.id();
-    let (tx, rx) = std::sync::mpsc::channel();
-    let waiter = std::thread::spawn(move || {
-        let _ = tx.send(child.wait_with_output());
-    });
-    match rx.recv_timeout(within) {
-        Ok(o) => {
-            let _ = waiter.join();
-            o.expect("the child's output")
-        }
-        Err(_) => {
-            // SAFETY: SIGKILL to our own child, which has not been reaped
-            // (the waiter thread still waits for it).
-            unsafe { libc::kill(pid as i32, libc::SIGKILL) };
-            let _ = waiter.join();
-            panic!("{what}: still running after {within:?}: killed");
-        }
+    match wait_within(child, within) {
+        Some(o) => o.expect("the child's output"),
+        None => panic!("{what}: still running after {within:?}: killed"),
     }
 }

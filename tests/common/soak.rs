@@ -112,27 +112,16 @@ pub fn run(p: &Plan, dir: &Path, deadline: Duration) -> Outcome {
     let t0 = Instant::now();
     let child = super::spawn_run(&sc, &out);
     let pid = child.id();
-    let (tx, rx) = std::sync::mpsc::channel();
-    let waiter = std::thread::spawn(move || {
-        let _ = tx.send(child.wait_with_output());
-    });
-    let (ending, exit_code) = match rx.recv_timeout(deadline) {
-        Ok(Ok(o)) => {
-            let _ = waiter.join();
+    let (ending, exit_code) = match super::wait_within(child, deadline) {
+        Some(Ok(o)) => {
             let err = String::from_utf8_lossy(&o.stderr).into_owned();
             (classify(o.status.code(), &err, &out), o.status.code())
         }
-        Ok(Err(e)) => (Ending::Unexplained(format!("waiting for it: {e}")), None),
-        Err(_) => {
-            // SAFETY: SIGKILL to our own child, not reaped yet (the
-            // waiter thread still waits for it).
-            unsafe { libc::kill(pid as i32, libc::SIGKILL) };
-            let _ = waiter.join();
-            (
-                Ending::Unexplained(format!("still running after {deadline:?}: killed")),
-                None,
-            )
-        }
+        Some(Err(e)) => (Ending::Unexplained(format!("waiting for it: {e}")), None),
+        None => (
+            Ending::Unexplained(format!("still running after {deadline:?}: killed")),
+            None,
+        ),
     };
     Outcome {
         plan: p.clone(),

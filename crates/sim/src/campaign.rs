@@ -45,10 +45,9 @@ pub const STATES: [&str; 6] = ["roll", "pitch", "yaw", "drift_x", "drift_y", "dr
 /// normal approximation (relative error below 1e-3 for k ≥ 10; method.md's
 /// bands for N = 10, 20 and 50 are reproduced to their two decimals).
 pub fn chi2_band_95(k: f64) -> (f64, f64) {
+    use atitude_model::integrity::chi2_upper;
     const Z975: f64 = 1.959_963_984_540_054;
-    let a = 2.0 / (9.0 * k);
-    let q = |z: f64| k * (1.0 - a + z * a.sqrt()).powi(3).max(0.0);
-    (q(-Z975), q(Z975))
+    (chi2_upper(k, -Z975), chi2_upper(k, Z975))
 }
 
 /// The 95 % band of a mean over `n` runs of a χ²(`dof`) statistic.

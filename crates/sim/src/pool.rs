@@ -118,7 +118,7 @@ pub(crate) fn min_f64(a: f64, b: f64) -> f64 {
 }
 
 /// The earlier of two optional times, order-free.
-fn earliest(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+pub(crate) fn earliest(a: Option<f64>, b: Option<f64>) -> Option<f64> {
     match (a, b) {
         (Some(a), Some(b)) => Some(min_f64(a, b)),
         (a, b) => a.or(b),

@@ -181,10 +181,7 @@ impl Accumulator {
         }
         self.safe_cmds += o.safe_cmds;
         self.integrity_alarms += o.integrity_alarms;
-        self.first_alarm_s = match (self.first_alarm_s, o.first_alarm_s) {
-            (Some(a), Some(b)) => Some(a.min(b)),
-            (a, b) => a.or(b),
-        };
+        self.first_alarm_s = crate::pool::earliest(self.first_alarm_s, o.first_alarm_s);
         self.runs += o.runs;
         self.unsettled_s.extend_from_slice(&o.unsettled_s);
         self.drift_err_1000.extend_from_slice(&o.drift_err_1000);
@@ -238,6 +235,7 @@ impl Accumulator {
         let rate_ok: [bool; 3] =
             std::array::from_fn(|i| rate_p997[i] <= self.cfg.rate_limit_deg_s[i]);
         let samples = self.angle_rad[0].len() as u64;
+        let all_ok = pointing_ok.iter().chain(&rate_ok).all(|&b| b);
         let settling_s = self.settling();
         let drift_1000 = if self.drift_err_1000.is_empty() {
             None
@@ -262,8 +260,8 @@ impl Accumulator {
             rate_max_deg_s: rate_max,
             pointing_ok,
             rate_ok,
-            requirements_met: samples > 0 && pointing_ok.iter().chain(rate_ok.iter()).all(|&b| b),
-            requirements: Verdict::of(samples > 0, pointing_ok.iter().chain(&rate_ok).all(|&b| b)),
+            requirements_met: samples > 0 && all_ok,
+            requirements: Verdict::of(samples > 0, all_ok),
             settling_threshold_deg: self.cfg.settling_threshold_deg,
             settling_s,
             saturated_fraction: fraction(self.sat_n, self.ctl_n),
