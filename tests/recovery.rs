@@ -271,12 +271,7 @@ fn a_delayed_topic_changes_nothing_in_lockstep() {
     .expect("scenario");
     let mut pid = 0;
     for cmd in ["run", "sim"] {
-        let (o, p) = common::atitude_cmd(&[
-            cmd,
-            sc.to_str().expect("utf-8"),
-            "--out",
-            dir.join(cmd).to_str().expect("utf-8"),
-        ]);
+        let (o, p) = common::on_scenario(cmd, &sc, &dir.join(cmd));
         assert!(
             o.status.success(),
             "{cmd}: {}",
@@ -317,12 +312,7 @@ fn a_hung_role_is_named_when_the_loop_stalls() {
     let dir = scratch("hang");
     let sc = common::root().join("launch/faults/hang-gyro.toml");
     let out = dir.join("run");
-    let (o, pid) = common::atitude_cmd(&[
-        "run",
-        sc.to_str().expect("utf-8"),
-        "--out",
-        out.to_str().expect("utf-8"),
-    ]);
+    let (o, pid) = common::on_scenario("run", &sc, &out);
     let err = String::from_utf8_lossy(&o.stderr);
     let code = o.status.code().expect("an exit code");
     assert!(
@@ -496,12 +486,7 @@ fn a_hung_role_in_realtime_is_found_killed_and_restarted() {
     let sc2 = dir.join("no-restart.toml");
     std::fs::write(&sc2, text).expect("scenario written");
     let out2 = dir.join("stop");
-    let (o, pid2) = common::atitude_cmd(&[
-        "run",
-        sc2.to_str().expect("utf-8"),
-        "--out",
-        out2.to_str().expect("utf-8"),
-    ]);
+    let (o, pid2) = common::on_scenario("run", &sc2, &out2);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(
         o.status.code(),
@@ -516,4 +501,152 @@ fn a_hung_role_in_realtime_is_found_killed_and_restarted() {
     );
     nothing_left(pid2, &out2);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The lockstep roles that may restart: all but the recorder.
+const LOCKSTEP_RESTARTABLE: [&str; 6] =
+    ["plant", "gyro", "horizon", "sun", "estimator", "controller"];
+
+/// `atitude sim SCENARIO`'s trajectory.csv.
+fn sim_trajectory(sc: &Path, out: &Path) -> Vec<u8> {
+    let (o, _) = common::on_scenario("sim", sc, out);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv")
+}
+
+/// The restarts of a run's summary.json: role and recovery time, s.
+fn recoveries(run: &Path) -> Vec<(String, f64)> {
+    let v = json(&run.join("summary.json"));
+    v["restarts"]
+        .as_array()
+        .expect("restarts")
+        .iter()
+        .map(|r| {
+            (
+                r["role"].as_str().expect("role").to_string(),
+                r["recovery_s"]
+                    .as_f64()
+                    .expect("a recovery time in lockstep"),
+            )
+        })
+        .collect()
+}
+
+/// Issue 22's acceptance, for each role but the recorder: a SIGKILL at
+/// 300 s of a 1000 s lockstep run with `on_failure = "restart"` ends
+/// normally, its trajectory.csv byte-identical to `atitude sim` of the same
+/// scenario; the new process rebuilt its state from the log (it says from
+/// which step it publishes again, after what the dead one published), and
+/// the summary gives the recovery time. Nothing is left behind.
+#[test]
+fn a_role_killed_in_lockstep_is_rebuilt_from_the_log_bit_for_bit() {
+    let _one = serial();
+    let dir = scratch("rejoin");
+    let template = common::root().join("launch/faults/rejoin-gyro.toml");
+    let text = std::fs::read_to_string(&template).expect("scenario");
+    let want = sim_trajectory(&template, &dir.join("sim"));
+    for role in LOCKSTEP_RESTARTABLE {
+        let sc = dir.join(format!("{role}.toml"));
+        std::fs::write(
+            &sc,
+            text.replace("[roles.gyro]", &format!("[roles.{role}]"))
+                .replace("role = \"gyro\"", &format!("role = \"{role}\"")),
+        )
+        .expect("write");
+        let out = dir.join(role);
+        let (_, pid) = run_ok(&sc, &out);
+        let events = std::fs::read_to_string(out.join("events.log")).expect("events.log");
+        assert!(
+            events.contains(&format!("SIGKILL to `{role}` at t ≥ 300 s"))
+                && events.contains(&format!("restarting `{role}` (restart 1 of 3"))
+                && events.contains(&format!("`{role}` rejoined")),
+            "{role}:\n{events}"
+        );
+        let log = std::fs::read_to_string(out.join(format!("logs/{role}.log"))).expect("log");
+        assert_eq!(log.matches("INFO started").count(), 2, "{role}:\n{log}");
+        // it took over after the dead process's last output, which came
+        // after the kill's 300 s (step 3000) was logged
+        let from: u64 = log
+            .split("the first new output is for step ")
+            .nth(1)
+            .and_then(|t| t.split_whitespace().next())
+            .and_then(|k| k.parse().ok())
+            .unwrap_or_else(|| panic!("{role}: no rejoin line:\n{log}"));
+        assert!((3000..10_000).contains(&from), "{role}: from step {from}");
+        let got = std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv");
+        assert!(
+            got == want,
+            "{role}: trajectory.csv differs from atitude sim"
+        );
+        let r = recoveries(&out);
+        assert_eq!(r.len(), 1, "{role}: {r:?}");
+        assert_eq!(r[0].0, role);
+        assert!(r[0].1 > 0.0, "{role}: {r:?}");
+        nothing_left(pid, &out);
+    }
+}
+
+/// Six kills in one lockstep run (launch/faults/rejoin-every-role.toml),
+/// each role once, the plant first: the run ends byte-identical to
+/// `atitude sim`, with six recovery times; then `max_restarts` holds in
+/// lockstep as in realtime: a gyro killed twice with one restart allowed
+/// stops the run with its exit code.
+#[test]
+fn every_role_killed_in_one_lockstep_run_and_max_restarts_holds() {
+    let _one = serial();
+    let dir = scratch("rejoin-all");
+    let sc = common::root().join("launch/faults/rejoin-every-role.toml");
+    let want = sim_trajectory(&sc, &dir.join("sim"));
+    let out = dir.join("run");
+    let (_, pid) = run_ok(&sc, &out);
+    let got = std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv");
+    assert!(got == want, "trajectory.csv differs from atitude sim");
+    let roles: Vec<String> = recoveries(&out).into_iter().map(|r| r.0).collect();
+    assert_eq!(roles, LOCKSTEP_RESTARTABLE, "restarts in order");
+    nothing_left(pid, &out);
+
+    let twice = dir.join("twice.toml");
+    std::fs::write(
+        &twice,
+        "name = \"gyro-twice\"\nseed = 101\nduration_s = 1000.0\n[roles.gyro]\non_failure = \"restart\"\nmax_restarts = 1\n\
+         [[faults]]\nkind = \"kill\"\nrole = \"gyro\"\nat_s = 200.0\n[[faults]]\nkind = \"kill\"\nrole = \"gyro\"\nat_s = 400.0\n",
+    )
+    .expect("write");
+    let out = dir.join("twice");
+    let (o, pid) = common::on_scenario("run", &twice, &out);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(5), "{err}");
+    assert!(
+        err.contains("role `gyro` failed: killed by signal 9"),
+        "{err}"
+    );
+    let events = std::fs::read_to_string(out.join("events.log")).expect("events.log");
+    assert_eq!(events.matches("restarting `gyro`").count(), 1, "{events}");
+    nothing_left(pid, &out);
+}
+
+/// A kill late in a long lockstep run (6000 s of 7000 s): the new process
+/// reads 6000 s of log and replays it, and the run still ends bit for bit
+/// as `atitude sim`. How long that takes is the bench's
+/// (`cargo bench --workspace --bench rejoin`; issue 22 asks ≤ 5 s).
+#[test]
+fn a_role_killed_late_in_a_long_lockstep_run_is_rebuilt_bit_for_bit() {
+    let _one = serial();
+    let dir = scratch("rejoin-late");
+    let sc = dir.join("late.toml");
+    std::fs::write(
+        &sc,
+        "name = \"late\"\nseed = 101\nduration_s = 7000.0\n[roles.estimator]\non_failure = \"restart\"\n\
+         [[faults]]\nkind = \"kill\"\nrole = \"estimator\"\nat_s = 6000.0\n",
+    )
+    .expect("write");
+    let want = sim_trajectory(&sc, &dir.join("sim"));
+    let out = dir.join("run");
+    let (_, pid) = run_ok(&sc, &out);
+    let got = std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv");
+    assert!(got == want, "trajectory.csv differs from atitude sim");
+    let r = recoveries(&out);
+    assert_eq!(r.len(), 1, "{r:?}");
+    assert!(r[0].1 > 0.0, "{r:?}");
+    nothing_left(pid, &out);
 }

@@ -175,14 +175,20 @@ pub fn atitude_cmd(args: &[&str]) -> (std::process::Output, u32) {
     (child.wait_with_output().expect("ends"), pid)
 }
 
-/// `atitude run SCENARIO --out OUT`, which must succeed: its stdout and pid.
-pub fn run_ok(scenario: &Path, out: &Path) -> (String, u32) {
-    let (o, pid) = atitude_cmd(&[
-        "run",
+/// `atitude CMD SCENARIO --out OUT` (`run` or `sim`) to its end: its
+/// output and pid.
+pub fn on_scenario(cmd: &str, scenario: &Path, out: &Path) -> (std::process::Output, u32) {
+    atitude_cmd(&[
+        cmd,
         scenario.to_str().expect("utf-8 path"),
         "--out",
         out.to_str().expect("utf-8 path"),
-    ]);
+    ])
+}
+
+/// `atitude run SCENARIO --out OUT`, which must succeed: its stdout and pid.
+pub fn run_ok(scenario: &Path, out: &Path) -> (String, u32) {
+    let (o, pid) = on_scenario("run", scenario, out);
     let text = String::from_utf8_lossy(&o.stdout).into_owned();
     assert!(
         o.status.success(),

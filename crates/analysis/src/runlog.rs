@@ -69,7 +69,7 @@ pub fn outputs(
     }
     let summary = acc.summary();
     if let Some(dir) = dir {
-        write_summary(dir, sc, &summary, None)?;
+        write_summary(dir, sc, &summary, None, &[])?;
     }
     Ok(summary)
 }
@@ -81,20 +81,61 @@ pub fn write_summary(
     sc: &Scenario,
     s: &Summary,
     latency: Option<&LatencyReport>,
+    restarts: &[Restart],
 ) -> anyhow::Result<()> {
     let txt = dir.join("summary.txt");
     let mut text = format!("{}\n{s}\n", header(sc));
+    for r in restarts {
+        text += &format!("{r}\n");
+    }
     if let Some(l) = latency {
         text += &format!("{l}");
     }
     fs::write(&txt, text).with_context(|| format!("writing {}", txt.display()))?;
     let mut v = serde_json::to_value(s)?;
-    if let (Some(l), Some(obj)) = (latency, v.as_object_mut()) {
-        obj.insert("latency".into(), serde_json::to_value(l)?);
+    if let Some(obj) = v.as_object_mut() {
+        obj.insert("restarts".into(), serde_json::to_value(restarts)?);
+        if let Some(l) = latency {
+            obj.insert("latency".into(), serde_json::to_value(l)?);
+        }
     }
     let path = dir.join("summary.json");
     fs::write(&path, serde_json::to_string_pretty(&v)? + "\n")
         .with_context(|| format!("writing {}", path.display()))
+}
+
+/// A role the launcher started again during the run (`summary.json`
+/// `restarts`, one line each in `summary.txt`).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Restart {
+    pub role: String,
+    /// How its process had ended.
+    pub ended: String,
+    /// The step the recorder had logged when it died.
+    pub logged_step: u64,
+    /// Lockstep: wall time from its death until the loop went past the
+    /// furthest step it could reach without it, the rebuilding of its state
+    /// from the log included. `None` in realtime, where the loop does not
+    /// wait for it.
+    pub recovery_s: Option<f64>,
+}
+
+impl std::fmt::Display for Restart {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "restart: `{}` ({}) at logged step {}",
+            self.role, self.ended, self.logged_step
+        )?;
+        match self.recovery_s {
+            Some(s) => write!(
+                f,
+                ", rebuilt from the log and rejoined: recovery {:.3} s wall",
+                s
+            ),
+            None => Ok(()),
+        }
+    }
 }
 
 /// Write a summary as JSON.

@@ -155,11 +155,17 @@ pub fn run_observed(
     }
     let t0 = Instant::now();
     let deadline = sc.runtime.run_timeout_s.map(Duration::from_secs_f64);
-    let (report, hung_notes) = {
+    let (report, hung_notes, restarts) = {
         let mut session = Session::new(graph, sc, names, &dom, opts.progress, &mut say);
         let report = supervisor::run(&specs, deadline, Duration::from_secs(2), &mut session);
         session.bar.finish();
-        (report, std::mem::take(&mut session.hung_notes))
+        let restarts: Vec<_> = session
+            .restarts
+            .iter()
+            .filter(|r| r.restarted())
+            .map(|r| r.note())
+            .collect();
+        (report, std::mem::take(&mut session.hung_notes), restarts)
     };
     // the summary and the report are not the loop's: back to every CPU
     drop(moved);
@@ -191,7 +197,16 @@ pub fn run_observed(
             wall_s: wall,
         });
     }
-    let finished = outputs(graph, sc, &rd, &report, extra, opts.report, &mut say)?;
+    let finished = outputs(
+        graph,
+        sc,
+        &rd,
+        &report,
+        &restarts,
+        extra,
+        opts.report,
+        &mut say,
+    )?;
     say(&format!(
         "{} processes, {} messages logged, {:.2} s wall ({:.0} simulated s per wall s)",
         specs.len(),
@@ -234,6 +249,7 @@ fn outputs(
     sc: &Scenario,
     rd: &RunDir,
     report: &Report,
+    restarts: &[runlog::Restart],
     extra: &mut dyn Observer,
     make_report: bool,
     say: &mut dyn FnMut(&str),
@@ -273,7 +289,7 @@ fn outputs(
             let t = Instant::now();
             let latency = atitude_analysis::latency::of_run(sc, &contents.records);
             tracing::debug!(s = t.elapsed().as_secs_f64(), "latency");
-            runlog::write_summary(&rd.dir, sc, &summary, Some(&latency))?;
+            runlog::write_summary(&rd.dir, sc, &summary, Some(&latency), restarts)?;
             let t = Instant::now();
             let files = make_report.then(|| {
                 atitude_analysis::report::report_with(&rd.dir, Some(&latency))

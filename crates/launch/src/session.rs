@@ -103,6 +103,36 @@ pub fn watchdog_for(graph: &Graph, sc: &Scenario, after: Duration) -> (Watchdog,
     (wd, all)
 }
 
+/// A role that died, while the launcher restarts it.
+#[derive(Debug, Clone)]
+pub struct Recovery {
+    pub role: String,
+    pub ended: String,
+    died: Instant,
+    pub logged_step: u64,
+    /// Lockstep: the loop has recovered once the log goes past this step.
+    until: Option<u64>,
+    restarted: bool,
+    pub took: Option<Duration>,
+}
+
+impl Recovery {
+    /// The launcher started it again.
+    pub fn restarted(&self) -> bool {
+        self.restarted
+    }
+
+    /// As the summary reports it.
+    pub fn note(&self) -> atitude_analysis::runlog::Restart {
+        atitude_analysis::runlog::Restart {
+            role: self.role.clone(),
+            ended: self.ended.clone(),
+            logged_step: self.logged_step,
+            recovery_s: self.took.map(|d| d.as_secs_f64()),
+        }
+    }
+}
+
 /// The watcher of one run on this host.
 pub struct Session<'s> {
     say: &'s mut dyn FnMut(&str),
@@ -128,6 +158,13 @@ pub struct Session<'s> {
     loop_step: u64,
     step_s: f64,
     polls: u64,
+    /// Lockstep: how far the loop can get without a dead role, in steps
+    /// past what the recorder had logged at its death ((lag + 2) control
+    /// periods: the plant runs at most a period past the recorder's lag).
+    stall_reach: u64,
+    last_step: u64,
+    /// The roles that died, in order, and their recovery.
+    pub restarts: Vec<Recovery>,
     // the launcher's node last: its ports are dropped before it
     _node: Option<Node<Ipc>>,
 }
@@ -212,6 +249,9 @@ impl<'s> Session<'s> {
             loop_step: 0,
             step_s: atitude_model::ns_to_s(sc.params().base_step_ns()),
             polls: 0,
+            stall_reach: (sc.runtime.recorder_lag_periods + 2) * sc.ctl_steps(),
+            last_step: sc.n_steps(),
+            restarts: Vec::new(),
             _node: node,
         }
     }
@@ -234,6 +274,25 @@ impl<'s> Session<'s> {
         if let Some(k) = last {
             self.bar.set(k);
             self.logged_step = k;
+            let mut rejoined = Vec::new();
+            for r in &mut self.restarts {
+                if r.restarted
+                    && r.took.is_none()
+                    && let Some(until) = r.until
+                    && k >= until
+                {
+                    let took = r.died.elapsed();
+                    r.took = Some(took);
+                    rejoined.push(format!(
+                        "`{}` rejoined: its state rebuilt from the log, the loop went past step {until} {:.3} s after its death",
+                        r.role,
+                        took.as_secs_f64()
+                    ));
+                }
+            }
+            for line in rejoined {
+                self.say(&line);
+            }
             if self.realtime {
                 self.watchdog.saw(
                     Progress::TOPIC,
@@ -361,7 +420,11 @@ impl Watch for Session<'_> {
     /// `at_s` must strike near `at_s` (1 ms ≈ 4 simulated s of the nominal
     /// loop), not 50 ms later.
     fn poll_every(&self) -> Duration {
-        if self.injections.is_empty() {
+        let recovering = self
+            .restarts
+            .iter()
+            .any(|r| r.restarted && r.until.is_some() && r.took.is_none());
+        if self.injections.is_empty() && !recovering {
             crate::supervisor::POLL_EVERY
         } else {
             Duration::from_millis(1)
@@ -392,12 +455,25 @@ impl Watch for Session<'_> {
         match ev {
             Event::Exited { role, exit } if !exit.ok() => {
                 self.say(&format!("{role}: {exit}"));
+                self.restarts.push(Recovery {
+                    role: role.to_string(),
+                    ended: exit.to_string(),
+                    died: Instant::now(),
+                    logged_step: self.logged_step,
+                    until: (!self.realtime)
+                        .then(|| (self.logged_step + self.stall_reach).min(self.last_step)),
+                    restarted: false,
+                    took: None,
+                });
                 // its node is dead now: detect it and free its port slots
                 // before anything starts again
                 self.report_dead_nodes();
             }
             Event::Exited { .. } => {}
             Event::Restarted { role, pid, n, max } => {
+                if let Some(r) = self.restarts.iter_mut().rev().find(|r| r.role == role) {
+                    r.restarted = true;
+                }
                 self.watchdog.restarted(
                     role,
                     atitude_runtime::monotonic_ns(),

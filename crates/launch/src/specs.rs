@@ -8,7 +8,8 @@ use std::path::PathBuf;
 use atitude_msgs::graph::{BRIDGE, Graph, Kind, RoleSpec};
 use atitude_runtime::domain::{DOMAIN_ENV, Domain};
 use atitude_runtime::role::ROLES_ENV;
-use atitude_scenario::{OnFailure, Scenario};
+use atitude_runtime::role::rejoin::REJOIN_ENV;
+use atitude_scenario::{Clock, OnFailure, Scenario};
 
 use crate::rundir::RunDir;
 use crate::supervisor::Spec;
@@ -111,11 +112,20 @@ pub fn process_specs(
         (DOMAIN_ENV.to_string(), dom.name().to_string()),
         (ROLES_ENV.to_string(), awaited.join(",")),
     ];
+    // a role restarted in lockstep rebuilds its state from the log
+    let restart_env = match sc.clock {
+        Clock::Lockstep => vec![(
+            REJOIN_ENV.to_string(),
+            rd.log().to_string_lossy().into_owned(),
+        )],
+        Clock::Realtime => Vec::new(),
+    };
     let spec = |role: &RoleSpec, exe: PathBuf, args: Vec<String>, max_restarts: u32| Spec {
         role: role.name.to_string(),
         exe,
         args,
         env: env.clone(),
+        restart_env: restart_env.clone(),
         log: rd.process_log(role.name),
         max_restarts,
         fifo_priority: sc.role_priority(role),

@@ -20,6 +20,9 @@ pub struct Spec {
     pub exe: PathBuf,
     pub args: Vec<String>,
     pub env: Vec<(String, String)>,
+    /// Added to `env` when the process is started again after a failure
+    /// (in lockstep, the log it rebuilds its state from).
+    pub restart_env: Vec<(String, String)>,
     /// File that receives the child's stdout and stderr.
     pub log: PathBuf,
     /// Restarts allowed after a failure (0: a failure stops the run).
@@ -233,6 +236,11 @@ fn spawn(spec: &Spec, append: bool) -> Result<Child, SuperviseError> {
         .stderr(Stdio::from(err));
     for (k, v) in &spec.env {
         cmd.env(k, v);
+    }
+    if append {
+        for (k, v) in &spec.restart_env {
+            cmd.env(k, v);
+        }
     }
     let cpus =
         match &spec.cpus {
@@ -568,6 +576,7 @@ mod tests {
             exe: exe.into(),
             args: args.iter().map(|s| s.to_string()).collect(),
             env: Vec::new(),
+            restart_env: Vec::new(),
             log: dir.join(format!("{role}.log")),
             max_restarts,
             fifo_priority: None,

@@ -57,6 +57,11 @@ bits! {
         /// A step marker that carries no data (a sensor between its
         /// samples); every payload field is zero.
         EMPTY = 2,
+        /// On `progress` only: the recorder has found the loop idle and
+        /// written its log out, so the file on disk holds every message
+        /// published before `header.t_origin_mono_ns` (a restarted role of a
+        /// lockstep run reads it to rebuild its state).
+        FLUSHED = 4,
     }
 
     /// `Estimate.status`: what the filter did at this step.

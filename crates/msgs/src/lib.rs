@@ -28,6 +28,10 @@ pub const FLAG_LAST: u32 = bits::header_flags::LAST;
 /// Header flag: a step marker that carries no data (e.g. a 1 Hz sensor
 /// between its samples); every payload field is zero.
 pub const FLAG_EMPTY: u32 = bits::header_flags::EMPTY;
+/// On `progress`: the log on disk holds every message published before
+/// `header.t_origin_mono_ns` (the recorder found the loop idle and wrote
+/// its log out).
+pub const FLAG_FLUSHED: u32 = bits::header_flags::FLUSHED;
 
 /// A payload bound to its topic ([`graph`] binds every type to one).
 pub trait Message:
@@ -232,7 +236,9 @@ messages! {
     }
 
     /// The recorder's progress: every topic is written up to `header.step`
-    /// (topic `progress`).
+    /// (topic `progress`). With `FLAG_FLUSHED` in `header.flags`, the file
+    /// on disk holds every message published before
+    /// `header.t_origin_mono_ns`.
     Progress = "atitude::Progress.v1" {
         /// Messages written so far.
         records: u64 => "1",

@@ -312,6 +312,17 @@ impl FlightWriter {
         Ok(())
     }
 
+    /// Finish the chunk and hand everything written to the OS now: the file
+    /// then reads to the last message appended (the recorder, when the
+    /// loop has gone idle).
+    pub fn write_out(&mut self) -> Result<(), WriteError> {
+        self.chunked_ns = self.newest_ns;
+        self.mcap.flush().map_err(|source| WriteError::Mcap {
+            path: self.path.clone(),
+            source,
+        })
+    }
+
     /// Finish the file (the last latency periods, its summary and footer),
     /// and fsync it.
     pub fn finish(mut self) -> Result<(), WriteError> {

@@ -186,6 +186,9 @@ pub struct Output<S: Service, T: Message> {
     /// with the monotonic time each is due.
     delays: Vec<TopicDelay>,
     pending: VecDeque<(u64, T)>,
+    /// A process that rejoins a lockstep run: the steps up to this one were
+    /// published by the process it replaces, and are not sent again.
+    resumed_through: Option<u64>,
 }
 
 impl<S: Service, T: Message> Output<S, T> {
@@ -217,7 +220,18 @@ impl<S: Service, T: Message> Output<S, T> {
             dirty: false,
             delays: Vec::new(),
             pending: VecDeque::new(),
+            resumed_through: None,
         })
+    }
+
+    /// Take over from a process that published up to step `through` with
+    /// sequence numbers up to `next_seq − 1` (a role restarted in lockstep,
+    /// rebuilding its state from the log): the messages it publishes for
+    /// steps up to `through` are dropped, the next one is sent with
+    /// `next_seq`, so that its readers see one unbroken stream.
+    pub fn resume(&mut self, next_seq: u64, through: u64) {
+        self.seq = next_seq;
+        self.resumed_through = Some(through);
     }
 
     /// Hold back the messages whose simulated time falls in a delay's
@@ -236,6 +250,9 @@ impl<S: Service, T: Message> Output<S, T> {
     /// [`Output::flush`]), stamping `seq` and the publish time; the caller
     /// has set `step`, `t_sim_ns`, `t_origin_mono_ns` and the flags.
     pub fn publish(&mut self, msg: T) -> Result<(), PortError> {
+        if self.resumed_through.is_some_and(|s| msg.header().step <= s) {
+            return Ok(());
+        }
         if self.delays.is_empty() {
             return self.send(msg);
         }
@@ -364,6 +381,9 @@ pub struct Input<S: Service, T: Message> {
     restarts: u64,
     last_seen: bool,
     received: u64,
+    /// After [`Input::preload`]: live messages with a lower sequence number
+    /// were in the log already, and are dropped.
+    replayed_below: Option<u64>,
 }
 
 impl<S: Service, T: Message> Input<S, T> {
@@ -391,7 +411,22 @@ impl<S: Service, T: Message> Input<S, T> {
             restarts: 0,
             last_seen: false,
             received: 0,
+            replayed_below: None,
         })
+    }
+
+    /// Queue messages read back from the run's log, checked as if they had
+    /// arrived (a role restarted in lockstep rebuilds its state from them).
+    /// A live message the log already held (published while this process
+    /// was starting) is then dropped, so that the stream goes on unbroken.
+    pub fn preload(&mut self, msgs: impl IntoIterator<Item = T>) -> Result<usize, PortError> {
+        let mut n = 0;
+        for m in msgs {
+            self.accept(m)?;
+            n += 1;
+        }
+        self.replayed_below = self.next_seq;
+        Ok(n)
     }
 
     /// A listener on this topic's event, for the cycle's wait.
@@ -420,61 +455,74 @@ impl<S: Service, T: Message> Input<S, T> {
             let Some(s) = s else { break };
             let msg: T = *s.payload();
             drop(s);
-            let h = *msg.header();
-            if let Some(exp) = self.next_seq
-                && self.check != Check::Any
-                && self.tolerate_gaps
-                && h.seq > exp
+            if self
+                .replayed_below
+                .is_some_and(|below| msg.header().seq < below)
             {
-                self.lost += h.seq - exp;
-            } else if let Some(exp) = self.next_seq
-                && self.check != Check::Any
-                && self.tolerate_gaps
-                && h.seq < exp
-                && self.next_step.is_none_or(|s| h.step >= s)
-            {
-                // a publisher that starts counting again at a later step: a
-                // restarted component rejoining the loop (realtime)
-                self.restarts += 1;
-                tracing::warn!(
-                    topic = topic.name(),
-                    seq = h.seq,
-                    step = h.step,
-                    "publisher restarted: sequence starts again"
-                );
-            } else if let Some(exp) = self.next_seq
-                && self.check != Check::Any
-                && h.seq != exp
-            {
-                return Err(PortError::Gap {
-                    topic,
-                    expected: exp,
-                    got: h.seq,
-                });
+                continue;
             }
-            if self.check == Check::Stream {
-                if let Some(exp) = self.next_step
-                    && h.step != exp
-                    && !(self.tolerate_gaps && h.step > exp)
-                {
-                    return Err(PortError::Order {
-                        topic,
-                        expected: exp,
-                        got: h.step,
-                        seq: h.seq,
-                    });
-                }
-                self.next_step = Some(h.step + 1);
-            }
-            self.next_seq = Some(h.seq + 1);
-            if h.flags & FLAG_LAST != 0 {
-                self.last_seen = true;
-            }
-            self.queue.push_back(msg);
-            self.received += 1;
+            self.accept(msg)?;
             n += 1;
         }
         Ok(n)
+    }
+
+    /// Check one message and queue it.
+    fn accept(&mut self, msg: T) -> Result<(), PortError> {
+        let topic = T::TOPIC;
+        let h = *msg.header();
+        if let Some(exp) = self.next_seq
+            && self.check != Check::Any
+            && self.tolerate_gaps
+            && h.seq > exp
+        {
+            self.lost += h.seq - exp;
+        } else if let Some(exp) = self.next_seq
+            && self.check != Check::Any
+            && self.tolerate_gaps
+            && h.seq < exp
+            && self.next_step.is_none_or(|s| h.step >= s)
+        {
+            // a publisher that starts counting again at a later step: a
+            // restarted component rejoining the loop (realtime)
+            self.restarts += 1;
+            tracing::warn!(
+                topic = topic.name(),
+                seq = h.seq,
+                step = h.step,
+                "publisher restarted: sequence starts again"
+            );
+        } else if let Some(exp) = self.next_seq
+            && self.check != Check::Any
+            && h.seq != exp
+        {
+            return Err(PortError::Gap {
+                topic,
+                expected: exp,
+                got: h.seq,
+            });
+        }
+        if self.check == Check::Stream {
+            if let Some(exp) = self.next_step
+                && h.step != exp
+                && !(self.tolerate_gaps && h.step > exp)
+            {
+                return Err(PortError::Order {
+                    topic,
+                    expected: exp,
+                    got: h.step,
+                    seq: h.seq,
+                });
+            }
+            self.next_step = Some(h.step + 1);
+        }
+        self.next_seq = Some(h.seq + 1);
+        if h.flags & FLAG_LAST != 0 {
+            self.last_seen = true;
+        }
+        self.queue.push_back(msg);
+        self.received += 1;
+        Ok(())
     }
 
     /// The oldest queued message.

@@ -417,23 +417,29 @@ impl Scenario {
             };
             if role.on_failure == OnFailure::Restart {
                 let key = format!("roles.{r}.on_failure");
-                if !spec.restartable {
-                    let can: Vec<&str> = graph.restartable().map(|r| r.name).collect();
-                    return Err(bad(
-                        &key,
-                        "restart".into(),
-                        &format!(
-                            "only {} can be restarted (the plant owns time, the recorder the log)",
-                            can.join(", ")
-                        ),
-                    ));
-                }
-                if self.clock != Clock::Realtime {
-                    return Err(bad(
-                        &key,
-                        "restart".into(),
-                        "needs clock = \"realtime\": in lockstep the loop waits for the dead role's step, which a new process cannot give",
-                    ));
+                match self.clock {
+                    // a restarted role rebuilds its state from the log, so
+                    // anything but the log's writer (and a viewer) may restart
+                    Clock::Lockstep if matches!(spec.kind, Kind::Recorder | Kind::Viewer) => {
+                        return Err(bad(
+                            &key,
+                            "restart".into(),
+                            "the recorder cannot be restarted: a restarted role of a lockstep run rebuilds its state from the recorder's log",
+                        ));
+                    }
+                    Clock::Lockstep => {}
+                    Clock::Realtime if !spec.restartable => {
+                        let can: Vec<&str> = graph.restartable().map(|r| r.name).collect();
+                        return Err(bad(
+                            &key,
+                            "restart".into(),
+                            &format!(
+                                "in realtime only {} can be restarted (the plant owns time, the recorder the log); in lockstep every role but the recorder can",
+                                can.join(", ")
+                            ),
+                        ));
+                    }
+                    Clock::Realtime => {}
                 }
                 if role.max_restarts == 0 || role.max_restarts > 100 {
                     return Err(bad(
@@ -735,13 +741,13 @@ mod tests {
     }
 
     #[test]
-    fn restart_policy_needs_realtime_and_a_restartable_role() {
-        let e = parse("seed = 3\n\n[roles.gyro]\non_failure = \"restart\"\n").unwrap_err();
+    fn restart_policy_needs_a_restartable_role() {
+        let e = parse("seed = 3\n\n[roles.recorder]\non_failure = \"restart\"\n").unwrap_err();
         match &e {
             ScenarioError::Value { line, source, .. } => {
                 assert_eq!(*line, 4, "{e}");
-                assert_eq!(source.key, "roles.gyro.on_failure");
-                assert!(source.reason.contains("realtime"), "{e}");
+                assert_eq!(source.key, "roles.recorder.on_failure");
+                assert!(source.reason.contains("recorder's log"), "{e}");
             }
             other => panic!("{other}"),
         }
@@ -752,6 +758,9 @@ mod tests {
             e.contains("roles.plant.on_failure") && e.contains("owns time"),
             "{e}"
         );
+        // in lockstep the plant may restart: its state is a function of its commands
+        let ok = parse("[roles.plant]\non_failure = \"restart\"\n").expect("valid");
+        assert_eq!(ok.roles["plant"].on_failure, OnFailure::Restart);
         let ok = parse(
             "clock = \"realtime\"\n[roles.estimator]\non_failure = \"restart\"\nmax_restarts = 5\n",
         )

@@ -28,11 +28,11 @@ use crate::port::{Cause, Check, Input, Output};
 /// Run the clock role with `plant`: the barrier, then the loop of the
 /// scenario's clock. Returns the plant at the end of the run.
 pub fn run(ctx: &Ctx, plant: PlantModel) -> Result<PlantModel, RoleError> {
-    let truth_out = ctx.output::<Truth>()?;
+    let mut truth_out = ctx.output::<Truth>()?;
     let mut ready_in = ctx.input::<Ready>(Check::Any)?;
     let l_ready = ctx.listener::<Ready>()?;
     // the command ports of lockstep; in realtime a thread of its own owns them
-    let ports = if ctx.realtime() {
+    let mut ports = if ctx.realtime() {
         Drive::Realtime(CommandThread::start(ctx)?)
     } else {
         Drive::Lockstep(Box::new(LockstepPorts {
@@ -42,8 +42,17 @@ pub fn run(ctx: &Ctx, plant: PlantModel) -> Result<PlantModel, RoleError> {
             l_prog: ctx.listener::<Progress>()?,
         }))
     };
-    barrier(ctx, &mut ready_in, &l_ready)?;
-    tracing::info!("all roles ready, starting at step 0");
+    match (ctx.rejoin()?, &mut ports) {
+        (Some(r), Drive::Lockstep(p)) => {
+            // restarted: the other roles are running, waiting for this one
+            r.feed(ctx, &mut p.cmd)?;
+            super::rejoin::resuming(&r, r.resume(&mut truth_out));
+        }
+        _ => {
+            barrier(ctx, &mut ready_in, &l_ready)?;
+            tracing::info!("all roles ready, starting at step 0");
+        }
+    }
     let t0 = std::time::Instant::now();
     let plant = match ports {
         Drive::Lockstep(p) => lockstep(ctx, plant, truth_out, *p)?,

@@ -43,12 +43,19 @@ pub fn estimator_role(
         ctx.listener::<Sun>()?,
     );
     let all = [&lg, &lh, &ls];
-    ctx.announce_until(Gyro::TOPIC, &all, || {
-        let n = gyro_in.drain().map_err(|e| ctx.port(e))?
-            + hor_in.drain().map_err(|e| ctx.port(e))?
-            + sun_in.drain().map_err(|e| ctx.port(e))?;
-        Ok(n > 0)
-    })?;
+    if let Some(r) = ctx.rejoin()? {
+        r.feed(&ctx, &mut gyro_in)?;
+        r.feed(&ctx, &mut hor_in)?;
+        r.feed(&ctx, &mut sun_in)?;
+        super::rejoin::resuming(&r, r.resume(&mut out));
+    } else {
+        ctx.announce_until(Gyro::TOPIC, &all, || {
+            let n = gyro_in.drain().map_err(|e| ctx.port(e))?
+                + hor_in.drain().map_err(|e| ctx.port(e))?
+                + sun_in.drain().map_err(|e| ctx.port(e))?;
+            Ok(n > 0)
+        })?;
+    }
     let realtime = ctx.realtime();
     let mut k = 0u64;
     let mut stats = JoinStats::default();

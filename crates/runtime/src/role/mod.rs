@@ -40,6 +40,7 @@ use crate::sched::SchedError;
 pub mod clock;
 pub mod join;
 pub mod record;
+pub mod rejoin;
 pub mod relay;
 
 pub use join::estimator_role;

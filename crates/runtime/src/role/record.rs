@@ -6,10 +6,12 @@
 //! never runs more than a few control periods ahead of what is written.
 
 use std::path::Path;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use atitude_msgs::graph::{LOOP, Rate, Visit};
-use atitude_msgs::{Message, Progress, TopicId};
+use atitude_msgs::{FLAG_FLUSHED, Message, Progress, TopicId};
+
+use super::rejoin::IDLE_FLUSH;
 use iceoryx2::port::listener::Listener;
 
 use super::{Ctx, Ipc, RoleError};
@@ -121,7 +123,8 @@ pub fn run(ctx: &Ctx, path: &Path) -> Result<(), RoleError> {
     })?;
     let mut reported = 0u64;
     // in realtime the recorder is off the hot path: it drains on a 10 ms
-    // tick instead of waking on every message
+    // tick instead of waking on every message; in lockstep it also wakes
+    // on a tick, to see that the loop has gone idle
     let (cfg, wake) = if ctx.realtime() {
         let cfg = CycleCfg {
             tick: Some(Duration::from_millis(10)),
@@ -129,18 +132,29 @@ pub fn run(ctx: &Ctx, path: &Path) -> Result<(), RoleError> {
         };
         (cfg, Vec::new())
     } else {
-        (ctx.cfg.clone(), lr.clone())
+        let cfg = CycleCfg {
+            tick: Some(IDLE_FLUSH),
+            ..ctx.cfg.clone()
+        };
+        (cfg, lr.clone())
     };
+    let mut idle = Idle::new(!ctx.realtime());
     cycle(&cfg, &wake, || {
+        let started = crate::monotonic_ns();
         let s = batch(ctx, &mut streams, &mut log)?;
         if s.done {
             return Ok(Flow::Done);
         }
         let (topic, count) = s.slowest;
-        if count > reported {
-            reported = count;
+        let flushed = idle.after_batch(s.arrived > 0, started, &mut log);
+        let flushed = flushed.map_err(|e| io_err(ctx, e))?;
+        if count > reported || flushed.is_some() {
+            reported = reported.max(count);
             let mut pmsg = Progress::zeroed();
-            pmsg.header = header(count - 1, 0, 0, 0);
+            pmsg.header = match flushed {
+                Some(drained_at) => header(count.max(1) - 1, 0, drained_at, FLAG_FLUSHED),
+                None => header(count - 1, 0, 0, 0),
+            };
             pmsg.records = log.records();
             progress.publish(pmsg).map_err(|e| ctx.port(e))?;
             progress.flush().map_err(|e| ctx.port(e))?;
@@ -166,6 +180,63 @@ pub fn run(ctx: &Ctx, path: &Path) -> Result<(), RoleError> {
     }
     tracing::info!(records, lost, path = %path.display(), "log complete");
     Ok(())
+}
+
+/// When the lockstep loop goes idle (a role is dead, and the launcher
+/// restarts it), the recorder writes its log out and says so: every
+/// [`IDLE_FLUSH`] without a message, a `progress` with `FLAG_FLUSHED` and
+/// the time of the empty batch, before which everything published was
+/// received and is now on disk ([`super::rejoin`]).
+struct Idle {
+    on: bool,
+    /// When a message last came, and when the last flushed progress went.
+    last_message: Instant,
+    last_said: Option<Instant>,
+    /// Messages appended since the log was last written out.
+    unwritten: bool,
+}
+
+impl Idle {
+    fn new(on: bool) -> Self {
+        Self {
+            on,
+            last_message: Instant::now(),
+            last_said: None,
+            unwritten: false,
+        }
+    }
+
+    /// After a batch that began at `started` (CLOCK_MONOTONIC): the time to
+    /// put in a flushed progress, if one is due.
+    fn after_batch(
+        &mut self,
+        arrived: bool,
+        started: u64,
+        log: &mut FlightWriter,
+    ) -> Result<Option<u64>, WriteError> {
+        let now = Instant::now();
+        if !self.on {
+            return Ok(None);
+        }
+        if arrived {
+            self.last_message = now;
+            self.unwritten = true;
+            return Ok(None);
+        }
+        if now.duration_since(self.last_message) < IDLE_FLUSH
+            || self
+                .last_said
+                .is_some_and(|t| now.duration_since(t) < IDLE_FLUSH)
+        {
+            return Ok(None);
+        }
+        if self.unwritten {
+            log.write_out()?;
+            self.unwritten = false;
+        }
+        self.last_said = Some(now);
+        Ok(Some(started))
+    }
 }
 
 /// The flight log's metadata: what ran, and with what.

@@ -5,6 +5,7 @@
 use atitude_model::types::{Estimate as EstimateV, TorqueCmd, Truth as TruthV};
 use atitude_msgs::{Command, Estimate, FLAG_EMPTY, FLAG_LAST, Header, Message, Truth};
 
+use super::rejoin::{Replay, resuming};
 use super::{Ctx, Ipc, RoleError, placeholder_truth};
 use crate::convert::{Wire, header};
 use crate::cycle::{Flow, RunError, cycle};
@@ -18,6 +19,9 @@ pub trait Outputs: Sized {
     fn open(ctx: &Ctx) -> Result<Self, RunError>;
     fn publish(&mut self, ctx: &Ctx, m: Self::Msgs) -> Result<(), RunError>;
     fn flush(&mut self, ctx: &Ctx) -> Result<(), RunError>;
+    /// Continue after what a dead process published ([`Replay::resume`]);
+    /// the step of its last output.
+    fn resume(&mut self, r: &Replay) -> Option<u64>;
 }
 
 impl<O: Message> Outputs for Output<Ipc, O> {
@@ -33,6 +37,9 @@ impl<O: Message> Outputs for Output<Ipc, O> {
     fn flush(&mut self, ctx: &Ctx) -> Result<(), RunError> {
         Output::flush(self).map_err(|e| ctx.port(e))
     }
+    fn resume(&mut self, r: &Replay) -> Option<u64> {
+        r.resume(self)
+    }
 }
 
 /// A role that publishes nothing (a monitor).
@@ -46,6 +53,9 @@ impl Outputs for () {
     }
     fn flush(&mut self, _: &Ctx) -> Result<(), RunError> {
         Ok(())
+    }
+    fn resume(&mut self, _: &Replay) -> Option<u64> {
+        None
     }
 }
 
@@ -62,6 +72,11 @@ impl<A: Message, B: Message> Outputs for (Output<Ipc, A>, Output<Ipc, B>) {
         self.0.flush().map_err(|e| ctx.port(e))?;
         self.1.flush().map_err(|e| ctx.port(e))
     }
+    fn resume(&mut self, r: &Replay) -> Option<u64> {
+        let a = r.resume(&mut self.0);
+        let b = r.resume(&mut self.1);
+        a.min(b)
+    }
 }
 
 /// The loop of a role with one stream input: reads every message of `I`
@@ -75,9 +90,14 @@ pub fn relay_role<I: Message, P: Outputs>(
     let mut inp = ctx.reader::<I>()?;
     let mut out = P::open(&ctx)?;
     let l = ctx.listener::<I>()?;
-    ctx.announce_until(I::TOPIC, &[&l], || {
-        Ok(inp.drain().map_err(|e| ctx.port(e))? > 0)
-    })?;
+    if let Some(r) = ctx.rejoin()? {
+        r.feed(&ctx, &mut inp)?;
+        resuming(&r, out.resume(&r));
+    } else {
+        ctx.announce_until(I::TOPIC, &[&l], || {
+            Ok(inp.drain().map_err(|e| ctx.port(e))? > 0)
+        })?;
+    }
     cycle(&ctx.cfg, &[&l], || {
         let mut progressed = inp.drain().map_err(|e| ctx.port(e))? > 0;
         while let Some(m) = inp.pop() {
