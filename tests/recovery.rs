@@ -564,15 +564,17 @@ fn a_role_killed_in_lockstep_is_rebuilt_from_the_log_bit_for_bit() {
         );
         let log = std::fs::read_to_string(out.join(format!("logs/{role}.log"))).expect("log");
         assert_eq!(log.matches("INFO started").count(), 2, "{role}:\n{log}");
-        // it took over after the dead process's last output, which came
-        // after the kill's 300 s (step 3000) was logged
+        // it took over at the dead process's last outputs (its last 10
+        // messages, sent again: a control period of a stream, ten of the
+        // controller's commands), which came after the kill's 300 s (step
+        // 3000) was logged
         let from: u64 = log
-            .split("the first new output is for step ")
+            .split("the first output sent is for step ")
             .nth(1)
             .and_then(|t| t.split_whitespace().next())
             .and_then(|k| k.parse().ok())
             .unwrap_or_else(|| panic!("{role}: no rejoin line:\n{log}"));
-        assert!((3000..10_000).contains(&from), "{role}: from step {from}");
+        assert!((2900..10_000).contains(&from), "{role}: from step {from}");
         let got = std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv");
         assert!(
             got == want,

@@ -9,6 +9,16 @@ use std::path::{Path, PathBuf};
 use atitude_sim::summary::Summary;
 use atitude_sim::{Accumulator, Components, Scenario};
 
+/// The number after `name` on this program's command line (a bench's
+/// `-- --runs N`).
+pub fn arg(name: &str) -> Option<u64> {
+    let a: Vec<String> = std::env::args().collect();
+    a.iter()
+        .position(|x| x == name)
+        .and_then(|i| a.get(i + 1))
+        .and_then(|v| v.parse().ok())
+}
+
 /// The repository root.
 pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -6,17 +6,9 @@
 #[path = "../../../tests/common/mod.rs"]
 mod common;
 
-fn arg(name: &str) -> Option<u64> {
-    let a: Vec<String> = std::env::args().collect();
-    a.iter()
-        .position(|x| x == name)
-        .and_then(|i| a.get(i + 1))
-        .and_then(|v| v.parse().ok())
-}
-
 fn main() {
-    let runs = arg("--runs").unwrap_or(100) as usize;
-    let seed = arg("--seed").unwrap_or(22);
+    let runs = common::arg("--runs").unwrap_or(100) as usize;
+    let seed = common::arg("--seed").unwrap_or(22);
     let dir = std::env::temp_dir().join(format!("atitude-bench-soak-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("scratch");
     let mut outcomes = Vec::new();

@@ -229,9 +229,9 @@ impl<S: Service, T: Message> Output<S, T> {
     /// rebuilding its state from the log): the messages it publishes for
     /// steps up to `through` are dropped, the next one is sent with
     /// `next_seq`, so that its readers see one unbroken stream.
-    pub fn resume(&mut self, next_seq: u64, through: u64) {
+    pub fn resume(&mut self, next_seq: u64, through: Option<u64>) {
         self.seq = next_seq;
-        self.resumed_through = Some(through);
+        self.resumed_through = through;
     }
 
     /// Hold back the messages whose simulated time falls in a delay's
@@ -381,9 +381,10 @@ pub struct Input<S: Service, T: Message> {
     restarts: u64,
     last_seen: bool,
     received: u64,
-    /// After [`Input::preload`]: live messages with a lower sequence number
-    /// were in the log already, and are dropped.
-    replayed_below: Option<u64>,
+    /// The step of the newest message taken.
+    last_step: Option<u64>,
+    /// Messages dropped because they had come already (see [`Input::drain`]).
+    duplicates: u64,
 }
 
 impl<S: Service, T: Message> Input<S, T> {
@@ -411,21 +412,22 @@ impl<S: Service, T: Message> Input<S, T> {
             restarts: 0,
             last_seen: false,
             received: 0,
-            replayed_below: None,
+            last_step: None,
+            duplicates: 0,
         })
     }
 
     /// Queue messages read back from the run's log, checked as if they had
     /// arrived (a role restarted in lockstep rebuilds its state from them).
     /// A live message the log already held (published while this process
-    /// was starting) is then dropped, so that the stream goes on unbroken.
+    /// was starting) is then dropped as a duplicate, so that the stream
+    /// goes on unbroken.
     pub fn preload(&mut self, msgs: impl IntoIterator<Item = T>) -> Result<usize, PortError> {
         let mut n = 0;
         for m in msgs {
             self.accept(m)?;
             n += 1;
         }
-        self.replayed_below = self.next_seq;
         Ok(n)
     }
 
@@ -444,6 +446,13 @@ impl<S: Service, T: Message> Input<S, T> {
     /// Move everything that has arrived into the queue, checking the
     /// sequence (no gap) and, for streams, the step order. Returns how many
     /// messages arrived.
+    ///
+    /// In lockstep a message whose sequence number and step are both not
+    /// past what was taken already has come before, and is dropped: a
+    /// role restarted in lockstep sends its last messages again (its
+    /// readers may have lost those of the dead process that they had not
+    /// read yet when its resources were removed), and its readers take
+    /// only those they lack ([`Output::resume`]).
     pub fn drain(&mut self) -> Result<usize, PortError> {
         let topic = T::TOPIC;
         let mut n = 0;
@@ -455,10 +464,13 @@ impl<S: Service, T: Message> Input<S, T> {
             let Some(s) = s else { break };
             let msg: T = *s.payload();
             drop(s);
-            if self
-                .replayed_below
-                .is_some_and(|below| msg.header().seq < below)
+            let h = msg.header();
+            if !self.tolerate_gaps
+                && self.check != Check::Any
+                && self.next_seq.is_some_and(|exp| h.seq < exp)
+                && self.last_step.is_some_and(|last| h.step <= last)
             {
+                self.duplicates += 1;
                 continue;
             }
             self.accept(msg)?;
@@ -517,6 +529,7 @@ impl<S: Service, T: Message> Input<S, T> {
             self.next_step = Some(h.step + 1);
         }
         self.next_seq = Some(h.seq + 1);
+        self.last_step = Some(h.step);
         if h.flags & FLAG_LAST != 0 {
             self.last_seen = true;
         }
@@ -584,6 +597,12 @@ impl<S: Service, T: Message> Input<S, T> {
     /// Times the publisher started over (with [`Input::tolerate_gaps`]).
     pub fn restarts(&self) -> u64 {
         self.restarts
+    }
+
+    /// Messages dropped because they had come already (a role restarted
+    /// in lockstep sending its last messages again).
+    pub fn duplicates(&self) -> u64 {
+        self.duplicates
     }
 
     /// Messages queued, not yet taken.

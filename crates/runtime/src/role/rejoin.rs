@@ -1,7 +1,7 @@
 //! Rejoining a lockstep run: a role the launcher restarted after its
 //! process died rebuilds its state from the run's flight log, then goes on
 //! where the dead process stopped, so that the run ends exactly as if
-//! nothing had happened (docs/runtime.md §16).
+//! nothing had happened (docs/runtime.md §12.1).
 //!
 //! Every role is deterministic given its inputs and its seed, and the
 //! recorder logs every input. The restarted process:
@@ -18,9 +18,11 @@
 //!    had published ([`Output::resume`]);
 //! 4. runs its ordinary loop: the replayed inputs take it, through the same
 //!    code and the same noise draws, to the state the dead process had; the
-//!    outputs of those steps are dropped, the first new one continues the
-//!    dead process's sequence, and live inputs the log already held are
-//!    dropped. Its readers see one unbroken stream.
+//!    outputs of those steps are dropped but for the last control period's,
+//!    which are sent again (a reader may have lost the dead process's
+//!    unread messages with its resources; it drops those it has), the
+//!    sequence numbers go on from the dead process's, and live inputs the
+//!    log already held are dropped. Its readers see one unbroken stream.
 //!
 //! The launcher asks for this with [`REJOIN_ENV`] (the log's path) when it
 //! restarts a role of a lockstep run; without it a role starts from step 0.
@@ -47,6 +49,9 @@ pub const IDLE_FLUSH: Duration = Duration::from_millis(5);
 /// The run so far, read back from the log by a restarted role.
 pub struct Replay {
     records: Vec<Record>,
+    /// Messages of each output sent again: as many as a reader may have
+    /// had unread (one control period of a stream, docs/runtime.md §8).
+    resend: usize,
     /// Wall time spent waiting for the recorder, then reading the log.
     pub waited: Duration,
     pub read: Duration,
@@ -59,17 +64,22 @@ impl Replay {
             .map_err(|e| ctx.port(e))
     }
 
-    /// Continue `out` after the last message the dead process published on
-    /// it, if it published any; returns that message's step.
+    /// Continue `out` after what the dead process published on it, sending
+    /// its last `resend` messages again (the same sequence numbers
+    /// and bytes: the replay computes them anew): a reader may have lost
+    /// those it had not read when the dead process's resources were
+    /// removed, and it drops those it has ([`Input::drain`]). Returns the
+    /// step of the last message not sent again.
     pub fn resume<T: Message>(&self, out: &mut Output<Ipc, T>) -> Option<u64> {
-        let h = self
+        let through = self
             .records
             .iter()
             .rev()
-            .find(|r| r.topic == T::TOPIC)?
-            .header();
-        out.resume(h.seq + 1, h.step);
-        Some(h.step)
+            .filter(|r| r.topic == T::TOPIC)
+            .nth(self.resend)
+            .map(Record::header);
+        out.resume(through.map_or(0, |h| h.seq + 1), through.map(|h| h.step));
+        through.map(|h| h.step)
     }
 
     /// Records read from the log.
@@ -127,6 +137,7 @@ impl Ctx {
         })?;
         let replay = Replay {
             records: contents.records,
+            resend: self.queue,
             waited,
             read: t1.elapsed(),
         };
@@ -141,12 +152,12 @@ impl Ctx {
     }
 }
 
-/// What a restarted role says before it replays: where its first new
-/// output goes (after the last step the dead process published).
+/// What a restarted role says before it replays: where its first output
+/// goes (its last [`Replay::resume`] messages again, then new ones).
 pub fn resuming(replay: &Replay, resumed: Option<u64>) {
     tracing::info!(
         through_step = resumed,
-        "replaying {} logged messages; the first new output is for step {}",
+        "replaying {} logged messages; the first output sent is for step {}",
         replay.records(),
         resumed.map_or(0, |s| s + 1)
     );
