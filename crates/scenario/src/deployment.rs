@@ -427,6 +427,20 @@ impl Scenario {
                             "the recorder cannot be restarted: a restarted role of a lockstep run rebuilds its state from the recorder's log",
                         ));
                     }
+                    Clock::Lockstep
+                        if self.host_of(r).is_some()
+                            && self.host_of(r) != self.primary_host(graph) =>
+                    {
+                        return Err(bad(
+                            &key,
+                            "restart".into(),
+                            &format!(
+                                "in lockstep a restarted role rebuilds its state from the flight log, which is on host {}, not on host {}: restart it in realtime, or run it on the recorder's host",
+                                self.primary_host(graph).unwrap_or("?"),
+                                self.host_of(r).unwrap_or("?")
+                            ),
+                        ));
+                    }
                     Clock::Lockstep => {}
                     Clock::Realtime if !spec.restartable => {
                         let can: Vec<&str> = graph.restartable().map(|r| r.name).collect();
@@ -761,6 +775,20 @@ mod tests {
         // in lockstep the plant may restart: its state is a function of its commands
         let ok = parse("[roles.plant]\non_failure = \"restart\"\n").expect("valid");
         assert_eq!(ok.roles["plant"].on_failure, OnFailure::Restart);
+        // but not a role away from the log
+        let hosts = "[hosts.sim]\nroles = [\"recorder\", \"plant\", \"gyro\", \"horizon\", \"sun\"]\n\
+                     listen = [\"tcp/127.0.0.1:17447\"]\n\
+                     [hosts.fsw]\nroles = [\"estimator\", \"controller\"]\nconnect = [\"tcp/127.0.0.1:17447\"]\n";
+        let e = parse(&format!(
+            "{hosts}[roles.estimator]\non_failure = \"restart\"\n"
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("flight log, which is on host sim, not on host fsw"),
+            "{e}"
+        );
+        parse(&format!("{hosts}[roles.gyro]\non_failure = \"restart\"\n")).expect("valid");
         let ok = parse(
             "clock = \"realtime\"\n[roles.estimator]\non_failure = \"restart\"\nmax_restarts = 5\n",
         )
