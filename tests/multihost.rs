@@ -90,6 +90,26 @@ fn host(scenario: &Path, host: &str, out: &Path, args: &[&str]) -> Host {
     ))
 }
 
+/// Both hosts of `sc` to their end, the flight host started first (its
+/// bridge waits for the other) unless `sim_first`, each with `--duration
+/// duration`: (pid, success, output) of sim, then of fsw.
+fn both(
+    sc: &Path,
+    outs: (&Path, &Path),
+    duration: &str,
+    sim_first: bool,
+) -> ((u32, bool, String), (u32, bool, String)) {
+    let args = ["--duration", duration];
+    let (sim, fsw) = if sim_first {
+        let sim = host(sc, "sim", outs.0, &args);
+        (sim, host(sc, "fsw", outs.1, &args))
+    } else {
+        let fsw = host(sc, "fsw", outs.1, &args);
+        (host(sc, "sim", outs.0, &args), fsw)
+    };
+    (output(sim), output(fsw))
+}
+
 fn output(mut h: Host) -> (u32, bool, String) {
     let child = h.0.take().expect("a running host");
     let pid = child.id();
@@ -123,10 +143,8 @@ fn lockstep_across_two_hosts_equals_the_in_process_run() {
     let sc = two_hosts(&dir, "lockstep", "", false);
     let (sim_out, fsw_out) = (dir.join("sim"), dir.join("fsw"));
     // the flight-software host first: its bridge waits for the other
-    let fsw = host(&sc, "fsw", &fsw_out, &["--duration", "1000"]);
-    let sim = host(&sc, "sim", &sim_out, &["--duration", "1000"]);
-    let (sim_pid, sim_ok, sim_text) = output(sim);
-    let (fsw_pid, fsw_ok, fsw_text) = output(fsw);
+    let ((sim_pid, sim_ok, sim_text), (fsw_pid, fsw_ok, fsw_text)) =
+        both(&sc, (&sim_out, &fsw_out), "1000", false);
     assert!(sim_ok, "host sim failed:\n{sim_text}");
     assert!(fsw_ok, "host fsw failed:\n{fsw_text}");
     assert!(
@@ -185,10 +203,8 @@ fn realtime_across_two_hosts_meets_requirements_with_hop_latencies() {
     let text = std::fs::read_to_string(&sc).expect("scenario");
     std::fs::write(&sc, format!("{text}\n[runtime]\npace = 50.0\n")).expect("scenario written");
     let (sim_out, fsw_out) = (dir.join("sim"), dir.join("fsw"));
-    let sim = host(&sc, "sim", &sim_out, &["--duration", "700"]);
-    let fsw = host(&sc, "fsw", &fsw_out, &["--duration", "700"]);
-    let (sim_pid, sim_ok, sim_text) = output(sim);
-    let (fsw_pid, fsw_ok, fsw_text) = output(fsw);
+    let ((sim_pid, sim_ok, sim_text), (fsw_pid, fsw_ok, fsw_text)) =
+        both(&sc, (&sim_out, &fsw_out), "700", true);
     assert!(sim_ok, "host sim failed:\n{sim_text}");
     assert!(fsw_ok, "host fsw failed:\n{fsw_text}");
     common::assert_requirements_json(&json(&sim_out.join("summary.json")));
@@ -266,7 +282,8 @@ fn a_host_that_goes_away_stops_the_other_naming_it() {
         stopped.elapsed()
     );
     assert!(
-        sim_text.contains("role `bridge` failed") && sim_text.contains("host `fsw` is gone"),
+        sim_text.contains("role `bridge` of host `sim` failed")
+            && sim_text.contains("host `fsw` is gone"),
         "{sim_text}"
     );
     let (o, _) = common::atitude_cmd(&["export", log.to_str().expect("utf-8")]);
@@ -326,5 +343,79 @@ fn host_arguments_are_checked() {
         "sim",
     ]);
     assert_eq!(o.status.code(), Some(2));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 22, the bridge under supervision: the plant's host's bridge is
+/// SIGKILLed mid-run (`kind = "kill"`, `role = "bridge"`). In realtime with
+/// `[bridge] on_failure = "restart"` its launcher starts it again, the
+/// other host's bridge waits for it (its token comes back), both hosts go
+/// on and end normally, and the gap is counted on both sides: the messages
+/// that never crossed by the flight host's bridge, the steps left out by the
+/// plant's host. In lockstep, where a lost message cannot be given again,
+/// the run stops instead, naming the bridge and its host on one side and
+/// the host that went away on the other.
+#[test]
+fn a_killed_bridge_is_restarted_in_realtime_and_stops_a_lockstep_run_naming_its_host() {
+    let _one = serial();
+    let dir = scratch("mh-bridge");
+    let kill = "[[faults]]\nkind = \"kill\"\nrole = \"bridge\"\nat_s = 120.0\n";
+    let sc = two_hosts(&dir, "bridge-rt", "clock = \"realtime\"", false);
+    let text = std::fs::read_to_string(&sc).expect("scenario");
+    // the harness ends the file in [bridge]
+    std::fs::write(
+        &sc,
+        format!("{text}on_failure = \"restart\"\n[runtime]\npace = 25.0\n{kill}"),
+    )
+    .expect("scenario written");
+    let (sim_out, fsw_out) = (dir.join("sim"), dir.join("fsw"));
+    let ((sim_pid, sim_ok, sim_text), (fsw_pid, fsw_ok, fsw_text)) =
+        both(&sc, (&sim_out, &fsw_out), "300", false);
+    assert!(sim_ok, "host sim failed:\n{sim_text}");
+    assert!(fsw_ok, "host fsw failed:\n{fsw_text}");
+    let events = std::fs::read_to_string(sim_out.join("events.log")).expect("events.log");
+    assert!(
+        events.contains("injected fault: SIGKILL to `bridge` at t ≥ 120 s")
+            && events.contains("bridge: killed by signal 9 (SIGKILL)")
+            && events.contains("restarting `bridge` (restart 1 of 3"),
+        "{events}"
+    );
+    let fsw_bridge = std::fs::read_to_string(fsw_out.join("logs/bridge.log")).expect("log");
+    assert!(
+        fsw_bridge.contains("host is back") && fsw_bridge.contains("peer=\"sim\""),
+        "{fsw_bridge}"
+    );
+    // the gap, counted: what never crossed to the flight host, and the
+    // plant's host's steps without the flight software's answer; a restart
+    // costs about a wall second (25 simulated s), bounded here at a
+    // quarter of the run
+    for topic in ["atitude/gyro", "atitude/horizon", "atitude/sun"] {
+        let lost = bridge_hop(&fsw_out, topic)["lost"].as_u64().unwrap_or(0);
+        assert!((1..750).contains(&lost), "{topic}: {lost} lost");
+    }
+    let left_out: u64 = sim_text
+        .split(" of 3001 steps lack")
+        .next()
+        .and_then(|t| t.rsplit(['\n', ' ']).next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no gap counted:\n{sim_text}"));
+    assert!((1..750).contains(&left_out), "{left_out} steps left out");
+    nothing_left(sim_pid, &sim_out);
+    nothing_left(fsw_pid, &fsw_out);
+
+    let sc = two_hosts(&dir, "bridge-ls", "", false);
+    let text = std::fs::read_to_string(&sc).expect("scenario");
+    std::fs::write(&sc, format!("{text}{kill}")).expect("scenario written");
+    let (sim_out, fsw_out) = (dir.join("sim-ls"), dir.join("fsw-ls"));
+    let ((sim_pid, sim_ok, sim_text), (fsw_pid, fsw_ok, fsw_text)) =
+        both(&sc, (&sim_out, &fsw_out), "6000", false);
+    assert!(!sim_ok && !fsw_ok, "{sim_text}\n{fsw_text}");
+    assert!(
+        sim_text.contains("role `bridge` of host `sim` failed: killed by signal 9"),
+        "{sim_text}"
+    );
+    assert!(fsw_text.contains("host `sim` is gone"), "{fsw_text}");
+    nothing_left(sim_pid, &sim_out);
+    nothing_left(fsw_pid, &fsw_out);
     let _ = std::fs::remove_dir_all(&dir);
 }

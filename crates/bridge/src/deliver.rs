@@ -26,6 +26,10 @@ struct In<T: Message> {
     out: Output<Ipc, T>,
     last_seen: bool,
     received: u64,
+    /// The next sequence number of the original publisher, and the
+    /// messages that never came (a bridge or a publisher was down).
+    next_seq: Option<u64>,
+    lost: u64,
     hist: Histogram<u64>,
 }
 
@@ -50,6 +54,18 @@ impl<T: Message> Deliver for In<T> {
         if h.flags & FLAG_LAST != 0 {
             self.last_seen = true;
         }
+        if let Some(exp) = self.next_seq
+            && h.seq > exp
+        {
+            self.lost += h.seq - exp;
+            tracing::warn!(
+                topic = T::TOPIC.name(),
+                step = h.step,
+                lost = h.seq - exp,
+                "messages that never crossed: a bridge or their publisher was down"
+            );
+        }
+        self.next_seq = Some(h.seq + 1);
         self.received += 1;
         Ok(self.out.forward(m)?)
     }
@@ -68,6 +84,7 @@ impl<T: Message> Deliver for In<T> {
         TopicLatency {
             topic: T::TOPIC.name().to_string(),
             count: self.received,
+            lost: self.lost,
             min_us: h.min() as f64 / 1e3,
             p50_us: us(0.5),
             p90_us: us(0.9),
@@ -88,6 +105,8 @@ impl Visit for OpenIn<'_> {
             out: Output::<Ipc, T>::open(self.0, self.1)?,
             last_seen: false,
             received: 0,
+            next_seq: None,
+            lost: 0,
             hist: Histogram::new_with_bounds(1, 60_000_000_000, 3)?,
         }))
     }
@@ -100,6 +119,8 @@ impl Visit for OpenIn<'_> {
 pub struct TopicLatency {
     pub topic: String,
     pub count: u64,
+    /// Messages of the original publisher's sequence that never came.
+    pub lost: u64,
     pub min_us: f64,
     pub p50_us: f64,
     pub p90_us: f64,
@@ -124,8 +145,19 @@ pub fn print_latency(host: &str, l: &BridgeLatency) {
     );
     for t in &l.inbound {
         s += &format!(
-            "  {:<20} {:>8} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}\n",
-            t.topic, t.count, t.min_us, t.p50_us, t.p90_us, t.p99_us, t.max_us
+            "  {:<20} {:>8} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}{}\n",
+            t.topic,
+            t.count,
+            t.min_us,
+            t.p50_us,
+            t.p90_us,
+            t.p99_us,
+            t.max_us,
+            if t.lost > 0 {
+                format!("   {} lost", t.lost)
+            } else {
+                String::new()
+            }
         );
     }
     eprint!("{s}");

@@ -73,7 +73,9 @@ fn main() -> std::process::ExitCode {
     })
 }
 
-/// How long a peer whose Zenoh token went away has to deliver its `done`.
+/// How long a peer whose Zenoh token went away has to deliver its `done`
+/// (or, with `bridge.on_failure = "restart"`, to come back: at least
+/// `runtime.timeout_s`).
 const GONE_GRACE: Duration = Duration::from_secs(1);
 
 /// The Zenoh configuration of `host`: peer mode, its endpoints, no
@@ -393,6 +395,7 @@ struct Inbound {
     peers: Peers,
     timeout: Duration,
     startup_timeout: Duration,
+    gone_grace: Duration,
 }
 
 impl Inbound {
@@ -438,6 +441,13 @@ impl Inbound {
             peers: Peers::new(host, key, &fingerprint, &session.zid().to_string(), peers),
             timeout: Duration::from_secs_f64(sc.runtime.timeout_s),
             startup_timeout: Duration::from_secs_f64(sc.runtime.startup_timeout_s),
+            // a peer's bridge that may be restarted has as long as a role
+            // has to answer
+            gone_grace: if sc.bridge.on_failure == atitude_scenario::OnFailure::Restart {
+                GONE_GRACE.max(Duration::from_secs_f64(sc.runtime.timeout_s))
+            } else {
+                GONE_GRACE
+            },
         })
     }
 
@@ -504,9 +514,10 @@ impl Inbound {
                 .into());
             }
             self.watch()?;
-            if let Some(g) = self.peers.gone(Instant::now(), GONE_GRACE) {
+            if let Some(g) = self.peers.gone(Instant::now(), self.gone_grace) {
                 return Err(BridgeError::Peers(format!(
-                    "host `{g}` is gone: its bridge's Zenoh session closed before the run ended (its launcher stopped, it crashed, or the network between the hosts failed)"
+                    "host `{g}` is gone: its bridge's Zenoh session closed before the run ended, and it did not come back within {:.1} s (its launcher stopped, it crashed, or the network between the hosts failed)",
+                    self.gone_grace.as_secs_f64()
                 )));
             }
             let mine_done = self.delivers.values().all(|d| d.done());

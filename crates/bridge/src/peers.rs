@@ -92,8 +92,9 @@ impl Peers {
             return Ok(());
         }
         if !put {
-            if !self.done.contains(name) {
-                self.gone_since.entry(name.to_string()).or_insert(now);
+            if !self.done.contains(name) && !self.gone_since.contains_key(name) {
+                tracing::warn!(peer = name, "host's bridge went away before the run's end");
+                self.gone_since.insert(name.to_string(), now);
             }
             return Ok(());
         }
@@ -102,6 +103,12 @@ impl Peers {
                 "host `{name}` carries other message layouts (fingerprint {fp}, here {}): build every host from the same atitude-msgs (docs/icd.md)",
                 self.fingerprint
             )));
+        }
+        if self.gone_since.remove(name).is_some() {
+            tracing::warn!(
+                peer = name,
+                "host is back: its bridge came up again (a restart); what it carried meanwhile is lost"
+            );
         }
         if self.seen.insert(name.to_string()) {
             tracing::info!(peer = name, "host joined");
@@ -230,6 +237,10 @@ mod tests {
         assert_eq!(q.gone(t0 + grace / 2, grace), None);
         assert_eq!(q.gone(t0 + grace, grace), Some("fsw"));
         assert!(!q.all_done());
+        // a restarted bridge (a new session) within the grace: back, not gone
+        q.token("atitude/run/host/fsw/00ff/id-fsw-2", true, t0 + grace / 2)
+            .expect("back");
+        assert_eq!(q.gone(t0 + 2 * grace, grace), None);
     }
 
     #[test]

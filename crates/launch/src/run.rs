@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use atitude_analysis::latency::LatencyReport;
 use atitude_analysis::runlog;
-use atitude_msgs::graph::{Graph, Kind, Rate};
+use atitude_msgs::graph::{BRIDGE, Graph, Kind, Rate};
 use atitude_runtime::domain::{self, Domain};
 use atitude_runtime::log::Record;
 use atitude_scenario::{Clock, Scenario};
@@ -184,7 +184,7 @@ pub fn run_observed(
     if let Some((role, e)) = &report.first_failure {
         return Ok(Outcome::Failed {
             role: role.clone(),
-            message: failure(graph, &rd, &report, role, e, &hung_notes),
+            message: failure(graph, &rd, &report, role, e, &hung_notes, opts.host),
         });
     }
     if report.timed_out {
@@ -346,9 +346,14 @@ fn failure(
     role: &str,
     e: &Exit,
     hung_notes: &[(String, String)],
+    host: Option<&str>,
 ) -> String {
     let detail = last_error(&rd.process_log(role)).unwrap_or_default();
-    let mut message = format!("role `{role}` failed: {e}");
+    let mut message = match host {
+        // each host has a bridge: say whose
+        Some(h) if role == BRIDGE.name => format!("role `{role}` of host `{h}` failed: {e}"),
+        _ => format!("role `{role}` failed: {e}"),
+    };
     if !detail.is_empty() {
         message += &format!("\n  {detail}");
     }

@@ -7,7 +7,7 @@
 use std::time::{Duration, Instant};
 
 use atitude_model::faults::{Fault, topic_delays};
-use atitude_msgs::graph::{Graph, Kind, Rate, Visit};
+use atitude_msgs::graph::{BRIDGE, Graph, Kind, Rate, Visit};
 use atitude_msgs::{FLAG_LAST, Message, Progress, TopicId};
 use atitude_runtime::domain::Domain;
 use atitude_runtime::port::{Check, Input};
@@ -223,7 +223,10 @@ impl<'s> Session<'s> {
                 Fault::Hang { role, at_s } => Some((role, *at_s, true)),
                 _ => None,
             })
-            .filter(|(role, _, _)| here.contains(&role.as_str()))
+            // `bridge`: the bridge of the plant's host
+            .filter(|(role, _, _)| {
+                here.contains(&role.as_str()) || (primary && role.as_str() == BRIDGE.name)
+            })
             .map(|(role, at_s, hang)| Injection {
                 role: role.clone(),
                 at_s,

@@ -164,7 +164,12 @@ pub fn process_specs(
             "--stats".into(),
             rd.bridge_latency().to_string_lossy().into_owned(),
         ]);
-        specs.push(spec(&BRIDGE, executable(sc, BRIDGE.name)?, args, 0));
+        let restarts = if sc.bridge.on_failure == OnFailure::Restart {
+            sc.bridge.max_restarts
+        } else {
+            0
+        };
+        specs.push(spec(&BRIDGE, executable(sc, BRIDGE.name)?, args, restarts));
     }
     Ok(specs)
 }

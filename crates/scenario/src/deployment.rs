@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use atitude_model::faults::Fault;
 use atitude_model::params::ParamError;
 use atitude_msgs::TopicId;
-use atitude_msgs::graph::{Graph, Kind, RoleSpec};
+use atitude_msgs::graph::{BRIDGE, Graph, Kind, RoleSpec};
 use serde::{Deserialize, Serialize};
 
 use crate::{Scenario, bad};
@@ -130,7 +130,7 @@ pub struct Host {
 }
 
 /// Settings of the Zenoh bridge (`[bridge]`, docs/multihost.md).
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BridgeCfg {
     /// Zenoh key prefix of the run: two runs on one Zenoh network need
@@ -139,6 +139,23 @@ pub struct BridgeCfg {
     /// Zenoh multicast scouting (finds peers on the LAN without `connect`;
     /// a host still needs a `listen` endpoint to be reachable).
     pub multicast_scouting: bool,
+    /// Policy when a host's bridge fails: stop the run (the default), or,
+    /// in realtime, start it again while both hosts go on (what crossed
+    /// meanwhile is lost, and counted).
+    pub on_failure: OnFailure,
+    /// With `on_failure = "restart"`: restarts allowed per host.
+    pub max_restarts: u32,
+}
+
+impl Default for BridgeCfg {
+    fn default() -> Self {
+        Self {
+            key: None,
+            multicast_scouting: false,
+            on_failure: OnFailure::Stop,
+            max_restarts: 3,
+        }
+    }
 }
 
 /// The topics a host's bridge carries.
@@ -262,6 +279,9 @@ impl Scenario {
             .collect();
         for (i, f) in self.faults.iter().enumerate() {
             match f {
+                // the bridge of the plant's host, in a multi-host run
+                Fault::Kill { role, .. } | Fault::Hang { role, .. }
+                    if role == BRIDGE.name && !self.hosts.is_empty() => {}
                 Fault::Kill { role, .. } | Fault::Hang { role, .. }
                     if graph.role(role).is_none() =>
                 {
@@ -570,9 +590,26 @@ impl Scenario {
                 "a Zenoh key like `lab/atitude/run1`, without wildcards",
             ));
         }
+        if self.bridge.on_failure == OnFailure::Restart {
+            if self.clock != Clock::Realtime {
+                return Err(bad(
+                    "bridge.on_failure",
+                    "restart".into(),
+                    "needs clock = \"realtime\": in lockstep every message must cross, and one lost while a bridge is down cannot be given again (the run stops, naming the bridge and its host)",
+                ));
+            }
+            if self.bridge.max_restarts == 0 || self.bridge.max_restarts > 100 {
+                return Err(bad(
+                    "bridge.max_restarts",
+                    format!("{}", self.bridge.max_restarts),
+                    "must be between 1 and 100",
+                ));
+            }
+        }
         let primary = self.primary_host(graph).unwrap_or_default();
         for (i, f) in self.faults.iter().enumerate() {
             if let Fault::Kill { role, .. } | Fault::Hang { role, .. } = f
+                && role != BRIDGE.name
                 && self.host_of(role) != Some(primary)
             {
                 return Err(bad(
@@ -789,6 +826,27 @@ mod tests {
             "{e}"
         );
         parse(&format!("{hosts}[roles.gyro]\non_failure = \"restart\"\n")).expect("valid");
+        // the bridge restarts in realtime only; a kill of it is the plant's host's
+        let e = parse(&format!("{hosts}[bridge]\non_failure = \"restart\"\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("bridge.on_failure") && e.contains("realtime"),
+            "{e}"
+        );
+        let ok = parse(&format!(
+            "clock = \"realtime\"\n{hosts}[bridge]\non_failure = \"restart\"\n\
+             [[faults]]\nkind = \"kill\"\nrole = \"bridge\"\nat_s = 5.0\n"
+        ))
+        .expect("valid");
+        assert_eq!(ok.bridge.max_restarts, 3);
+        let e = parse("[[faults]]\nkind = \"kill\"\nrole = \"bridge\"\nat_s = 5.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("faults[0].role") && e.contains("not a role"),
+            "{e}"
+        );
         let ok = parse(
             "clock = \"realtime\"\n[roles.estimator]\non_failure = \"restart\"\nmax_restarts = 5\n",
         )
