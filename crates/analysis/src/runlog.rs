@@ -113,10 +113,10 @@ pub struct Restart {
     pub ended: String,
     /// The step the recorder had logged when it died.
     pub logged_step: u64,
-    /// Lockstep: wall time from its death until the loop went past the
-    /// furthest step it could reach without it, the rebuilding of its state
-    /// from the log included. `None` in realtime, where the loop does not
-    /// wait for it.
+    /// Lockstep: wall time from its death until the loop went past the step
+    /// where it had stalled without it, the rebuilding of its state from
+    /// the log included. `None` in realtime, where the loop does not wait
+    /// for it, and if the run ended first.
     pub recovery_s: Option<f64>,
 }
 

@@ -35,6 +35,10 @@ pub struct Peers {
     /// The other hosts of the scenario.
     expected: BTreeSet<String>,
     seen: BTreeSet<String>,
+    /// The sessions of each peer whose token is up: a restarted bridge is
+    /// a new session, and the old one's token may go after the new one's
+    /// has come.
+    live: BTreeMap<String, BTreeSet<String>>,
     done: BTreeSet<String>,
     /// Peers whose token went away, since when (not done yet).
     gone_since: BTreeMap<String, Instant>,
@@ -57,6 +61,7 @@ impl Peers {
             instance: instance.into(),
             expected,
             seen: BTreeSet::new(),
+            live: BTreeMap::new(),
             done: BTreeSet::new(),
             gone_since: BTreeMap::new(),
         }
@@ -92,7 +97,12 @@ impl Peers {
             return Ok(());
         }
         if !put {
-            if !self.done.contains(name) && !self.gone_since.contains_key(name) {
+            let sessions = self.live.entry(name.to_string()).or_default();
+            sessions.remove(id);
+            if sessions.is_empty()
+                && !self.done.contains(name)
+                && !self.gone_since.contains_key(name)
+            {
                 tracing::warn!(peer = name, "host's bridge went away before the run's end");
                 self.gone_since.insert(name.to_string(), now);
             }
@@ -104,6 +114,10 @@ impl Peers {
                 self.fingerprint
             )));
         }
+        self.live
+            .entry(name.to_string())
+            .or_default()
+            .insert(id.to_string());
         if self.gone_since.remove(name).is_some() {
             tracing::warn!(
                 peer = name,
@@ -241,6 +255,18 @@ mod tests {
         q.token("atitude/run/host/fsw/00ff/id-fsw-2", true, t0 + grace / 2)
             .expect("back");
         assert_eq!(q.gone(t0 + 2 * grace, grace), None);
+        // the new session's token came before the old one's went: still there
+        let mut r = peers();
+        r.token("atitude/run/host/fsw/00ff/id-1", true, t0)
+            .expect("joins");
+        r.token("atitude/run/host/fsw/00ff/id-2", true, t0)
+            .expect("again");
+        r.token("atitude/run/host/fsw/00ff/id-1", false, t0)
+            .expect("old goes");
+        assert_eq!(r.gone(t0 + 2 * grace, grace), None);
+        r.token("atitude/run/host/fsw/00ff/id-2", false, t0)
+            .expect("new goes");
+        assert_eq!(r.gone(t0 + 2 * grace, grace), Some("fsw"));
     }
 
     #[test]

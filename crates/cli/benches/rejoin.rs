@@ -2,8 +2,8 @@
 //! lockstep (issue 22, point 1). For each role but the recorder, a SIGKILL
 //! at 300 s of a 1000 s run and at 6000 s of a 7000 s run, each
 //! `on_failure = "restart"`, R times (default 3): the recovery time the
-//! launcher reports (from the death until the loop is past the furthest
-//! step it could reach without the role), the new process's wait for the
+//! launcher reports (from the death until the loop is past the step where
+//! it had stalled without the role), the new process's wait for the
 //! recorder and its read of the log, and whether trajectory.csv is
 //! byte-identical to `atitude sim` of the same scenario
 //! (docs/reliability.md).

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use atitude_model::faults::{Fault, topic_delays};
 use atitude_msgs::graph::{BRIDGE, Graph, Kind, Rate, Visit};
-use atitude_msgs::{FLAG_LAST, Message, Progress, TopicId};
+use atitude_msgs::{FLAG_FLUSHED, FLAG_LAST, Message, Progress, TopicId};
 use atitude_runtime::domain::Domain;
 use atitude_runtime::port::{Check, Input};
 use atitude_runtime::role::Ipc;
@@ -109,9 +109,13 @@ pub struct Recovery {
     pub role: String,
     pub ended: String,
     died: Instant,
+    died_mono_ns: u64,
     pub logged_step: u64,
-    /// Lockstep: the loop has recovered once the log goes past this step.
-    until: Option<u64>,
+    /// Lockstep: where the loop stalled without the role (the recorder's
+    /// first flushed progress after the death: the loop had been idle for
+    /// a while), once known. It has recovered once the log goes past it.
+    lockstep: bool,
+    stalled_at: Option<u64>,
     restarted: bool,
     pub took: Option<Duration>,
 }
@@ -158,13 +162,10 @@ pub struct Session<'s> {
     loop_step: u64,
     step_s: f64,
     polls: u64,
-    /// Lockstep: how far the loop can get without a dead role, in steps
-    /// past what the recorder had logged at its death ((lag + 2) control
-    /// periods: the plant runs at most a period past the recorder's lag).
-    stall_reach: u64,
-    last_step: u64,
     /// The roles that died, in order, and their recovery.
     pub restarts: Vec<Recovery>,
+    /// The recorder has said it logged something: the loop has begun.
+    progressed: bool,
     // the launcher's node last: its ports are dropped before it
     _node: Option<Node<Ipc>>,
 }
@@ -252,9 +253,8 @@ impl<'s> Session<'s> {
             loop_step: 0,
             step_s: atitude_model::ns_to_s(sc.params().base_step_ns()),
             polls: 0,
-            stall_reach: (sc.runtime.recorder_lag_periods + 2) * sc.ctl_steps(),
-            last_step: sc.n_steps(),
             restarts: Vec::new(),
+            progressed: false,
             _node: node,
         }
     }
@@ -271,31 +271,41 @@ impl<'s> Session<'s> {
         };
         let _ = p.drain();
         let mut last = None;
+        let mut rejoined = Vec::new();
         while let Some(m) = p.pop() {
-            last = Some(m.header.step);
+            let k = m.header.step;
+            last = Some(k);
+            self.progressed = true;
+            for r in self
+                .restarts
+                .iter_mut()
+                .filter(|r| r.lockstep && r.took.is_none())
+            {
+                match r.stalled_at {
+                    None if m.header.flags & FLAG_FLUSHED != 0
+                        && m.header.t_origin_mono_ns >= r.died_mono_ns =>
+                    {
+                        r.stalled_at = Some(k);
+                    }
+                    Some(at) if r.restarted && k > at => {
+                        let took = r.died.elapsed();
+                        r.took = Some(took);
+                        rejoined.push(format!(
+                            "`{}` rejoined: its state rebuilt from the log, the loop went past step {at}, where it had stalled, {:.3} s after its death",
+                            r.role,
+                            took.as_secs_f64()
+                        ));
+                    }
+                    _ => {}
+                }
+            }
+        }
+        for line in rejoined {
+            self.say(&line);
         }
         if let Some(k) = last {
             self.bar.set(k);
             self.logged_step = k;
-            let mut rejoined = Vec::new();
-            for r in &mut self.restarts {
-                if r.restarted
-                    && r.took.is_none()
-                    && let Some(until) = r.until
-                    && k >= until
-                {
-                    let took = r.died.elapsed();
-                    r.took = Some(took);
-                    rejoined.push(format!(
-                        "`{}` rejoined: its state rebuilt from the log, the loop went past step {until} {:.3} s after its death",
-                        r.role,
-                        took.as_secs_f64()
-                    ));
-                }
-            }
-            for line in rejoined {
-                self.say(&line);
-            }
             if self.realtime {
                 self.watchdog.saw(
                     Progress::TOPIC,
@@ -426,12 +436,15 @@ impl Watch for Session<'_> {
         let recovering = self
             .restarts
             .iter()
-            .any(|r| r.restarted && r.until.is_some() && r.took.is_none());
+            .any(|r| r.restarted && r.lockstep && r.took.is_none());
         if self.injections.is_empty() && !recovering {
             crate::supervisor::POLL_EVERY
         } else {
             Duration::from_millis(1)
         }
+    }
+    fn loop_started(&self) -> bool {
+        self.progressed
     }
     fn poll(&mut self, running: &dyn Fn(&str) -> bool) -> Poll {
         self.follow_progress();
@@ -458,13 +471,16 @@ impl Watch for Session<'_> {
         match ev {
             Event::Exited { role, exit } if !exit.ok() => {
                 self.say(&format!("{role}: {exit}"));
+                let (died, died_mono_ns) = (Instant::now(), atitude_runtime::monotonic_ns());
+                self.follow_progress();
                 self.restarts.push(Recovery {
                     role: role.to_string(),
                     ended: exit.to_string(),
-                    died: Instant::now(),
+                    died,
+                    died_mono_ns,
                     logged_step: self.logged_step,
-                    until: (!self.realtime)
-                        .then(|| (self.logged_step + self.stall_reach).min(self.last_step)),
+                    lockstep: !self.realtime,
+                    stalled_at: None,
                     restarted: false,
                     took: None,
                 });

@@ -214,7 +214,7 @@ pub enum Event<'a> {
     },
 }
 
-fn spawn(spec: &Spec, append: bool) -> Result<Child, SuperviseError> {
+fn spawn(spec: &Spec, append: bool, rejoin: bool) -> Result<Child, SuperviseError> {
     let log = std::fs::OpenOptions::new()
         .create(true)
         .write(true)
@@ -237,7 +237,7 @@ fn spawn(spec: &Spec, append: bool) -> Result<Child, SuperviseError> {
     for (k, v) in &spec.env {
         cmd.env(k, v);
     }
-    if append {
+    if append && rejoin {
         for (k, v) in &spec.restart_env {
             cmd.env(k, v);
         }
@@ -331,6 +331,12 @@ pub trait Watch {
     fn poll_every(&self) -> Duration {
         POLL_EVERY
     }
+    /// Whether a restarted role gets its [`Spec::restart_env`] (the log to
+    /// rebuild its state from): only once the loop has begun; a role that
+    /// fails before that starts afresh and announces itself.
+    fn loop_started(&self) -> bool {
+        true
+    }
 }
 
 /// The supervisor's default poll period.
@@ -363,7 +369,7 @@ pub fn run(
     let mut procs: Vec<Proc> = Vec::new();
     let mut threads = Vec::new();
     for (i, spec) in specs.iter().enumerate() {
-        match spawn(spec, false) {
+        match spawn(spec, false, false) {
             Ok(c) => {
                 procs.push(Proc::of(&c));
                 threads.push(reaper(i, c, tx.clone()));
@@ -450,7 +456,7 @@ pub fn run(
             let (_, _, e) = due.swap_remove(k);
             let spec = &specs[i];
             if !ending {
-                match spawn(spec, true) {
+                match spawn(spec, true, watch.loop_started()) {
                     Ok(c) => {
                         restarted[i] += 1;
                         procs[i] = Proc::of(&c);

@@ -470,7 +470,8 @@ impl<S: Service, T: Message> Input<S, T> {
                 && self.next_seq.is_some_and(|exp| h.seq < exp)
                 && self.last_step.is_some_and(|last| h.step <= last)
             {
-                self.duplicates += 1;
+                let h = *h;
+                self.note_duplicate(&h);
                 continue;
             }
             self.accept(msg)?;
@@ -603,6 +604,20 @@ impl<S: Service, T: Message> Input<S, T> {
     /// in lockstep sending its last messages again).
     pub fn duplicates(&self) -> u64 {
         self.duplicates
+    }
+
+    /// Count a message dropped because it had come already; say so on the
+    /// first one.
+    fn note_duplicate(&mut self, h: &atitude_msgs::Header) {
+        if self.duplicates == 0 {
+            tracing::info!(
+                topic = T::TOPIC.name(),
+                seq = h.seq,
+                step = h.step,
+                "messages sent again by a restarted publisher: those already taken are dropped"
+            );
+        }
+        self.duplicates += 1;
     }
 
     /// Messages queued, not yet taken.

@@ -447,6 +447,15 @@ impl Scenario {
                             "the recorder cannot be restarted: a restarted role of a lockstep run rebuilds its state from the recorder's log",
                         ));
                     }
+                    // a monitor: the loop does not wait for it, so it never
+                    // goes idle for the new process to read the log
+                    Clock::Lockstep if spec.output().is_none() => {
+                        return Err(bad(
+                            &key,
+                            "restart".into(),
+                            "in lockstep only a role the loop waits for can restart (the new process rebuilds its state while the loop waits for it); this one publishes nothing",
+                        ));
+                    }
                     Clock::Lockstep
                         if self.host_of(r).is_some()
                             && self.host_of(r) != self.primary_host(graph) =>

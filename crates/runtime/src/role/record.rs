@@ -202,7 +202,8 @@ impl Idle {
             on,
             last_message: Instant::now(),
             last_said: None,
-            unwritten: false,
+            // what the start-up batches appended
+            unwritten: true,
         }
     }
 

@@ -65,8 +65,8 @@ impl Replay {
     }
 
     /// Continue `out` after what the dead process published on it, sending
-    /// its last `resend` messages again (the same sequence numbers
-    /// and bytes: the replay computes them anew): a reader may have lost
+    /// its last `resend` messages again (the same sequence numbers and
+    /// data, the timing stamps aside: the replay computes them anew): a reader may have lost
     /// those it had not read when the dead process's resources were
     /// removed, and it drops those it has ([`Input::drain`]). Returns the
     /// step of the last message not sent again.
