@@ -189,8 +189,8 @@ fn nan_in_a_message_is_rejected_and_counted() {
 }
 
 /// Issue 22, point 4: a 5 °/h bias step on the x gyro at 600 s. The
-/// integrity monitor (a windowed NIS test, docs/components/estimator.md)
-/// finds it, the filter inflates its covariance and learns the new drift:
+/// integrity monitor (a windowed NIS test and a test of the innovations'
+/// mean, docs/components/estimator.md) finds it, the filter inflates its covariance and learns the new drift:
 /// x drift error at most 0.3 °/h by 1200 s, the roll error inside ±3√P at
 /// 99 % of the steps from the alarm to the end, pointing inside 1°. The
 /// detection time is measured against DETECT_WITHIN_S (method: the bias
@@ -201,7 +201,8 @@ fn nan_in_a_message_is_rejected_and_counted() {
 /// roll error outside ±3√P most of the time.
 #[test]
 fn gyro_bias_step_is_detected_and_the_drift_relearnt() {
-    const DETECT_WITHIN_S: f64 = 150.0;
+    // measured: 93 s (146 s with the NIS test alone)
+    const DETECT_WITHIN_S: f64 = 100.0;
     let sc = scenario("launch/faults/gyro-bias-step.toml");
     let (tr, s, rej) = run(&sc);
     let first = tr

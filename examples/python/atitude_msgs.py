@@ -20,7 +20,7 @@ STATUS_SUN_REJECTED = 32  # A Sun observation was rejected.
 STATUS_HORIZON_STALE = 64  # No horizon observation used for longer than `estimator.stale_after_s`: roll and pitch run on the gyro alone.
 STATUS_SUN_STALE = 128  # No Sun observation used for that long (a dropout or an eclipse): yaw runs on the gyro alone.
 STATUS_GYRO_MISSING = 256  # Gyro samples were missing before this one (realtime, the gyro was down): the filter coasted on the last good rate over the gap.
-STATUS_INTEGRITY_ALARM = 512  # The integrity monitor's windowed NIS test tripped at this step: the innovations of the last `estimator.integrity_window` updates were too large for their covariance, and the filter inflated its angle and drift covariance (docs/components/estimator.md).
+STATUS_INTEGRITY_ALARM = 512  # The integrity monitor tripped at this step: the innovations of the last `estimator.integrity_window` updates were too large for their covariance (the NIS test) or of one sign (the mean test), and the filter inflated its angle and drift covariance (docs/components/estimator.md).
 
 # Command.status
 CMD_SAFE = 1  # Safe mode: the estimate was not usable (not initialised, or not finite), so the command is zero torque.

@@ -1,5 +1,6 @@
-//! Filter integrity monitoring: a windowed NIS test, and what the filter
-//! does when it trips (docs/components/estimator.md, "Integrity monitor").
+//! Filter integrity monitoring: a windowed NIS test and a test of the
+//! innovations' mean, and what the filter does when one trips
+//! (docs/components/estimator.md, "Integrity monitor").
 //!
 //! A consistent filter's normalised innovations squared, summed over the
 //! last `W` updates, follow χ²(D), D the sum of their degrees of freedom
@@ -19,6 +20,16 @@
 //!   within the window (roll ← x, pitch ← y, yaw ← z), an upper bound on
 //!   the unmodelled drift, since the error has grown for at least T.
 //!
+//! Beside it, over the same window, a test of the innovations' mean, per
+//! observed angle: `|Σ νᵢ/√Sᵢ| / √n`, standard normal for a consistent
+//! filter, against `Φ⁻¹(1 − α/6)` (two-sided, three angles). An error that
+//! grows with one sign (the roll a gyro bias step builds) shows in the mean
+//! long before it shows in the squares: the NIS test sums `(e + noise)²`,
+//! this one `e + noise`.
+//!
+//! The angle's variance then gets the larger of `mean(νᵢ² − Sᵢ)` and
+//! `mean(νᵢ)²` (the error's square, from its spread or from its mean).
+//!
 //! The window is then emptied: the next test comes `W` updates later.
 
 use std::collections::VecDeque;
@@ -29,9 +40,13 @@ pub struct Alarm {
     /// Updates in the window, and their summed dof.
     pub updates: u32,
     pub dof: u32,
-    /// Σ NIS over the window, and the bound it exceeded.
+    /// Σ NIS over the window, and its bound.
     pub nis_sum: f64,
     pub bound: f64,
+    /// The mean test per angle, `|Σ νᵢ/√Sᵢ| / √n` (0 if not observed), and
+    /// its bound. One of the two tests exceeded its bound.
+    pub mean_z: [f64; 3],
+    pub mean_bound: f64,
     /// Window length, s.
     pub window_s: f64,
     /// Variance added to each angle, rad², and to each drift, (rad/s)².
@@ -45,16 +60,21 @@ struct Entry {
     t_ns: u64,
     nis: f64,
     dof: u32,
-    /// νᵢ² − Sᵢ per observed axis, with whether it was observed.
+    /// νᵢ² − Sᵢ, νᵢ and νᵢ/√Sᵢ per observed axis, with whether it was
+    /// observed.
     excess_rad2: [f64; 3],
+    innovation_rad: [f64; 3],
+    normalised: [f64; 3],
     observed: [bool; 3],
 }
 
-/// The windowed NIS test.
+/// The windowed NIS and mean tests.
 #[derive(Debug, Clone)]
 pub struct NisWindow {
     len: usize,
     z: f64,
+    /// The mean test's bound, `Φ⁻¹(1 − α/6)`.
+    z_mean: f64,
     entries: VecDeque<Entry>,
 }
 
@@ -117,6 +137,7 @@ impl NisWindow {
         Self {
             len,
             z: normal_upper_quantile(alpha),
+            z_mean: normal_upper_quantile(alpha / 6.0),
             entries: VecDeque::with_capacity(len),
         }
     }
@@ -146,6 +167,14 @@ impl NisWindow {
             excess_rad2: std::array::from_fn(|i| {
                 innovation_rad[i] * innovation_rad[i] - innovation_var_rad2[i]
             }),
+            innovation_rad,
+            normalised: std::array::from_fn(|i| {
+                if observed[i] {
+                    innovation_rad[i] / innovation_var_rad2[i].sqrt()
+                } else {
+                    0.0
+                }
+            }),
             observed,
         });
         if self.entries.len() < self.len {
@@ -154,7 +183,29 @@ impl NisWindow {
         let nis_sum: f64 = self.entries.iter().map(|e| e.nis).sum();
         let dof: u32 = self.entries.iter().map(|e| e.dof).sum();
         let bound = chi2_upper(f64::from(dof), self.z);
-        if nis_sum <= bound {
+        // per angle over its observed updates: (Σ ν/√S, Σ ν, Σ (ν² − S), n)
+        let sums: [(f64, f64, f64, u32); 3] = std::array::from_fn(|i| {
+            self.entries.iter().filter(|e| e.observed[i]).fold(
+                (0.0, 0.0, 0.0, 0u32),
+                |(z, m, x, k), e| {
+                    (
+                        z + e.normalised[i],
+                        m + e.innovation_rad[i],
+                        x + e.excess_rad2[i],
+                        k + 1,
+                    )
+                },
+            )
+        });
+        let mean_z: [f64; 3] = std::array::from_fn(|i| {
+            let (z, _, _, k) = sums[i];
+            if k == 0 {
+                0.0
+            } else {
+                z.abs() / f64::from(k).sqrt()
+            }
+        });
+        if nis_sum <= bound && mean_z.iter().all(|&z| z <= self.z_mean) {
             return None;
         }
         let first = self.entries.front().map_or(t_ns, |e| e.t_ns);
@@ -162,15 +213,12 @@ impl NisWindow {
         let n = self.entries.len() as f64;
         let window_s = (t_ns - first) as f64 * 1e-9 * n / (n - 1.0).max(1.0);
         let angle_var_added_rad2: [f64; 3] = std::array::from_fn(|i| {
-            let (s, k) = self
-                .entries
-                .iter()
-                .filter(|e| e.observed[i])
-                .fold((0.0, 0u32), |(s, k), e| (s + e.excess_rad2[i], k + 1));
+            let (_, m, x, k) = sums[i];
             if k == 0 {
                 0.0
             } else {
-                (s / f64::from(k)).max(0.0)
+                let k = f64::from(k);
+                (x / k).max((m / k) * (m / k))
             }
         });
         // the drift of axis i builds the error of angle i (roll ← x,
@@ -189,6 +237,8 @@ impl NisWindow {
             dof,
             nis_sum,
             bound,
+            mean_z,
+            mean_bound: self.z_mean,
             window_s,
             angle_var_added_rad2,
             drift_var_added_rps2,
@@ -218,19 +268,48 @@ mod tests {
         assert!((chi2_upper(60.0, z) / 99.607 - 1.0).abs() < 1e-3);
     }
 
+    /// Innovations of the right size but one sign (an error growing the
+    /// filter does not know of) trip the mean test, not the NIS test; the
+    /// same sizes with alternating signs trip neither.
+    #[test]
+    fn trips_on_innovations_of_one_sign() {
+        let s = 1e-6;
+        let mut w = NisWindow::new(60, 1e-9);
+        for k in 0..300u64 {
+            let nu = if k.is_multiple_of(2) { 1e-3 } else { -1e-3 };
+            assert_eq!(w.push(k * 1_000_000_000, 3.0, 3, [nu; 3], [s; 3]), None);
+        }
+        let mut w = NisWindow::new(60, 1e-9);
+        let mut alarm = None;
+        for k in 0..60u64 {
+            alarm = w.push(k * 1_000_000_000, 3.0, 3, [1e-3; 3], [s; 3]);
+        }
+        let a = alarm.expect("tripped at the 60th update");
+        assert!(a.nis_sum <= a.bound, "{a:?}");
+        // |Σ ν/√S| / √n = 60 / √60, above Φ⁻¹(1 − 1e-9/6) ≈ 6.28
+        assert!((a.mean_z[0] - 60f64.sqrt()).abs() < 1e-9, "{a:?}");
+        let want = normal_upper_quantile(1e-9 / 6.0);
+        assert!((6.27..6.29).contains(&want), "{want}");
+        assert_eq!(a.mean_bound, want);
+        // the error's square from its mean: (1 mrad)²
+        assert!((a.angle_var_added_rad2[0] - 1e-6).abs() < 1e-15, "{a:?}");
+    }
+
     /// Consistent innovations (NIS at its mean) never trip; a window of
     /// innovations three times too large does, and says how much.
     #[test]
     fn trips_on_too_large_innovations_only() {
         let mut w = NisWindow::new(30, 1e-9);
         let s = 1e-6; // S = (1 mrad)²
+        // signs alternate: the mean test stays quiet, this is the NIS test's
+        let sign = |k: u64| if k.is_multiple_of(2) { 1.0 } else { -1.0 };
         for k in 0..100u64 {
-            let nu = 1e-3; // ν²/S = 1 per axis
+            let nu = 1e-3 * sign(k); // ν²/S = 1 per axis
             assert_eq!(w.push(k * 1_000_000_000, 3.0, 3, [nu; 3], [s; 3]), None);
         }
         let mut alarm = None;
         for k in 100..200u64 {
-            let nu = 3e-3; // ν²/S = 9 per axis
+            let nu = 3e-3 * sign(k); // ν²/S = 9 per axis
             if let Some(a) = w.push(k * 1_000_000_000, 27.0, 3, [nu; 3], [s; 3]) {
                 alarm = Some((k, a));
                 break;

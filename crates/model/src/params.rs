@@ -237,7 +237,8 @@ pub struct Estimator {
     /// An input with no usable observation for this long is reported stale, s.
     pub stale_after_s: f64,
     /// Updates in the integrity monitor's window (the sum of their NIS
-    /// against its χ² bound); 0 disables the monitor.
+    /// against its χ² bound, and their innovations' mean); 0 disables the
+    /// monitor.
     pub integrity_window: u32,
     /// False-alarm probability of one window test of the integrity monitor.
     pub integrity_alpha: f64,

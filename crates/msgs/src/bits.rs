@@ -89,10 +89,11 @@ bits! {
         /// Gyro samples were missing before this one (realtime, the gyro was
         /// down): the filter coasted on the last good rate over the gap.
         GYRO_MISSING = 256,
-        /// The integrity monitor's windowed NIS test tripped at this step:
-        /// the innovations of the last `estimator.integrity_window` updates
-        /// were too large for their covariance, and the filter inflated
-        /// its angle and drift covariance (docs/components/estimator.md).
+        /// The integrity monitor tripped at this step: the innovations of
+        /// the last `estimator.integrity_window` updates were too large for
+        /// their covariance (the NIS test) or of one sign (the mean test),
+        /// and the filter inflated its angle and drift covariance
+        /// (docs/components/estimator.md).
         INTEGRITY_ALARM = 512,
     }
 

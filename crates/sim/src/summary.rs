@@ -427,7 +427,7 @@ pub struct Summary {
     /// whole run.
     #[serde(default)]
     pub safe_mode_commands: u64,
-    /// Times the estimator's integrity monitor tripped (its windowed NIS
+    /// Times the estimator's integrity monitor tripped (its windowed NIS or mean
     /// test), whole run; 0 on a nominal run.
     #[serde(default)]
     pub integrity_alarms: u64,
@@ -659,7 +659,7 @@ impl std::fmt::Display for Summary {
         if self.integrity_alarms > 0 {
             writeln!(
                 f,
-                "  integrity monitor: {} alarm(s), the first at {} s (windowed NIS above its χ² bound: covariance inflated)",
+                "  integrity monitor: {} alarm(s), the first at {} s (the windowed NIS or mean test tripped: covariance inflated)",
                 self.integrity_alarms,
                 self.first_integrity_alarm_s
                     .map_or("-".into(), |t| format!("{t:.1}"))

@@ -42,12 +42,14 @@ fn main() -> std::process::ExitCode {
                 tracing::warn!(
                     step = e.k,
                     t_s = atitude_model::ns_to_s(e.t_ns),
-                    "integrity monitor: Σ NIS = {:.1} over the last {} updates ({:.0} s, {} dof) > its bound {:.1}; covariance inflated: angles by {} deg², drifts by {} (deg/h)²",
-                    a.nis_sum,
+                    "integrity monitor: over the last {} updates ({:.0} s, {} dof) Σ NIS = {:.1} (bound {:.1}), mean test |Σ ν/√S|/√n = {} (bound {:.2}); covariance inflated: angles by {} deg², drifts by {} (deg/h)²",
                     a.updates,
                     a.window_s,
                     a.dof,
+                    a.nis_sum,
                     a.bound,
+                    a.mean_z.map(|z| format!("{z:.2}")).join("/"),
+                    a.mean_bound,
                     triple(a.angle_var_added_rad2, atitude_model::DEG),
                     triple(a.drift_var_added_rps2, atitude_model::DEG_PER_H),
                 );
