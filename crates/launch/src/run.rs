@@ -383,12 +383,14 @@ fn last_error(path: &Path) -> Option<String> {
 /// stopped answering.
 fn stalled(graph: &Graph, rd: &RunDir, exits: &[(String, Exit)], failed: &str) -> Option<String> {
     // the log is the recorder's: when the recorder failed, where it stops
-    // says where the recorder stopped, not where the loop did; and a
-    // failed viewer stopped a loop that was running well
-    if graph
-        .role(failed)
-        .is_some_and(|r| matches!(r.kind, Kind::Recorder | Kind::Viewer))
-    {
+    // says where the recorder stopped, not where the loop did, unless it
+    // only timed out waiting for a topic (then it had logged everything
+    // until the loop stalled, and written it out once the loop went idle);
+    // and a failed viewer stopped a loop that was running well
+    let kind = graph.role(failed).map(|r| r.kind);
+    let recorder_waited = kind == Some(Kind::Recorder)
+        && last_error(&rd.process_log(failed)).is_some_and(|l| l.contains("no message on topic"));
+    if matches!(kind, Some(Kind::Recorder | Kind::Viewer)) && !recorder_waited {
         return None;
     }
     let contents = atitude_runtime::log::read(&rd.log()).ok()?;
