@@ -464,13 +464,12 @@ impl<S: Service, T: Message> Input<S, T> {
             let Some(s) = s else { break };
             let msg: T = *s.payload();
             drop(s);
-            let h = msg.header();
+            let h = *msg.header();
             if !self.tolerate_gaps
                 && self.check != Check::Any
                 && self.next_seq.is_some_and(|exp| h.seq < exp)
                 && self.last_step.is_some_and(|last| h.step <= last)
             {
-                let h = *h;
                 self.note_duplicate(&h);
                 continue;
             }

@@ -140,7 +140,8 @@ pub fn run(ctx: &Ctx, path: &Path) -> Result<(), RoleError> {
     };
     let mut idle = Idle::new(!ctx.realtime());
     cycle(&cfg, &wake, || {
-        let started = crate::monotonic_ns();
+        // the clock is read only where the idle flush is on (lockstep)
+        let started = if idle.on { crate::monotonic_ns() } else { 0 };
         let s = batch(ctx, &mut streams, &mut log)?;
         if s.done {
             return Ok(Flow::Done);
@@ -215,10 +216,10 @@ impl Idle {
         started: u64,
         log: &mut FlightWriter,
     ) -> Result<Option<u64>, WriteError> {
-        let now = Instant::now();
         if !self.on {
             return Ok(None);
         }
+        let now = Instant::now();
         if arrived {
             self.last_message = now;
             self.unwritten = true;
