@@ -13,49 +13,137 @@ mod common;
 
 use common::{root, scenario};
 
-/// T4 and T5 on the baseline, 20 runs: the run-averaged NEES lies in the
-/// χ²(120)/20 band [4.58, 7.61] at ≥ 90 % of window epochs and its mean is
-/// within 10 % of 6; ±1σ in [0.55, 0.80], ±3σ ≥ 0.99; rms(e)/mean(√P) in
-/// [0.8, 1.25]; pooled p99.7 within the §8 limits, no run above 2×.
+/// method.md §10.2 T4's 95 % band of the run-averaged NEES for N = 20
+/// runs (χ²(120)/20), as method.md prints it.
+const NEES_BAND_20: [f64; 2] = [4.58, 7.61];
+
+/// The T4 figures of a campaign recomputed from its epoch table against
+/// method.md's own numbers (not the campaign's flags): the fraction of
+/// window epochs (with every run) whose run-averaged NEES lies in `band`,
+/// the grand mean NEES, and per state rms(e)/rms(√P) over those epochs.
+fn t4_from_epochs(c: &atitude_sim::campaign::Campaign, band: [f64; 2]) -> (f64, f64, [f64; 6]) {
+    let runs = c.runs_ok as u64;
+    let win: Vec<_> = c
+        .epochs
+        .iter()
+        .filter(|e| e.in_window && e.runs == runs)
+        .collect();
+    assert!(win.len() > 100, "{} window epochs", win.len());
+    let n = win.len() as f64;
+    let in_band = win
+        .iter()
+        .filter(|e| (band[0]..=band[1]).contains(&e.nees_mean))
+        .count() as f64
+        / n;
+    let mean = win.iter().map(|e| e.nees_mean).sum::<f64>() / n;
+    let ratio = std::array::from_fn(|i| {
+        let e2: f64 = win.iter().map(|e| e.err_rms[i].powi(2)).sum();
+        let s2: f64 = win.iter().map(|e| e.sigma_rms[i].powi(2)).sum();
+        (e2 / s2).sqrt()
+    });
+    (in_band, mean, ratio)
+}
+
+/// T4 and T5 on the baseline, 20 runs, judged against method.md's numbers:
+/// the run-averaged NEES in the χ²(120)/20 band [4.58, 7.61] at ≥ 90 % of
+/// window epochs and its mean within 10 % of 6; ±1σ in [0.55, 0.80] and
+/// ±3σ ≥ 0.99 per angle (Fig. 4); rms(e)/rms(√P) in [0.8, 1.25] per angle;
+/// the pooled p99.7 within the §8 limits and no run above 2× them.
 #[test]
 fn t4_t5_baseline_twenty_runs() {
     let sc = scenario("launch/nominal.toml");
     let c = campaign(&sc, 20, 2, &InProcess, &|_, _| {});
     println!("{c}");
-    assert_eq!(c.runs_failed, 0);
+    assert_eq!((c.runs_ok, c.runs_failed), (20, 0));
     let t4 = c.consistency.as_ref().expect("T4 figures");
-    assert!(t4.nees_in_band_fraction >= 0.90, "{t4:?}");
-    assert!((t4.nees_mean - 6.0).abs() <= 0.6, "{t4:?}");
-    assert!(t4.fig4_ok && t4.ratio_ok, "{t4:?}");
-    let t5 = c.requirements.as_ref().expect("T5 figures");
-    assert!(t5.pooled_ok && t5.worst_run_ok, "{t5:?}");
+    // the band the campaign uses is method.md's, to its two decimals
+    for i in 0..2 {
+        assert!((t4.nees_band[i] - NEES_BAND_20[i]).abs() < 0.006, "{t4:?}");
+    }
+    let (in_band, mean, ratio) = t4_from_epochs(&c, NEES_BAND_20);
+    assert!(in_band >= 0.90, "NEES in band at {in_band} of the epochs");
+    assert!((mean - 6.0).abs() <= 0.6, "NEES mean {mean}");
+    // and the campaign's own figures are those
+    assert!((t4.nees_in_band_fraction - in_band).abs() < 0.01, "{t4:?}");
+    assert!((t4.nees_mean - mean).abs() < 1e-9, "{t4:?}");
+    let p = c.pooled.as_ref().expect("pooled");
+    for i in 0..3 {
+        let (w1, w3) = (p.within_1sigma_fraction[i], p.within_3sigma_fraction[i]);
+        assert!((0.55..=0.80).contains(&w1), "axis {i}: ±1σ {w1}");
+        assert!(w3 >= 0.99, "axis {i}: ±3σ {w3}");
+        assert!(
+            (0.8..=1.25).contains(&ratio[i]),
+            "axis {i}: rms(e)/rms(√P) {}",
+            ratio[i]
+        );
+        assert!((t4.rms_over_sigma[i] - ratio[i]).abs() < 1e-9, "{t4:?}");
+    }
+    // T5 against method.md §8, pooled and run by run
+    let (pok, rok) = common::within_limits(p.pointing_p997_deg, p.rate_p997_deg_s);
+    assert!(pok.iter().chain(&rok).all(|&ok| ok), "pooled: {p}");
+    for r in &c.runs {
+        let f = r.figures.as_ref().expect("a run's figures");
+        for i in 0..3 {
+            assert!(
+                f.pointing_p997_deg[i] <= 2.0 * common::POINTING_LIMIT_DEG[i]
+                    && f.rate_p997_deg_s[i] <= 2.0 * common::RATE_LIMIT_DEG_S[i],
+                "run {} above 2× a limit: {f:?}",
+                r.index
+            );
+        }
+    }
 }
 
-/// A filter that believes its gyro ten times better than it is (Q × 0.01)
-/// is overconfident, and the same statistics flag it. Over one orbit
-/// (window 500–6180 s), where the covariance has reached the level that Q
-/// sets; in the 1500 s baseline window √P is still set by P₀ and the
-/// measurements, and Q × 0.01 moves the NEES by about 5 % only (see
-/// docs/campaigns.md).
+/// T4 must fail on each side of the χ² band. A filter that believes its
+/// gyro ten times better than it is (Q × 0.01) is overconfident: over one
+/// orbit (window 500–6180 s), where the covariance has reached the level
+/// that Q sets, its NEES lies above method.md's band (in the 1500 s
+/// baseline window √P is still set by P₀ and the measurements, and Q × 0.01
+/// moves the NEES by about 5 % only: docs/campaigns.md). A filter that
+/// believes its sensors twice as noisy as they are and its gyro ten times
+/// worse (R × 4, Q × 100) is underconfident: its NEES lies below the band.
+/// Each is judged inconsistent, and the tuned filter is not.
 #[test]
 fn t4_detects_a_mistuned_filter() {
     let mut sc = scenario("launch/nominal.toml");
     sc.duration_s = 6180.0;
     let good = campaign(&sc, 20, 2, &InProcess, &|_, _| {});
-    sc.estimator.q_scale = 0.01;
-    let bad = campaign(&sc, 20, 2, &InProcess, &|_, _| {});
-    println!("tuned:\n{good}\nQ × 0.01:\n{bad}");
-    let (g, b) = (
-        good.consistency.as_ref().expect("T4 figures"),
-        bad.consistency.as_ref().expect("T4 figures"),
-    );
+    let mut over = sc.clone();
+    over.estimator.q_scale = 0.01;
+    let over = campaign(&over, 20, 2, &InProcess, &|_, _| {});
+    let mut under = sc.clone();
+    under.estimator.q_scale = 100.0;
+    let p = sc.params();
+    under.estimator.horizon_noise_deg = Some(2.0 * p.horizon.noise_deg);
+    under.estimator.sun_noise_deg = Some(2.0 * p.sun.noise_deg);
+    let under = campaign(&under, 20, 2, &InProcess, &|_, _| {});
+    println!("tuned:\n{good}\nQ × 0.01:\n{over}\nR × 4, Q × 100:\n{under}");
+    let t4 = |c: &atitude_sim::campaign::Campaign| c.consistency.clone().expect("T4 figures");
+    let (g, o, u) = (t4(&good), t4(&over), t4(&under));
     // the tuned filter: NEES mean within 10 % of 6
+    let (_, g_mean, _) = t4_from_epochs(&good, NEES_BAND_20);
+    assert!((g_mean - 6.0).abs() <= 0.6, "tuned: NEES mean {g_mean}");
     assert!(g.nees_mean_ok, "{g:?}");
-    // the mistuned one: NEES mean above the whole 95 % band, in the band at
-    // fewer than half the epochs, and the campaign is called inconsistent
-    assert!(b.nees_mean > b.nees_band[1], "{b:?}");
-    assert!(b.nees_in_band_fraction < 0.5, "{b:?}");
-    assert!(!b.consistent, "{b:?}");
+    // overconfident: mean above the whole band, in it at under half the
+    // epochs, called inconsistent
+    let (o_in, o_mean, _) = t4_from_epochs(&over, NEES_BAND_20);
+    assert!(o_mean > NEES_BAND_20[1], "Q × 0.01: NEES mean {o_mean}");
+    assert!(o_in < 0.5, "Q × 0.01: in band at {o_in}");
+    assert!(
+        o.nees_in_band_fraction < 0.5 && !o.nees_band_ok && !o.consistent,
+        "{o:?}"
+    );
+    // underconfident: below the whole band, likewise
+    let (u_in, u_mean, _) = t4_from_epochs(&under, NEES_BAND_20);
+    assert!(
+        u_mean < NEES_BAND_20[0],
+        "R × 4, Q × 100: NEES mean {u_mean}"
+    );
+    assert!(u_in < 0.5, "R × 4, Q × 100: in band at {u_in}");
+    assert!(
+        u.nees_in_band_fraction < 0.5 && !u.nees_band_ok && !u.consistent,
+        "{u:?}"
+    );
 }
 
 /// With 200 runs the band is narrow ([5.53, 6.49]) and the figures settle:
@@ -66,6 +154,21 @@ fn t4_baseline_two_hundred_runs() {
     let c = campaign(&sc, 200, 2, &InProcess, &|_, _| {});
     let t4 = c.consistency.as_ref().expect("T4 figures");
     println!("{c}");
+    // the band for N = 200, χ²(1200)/200: [5.53, 6.49]
+    let band = [5.53, 6.49];
+    for i in 0..2 {
+        assert!((t4.nees_band[i] - band[i]).abs() < 0.006, "{t4:?}");
+    }
+    let (in_band, mean, ratio) = t4_from_epochs(&c, t4.nees_band);
+    assert!(in_band >= 0.90, "NEES in band at {in_band} of the epochs");
+    assert!((mean - 6.0).abs() <= 0.6, "NEES mean {mean}");
+    let p = c.pooled.as_ref().expect("pooled");
+    for i in 0..3 {
+        let (w1, w3) = (p.within_1sigma_fraction[i], p.within_3sigma_fraction[i]);
+        assert!((0.55..=0.80).contains(&w1), "axis {i}: ±1σ {w1}");
+        assert!(w3 >= 0.99, "axis {i}: ±3σ {w3}");
+        assert!((0.8..=1.25).contains(&ratio[i]), "axis {i}: {}", ratio[i]);
+    }
     assert!(t4.consistent, "{t4:?}");
     // and the integrity monitor never trips on them (issue 22: its false
     // alarms, docs/components/estimator.md)
@@ -93,9 +196,11 @@ fn campaign_is_the_same_for_any_number_of_jobs() {
     );
 }
 
-fn atitude() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_atitude"))
-}
+use common::atitude;
+
+/// A campaign command's deadline: the matrix (18 cases × 20 runs) and the
+/// 40-run shards take minutes on a busy 2-core machine; a liveness bound.
+const MC_DEADLINE: std::time::Duration = std::time::Duration::from_secs(1500);
 
 fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("atitude-mc-{name}-{}", std::process::id()));
@@ -115,14 +220,16 @@ fn json(path: &Path) -> serde_json::Value {
 #[test]
 fn robustness_matrix_matches_method_md_section_9() {
     let dir = scratch("matrix");
-    let o = atitude()
-        .args(["mc", "--matrix"])
-        .arg(root().join("launch/matrix.toml"))
-        .arg("--out")
-        .arg(&dir)
-        .arg("--check")
-        .output()
-        .expect("atitude mc runs");
+    let o = common::output_within(
+        atitude()
+            .args(["mc", "--matrix"])
+            .arg(root().join("launch/matrix.toml"))
+            .arg("--out")
+            .arg(&dir)
+            .arg("--check"),
+        MC_DEADLINE,
+        "atitude mc --matrix",
+    );
     let stdout = String::from_utf8_lossy(&o.stdout);
     println!("{stdout}");
     assert!(
@@ -183,13 +290,14 @@ fn assert_plot(path: &Path, series: &[[u8; 3]]) {
 #[test]
 fn mc_command_writes_the_campaign_folder() {
     let dir = scratch("folder");
-    let o = atitude()
-        .args(["mc"])
-        .arg(root().join("launch/nominal.toml"))
-        .args(["--runs", "4", "--duration", "600", "--out"])
-        .arg(&dir)
-        .output()
-        .expect("atitude mc runs");
+    let o = common::output(
+        atitude()
+            .args(["mc"])
+            .arg(root().join("launch/nominal.toml"))
+            .args(["--runs", "4", "--duration", "600", "--out"])
+            .arg(&dir),
+        "atitude mc",
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let c = json(&dir.join("campaign.json"));
     assert_eq!(c["runs_ok"], 4);
@@ -220,18 +328,17 @@ fn mc_command_writes_the_campaign_folder() {
 fn multiprocess_campaign_equals_the_in_process_one() {
     let dir = scratch("mp");
     let run = |extra: &[&str], out: &Path| {
-        let child = atitude()
-            .arg("mc")
-            .arg(root().join("launch/nominal.toml"))
-            .args(["--runs", "3", "--jobs", "2", "--duration", "120", "--out"])
-            .arg(out)
-            .args(extra)
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .expect("atitude mc starts");
+        let child = common::spawn(
+            atitude()
+                .arg("mc")
+                .arg(root().join("launch/nominal.toml"))
+                .args(["--runs", "3", "--jobs", "2", "--duration", "120", "--out"])
+                .arg(out)
+                .args(extra),
+            "atitude mc --multiprocess",
+        );
         let pid = child.id();
-        let o = child.wait_with_output().expect("atitude mc ends");
+        let o = common::wait_or_kill(child, MC_DEADLINE, "atitude mc --multiprocess");
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         pid
     };
@@ -257,11 +364,10 @@ fn multiprocess_campaign_equals_the_in_process_one() {
 /// `atitude mc --matrix FILE` with `text` in FILE: exit 2, and the message.
 fn refused(m: &Path, text: &str) -> String {
     std::fs::write(m, text).expect("write the matrix file");
-    let o = atitude()
-        .args(["mc", "--matrix"])
-        .arg(m)
-        .output()
-        .expect("atitude mc runs");
+    let o = common::output(
+        atitude().args(["mc", "--matrix"]).arg(m),
+        "atitude mc --matrix",
+    );
     let err = String::from_utf8_lossy(&o.stderr).into_owned();
     assert_eq!(o.status.code(), Some(2), "{err}");
     err
@@ -291,13 +397,15 @@ fn bad_matrix_file_is_refused_with_file_and_case() {
 /// `atitude mc …` in `dir` (the repository root when `None`): its exit
 /// code, stdout and stderr.
 fn mc_in(args: &[&str], envs: &[(&str, &str)], dir: Option<&Path>) -> (i32, String, String) {
-    let o = atitude()
-        .arg("mc")
-        .args(args)
-        .envs(envs.iter().copied())
-        .current_dir(dir.map_or_else(root, Path::to_owned))
-        .output()
-        .expect("atitude mc runs");
+    let o = common::output_within(
+        atitude()
+            .arg("mc")
+            .args(args)
+            .envs(envs.iter().copied())
+            .current_dir(dir.map_or_else(root, Path::to_owned)),
+        MC_DEADLINE,
+        &format!("atitude mc {}", args.join(" ")),
+    );
     let (out, err) = (
         String::from_utf8_lossy(&o.stdout).into_owned(),
         String::from_utf8_lossy(&o.stderr).into_owned(),
@@ -345,18 +453,17 @@ fn sharded_campaign_merges_to_the_unsharded_one_byte_for_byte() {
     let shards4 = dir.join("k4");
     let children: Vec<_> = (0..4)
         .map(|i| {
-            atitude()
-                .arg("mc")
-                .args(common_args(&shards4))
-                .args(["--shard", &format!("{i}/4")])
-                .stdout(std::process::Stdio::piped())
-                .stderr(std::process::Stdio::piped())
-                .spawn()
-                .expect("a shard starts")
+            common::spawn(
+                atitude()
+                    .arg("mc")
+                    .args(common_args(&shards4))
+                    .args(["--shard", &format!("{i}/4")]),
+                "a shard",
+            )
         })
         .collect();
     for c in children {
-        let o = c.wait_with_output().expect("a shard ends");
+        let o = common::wait_or_kill(c, MC_DEADLINE, "a shard of 4");
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
     let shard = |k: usize, i: usize| {
@@ -572,20 +679,25 @@ fn pooled_p997_from_the_sketch_is_within_its_stated_error() {
 /// GNU parallel and merges them; the result is the unsharded campaign.
 #[test]
 fn gnu_parallel_script_runs_a_sharded_campaign() {
-    assert!(
-        Command::new("parallel").arg("--version").output().is_ok(),
-        "GNU parallel is not installed: run launch/setup.sh"
-    );
+    if !common::prerequisite(
+        "gnu_parallel_script_runs_a_sharded_campaign",
+        common::tool_runs(Command::new("parallel").arg("--version")),
+        "GNU parallel is not installed (launch/setup.sh installs it)",
+    ) {
+        return;
+    }
     let dir = scratch("parallel");
     let out = dir.join("mc");
-    let o = Command::new(root().join("launch/campaign-parallel.sh"))
-        .args(["launch/nominal.toml", "12", "4"])
-        .arg(&out)
-        .args(["--duration", "700"])
-        .env("ATITUDE", env!("CARGO_BIN_EXE_atitude"))
-        .current_dir(root())
-        .output()
-        .expect("the script runs");
+    let o = common::output_within(
+        Command::new(root().join("launch/campaign-parallel.sh"))
+            .args(["launch/nominal.toml", "12", "4"])
+            .arg(&out)
+            .args(["--duration", "700"])
+            .env("ATITUDE", env!("CARGO_BIN_EXE_atitude"))
+            .current_dir(root()),
+        MC_DEADLINE,
+        "launch/campaign-parallel.sh",
+    );
     assert!(
         o.status.success(),
         "{}{}",
@@ -627,11 +739,12 @@ fn slurm_and_kubernetes_scripts_are_valid_and_their_command_runs() {
     let dir = scratch("engines");
     let slurm =
         std::fs::read_to_string(root().join("launch/campaign-slurm.sh")).expect("slurm script");
-    let o = Command::new("bash")
-        .args(["-n", "launch/campaign-slurm.sh"])
-        .current_dir(root())
-        .output()
-        .expect("bash");
+    let o = common::output(
+        Command::new("bash")
+            .args(["-n", "launch/campaign-slurm.sh"])
+            .current_dir(root()),
+        "bash -n launch/campaign-slurm.sh",
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let last = slurm
         .lines()
@@ -650,12 +763,14 @@ fn slurm_and_kubernetes_scripts_are_valid_and_their_command_runs() {
         .replace("--duration 6180", "--duration 600")
         .replace("runs/mc-slurm", path(&dir.join("slurm")))
         .replacen("atitude", env!("CARGO_BIN_EXE_atitude"), 1);
-    let o = Command::new("bash")
-        .args(["-c", &small])
-        .envs([("SLURM_ARRAY_TASK_ID", "3"), ("SLURM_CPUS_PER_TASK", "1")])
-        .current_dir(root())
-        .output()
-        .expect("bash");
+    let o = common::output_within(
+        Command::new("bash")
+            .args(["-c", &small])
+            .envs([("SLURM_ARRAY_TASK_ID", "3"), ("SLURM_CPUS_PER_TASK", "1")])
+            .current_dir(root()),
+        MC_DEADLINE,
+        "the Slurm script's atitude line",
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(
         dir.join(format!("slurm/shard-0003-of-{k:04}.mcshard"))
@@ -663,15 +778,21 @@ fn slurm_and_kubernetes_scripts_are_valid_and_their_command_runs() {
     );
 
     // Kubernetes: the Indexed Job's container command
-    let o = Command::new(common::python())
-        .args([
-            "-c",
-            "import json, sys, yaml; print(json.dumps(yaml.safe_load(open(sys.argv[1]))))",
-            "launch/campaign-k8s.yaml",
-        ])
-        .current_dir(root())
-        .output()
-        .expect("python");
+    let Some(py) =
+        common::python_for("slurm_and_kubernetes_scripts_are_valid_and_their_command_runs")
+    else {
+        return;
+    };
+    let o = common::output(
+        Command::new(py)
+            .args([
+                "-c",
+                "import json, sys, yaml; print(json.dumps(yaml.safe_load(open(sys.argv[1]))))",
+                "launch/campaign-k8s.yaml",
+            ])
+            .current_dir(root()),
+        "python: the Kubernetes Job parsed",
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let job: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
     assert_eq!(job["kind"], "Job");
@@ -698,12 +819,14 @@ fn slurm_and_kubernetes_scripts_are_valid_and_their_command_runs() {
             .unwrap_or_else(|| panic!("{flag}"));
         cmd[at + 1] = value;
     }
-    let o = Command::new(env!("CARGO_BIN_EXE_atitude"))
-        .args(&cmd[1..])
-        .env("JOB_COMPLETION_INDEX", "5")
-        .current_dir(root())
-        .output()
-        .expect("atitude");
+    let o = common::output_within(
+        atitude()
+            .args(&cmd[1..])
+            .env("JOB_COMPLETION_INDEX", "5")
+            .current_dir(root()),
+        MC_DEADLINE,
+        "the Kubernetes Job's atitude command",
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(
         dir.join(format!("k8s/shard-0005-of-{k:04}.mcshard"))

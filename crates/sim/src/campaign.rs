@@ -845,6 +845,53 @@ mod tests {
         );
     }
 
+    /// A small campaign of the baseline scenario (10 runs, its own
+    /// duration), with `tune` applied to its filter.
+    fn small(tune: impl Fn(&mut Scenario)) -> Consistency {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch/nominal.toml");
+        let mut sc = Scenario::load(&path).expect("launch/nominal.toml");
+        tune(&mut sc);
+        let c = campaign(&sc, 10, 2, &InProcess, &|_, _| {});
+        assert_eq!(c.runs_ok, 10, "{c}");
+        c.consistency.expect("T4 figures")
+    }
+
+    /// T4 judges each side of the χ² band (method.md §10.2, N = 10:
+    /// [4.05, 8.33]). A filter that assumes its sensors twice as noisy as
+    /// they are and its gyro ten times worse (R × 4, Q × 100) has a NEES
+    /// below the band; one that assumes them twice as good and its gyro ten
+    /// times better (R / 4, Q / 100) has it above. Either is inconsistent;
+    /// the tuned filter is in the band at ≥ 90 % of the epochs.
+    #[test]
+    fn t4_judges_both_sides_of_the_band() {
+        let tuned = small(|_| {});
+        assert!(tuned.nees_band_ok && tuned.nees_mean_ok, "tuned: {tuned:?}");
+        assert!(tuned.nees_in_band_fraction >= 0.9, "tuned: {tuned:?}");
+        let noise = |sc: &mut Scenario, r: f64| {
+            let p = sc.params();
+            sc.estimator.horizon_noise_deg = Some(r * p.horizon.noise_deg);
+            sc.estimator.sun_noise_deg = Some(r * p.sun.noise_deg);
+        };
+        let under = small(|sc| {
+            sc.estimator.q_scale = 100.0;
+            noise(sc, 2.0);
+        });
+        assert!(under.nees_mean < 4.05, "R × 4, Q × 100: {under:?}");
+        assert!(
+            under.nees_in_band_fraction < 0.5,
+            "R × 4, Q × 100: {under:?}"
+        );
+        assert!(!under.nees_band_ok && !under.consistent, "{under:?}");
+        let over = small(|sc| {
+            sc.estimator.q_scale = 0.01;
+            noise(sc, 0.5);
+        });
+        assert!(over.nees_mean > 8.33, "R / 4, Q / 100: {over:?}");
+        assert!(over.nees_in_band_fraction < 0.5, "R / 4, Q / 100: {over:?}");
+        assert!(!over.nees_band_ok && !over.consistent, "{over:?}");
+    }
+
     /// Exact χ² quantiles (tables): k = 120 → 91.573, 152.211; k = 30 → 16.791, 46.979.
     #[test]
     fn chi2_quantiles_against_tables() {

@@ -722,6 +722,9 @@ mod tests {
         // n = 334: ⌈332.998⌉ = 333
         let mut v: Vec<f64> = (0..334).map(|i| f64::from((i * 7919) % 334)).collect();
         assert_eq!(nearest_rank(&mut v, 0.997), 332.0);
+        // n = 200: ⌈199.4⌉ = 200, where rounding would give the 199th
+        let mut v: Vec<f64> = (1..=200).map(f64::from).collect();
+        assert_eq!(nearest_rank(&mut v, 0.997), 200.0);
         let mut v = vec![5.0];
         assert_eq!(nearest_rank(&mut v, 0.997), 5.0);
         assert!(nearest_rank(&mut [], 0.997).is_nan());
