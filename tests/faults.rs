@@ -473,11 +473,10 @@ fn sigkill_of_each_role_stops_the_run_cleanly() {
             err.contains(&format!("role `{role}` failed")),
             "{role}: {err}"
         );
-        let x = std::process::Command::new(env!("CARGO_BIN_EXE_atitude"))
-            .arg("export")
-            .arg(out.join("flight.mcap"))
-            .output()
-            .expect("export");
+        let x = common::output(
+            common::atitude().arg("export").arg(out.join("flight.mcap")),
+            "atitude export",
+        );
         assert!(
             x.status.success(),
             "{role}: export: {}",

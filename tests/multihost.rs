@@ -113,7 +113,7 @@ fn both(
 fn output(mut h: Host) -> (u32, bool, String) {
     let child = h.0.take().expect("a running host");
     let pid = child.id();
-    let o = child.wait_with_output().expect("atitude run ends");
+    let o = common::wait_or_kill(child, common::DEADLINE, "a host's atitude run");
     let text = format!(
         "{}\n{}",
         String::from_utf8_lossy(&o.stdout),
@@ -213,16 +213,68 @@ fn realtime_across_two_hosts_meets_requirements_with_hop_latencies() {
     let l: serde_json::Value = serde_json::from_slice(&o.stdout).expect("latency json");
     let hops = l["hops"].as_array().expect("hops");
     assert_eq!(hops.len(), 8, "{l}");
+    // the steps the plant's host left out of its summary (a truth, gyro or
+    // estimate missing from its log): none in a run where nothing failed,
+    // and said when there are
+    let left_out: u64 = sim_text
+        .split(" of 7001 steps lack")
+        .next()
+        .filter(|_| sim_text.contains(" of 7001 steps lack"))
+        .and_then(|t| t.rsplit(['\n', ' ']).next())
+        .map_or(0, |n| n.parse().expect("a count"));
+    // the graph's hops (input → role) and the rate of what each role
+    // answers with; then the command's way to the plant
+    let mut rates: Vec<(String, atitude_msgs::graph::Rate)> = atitude_msgs::LOOP
+        .hops()
+        .into_iter()
+        .map(|(i, role, o)| (format!("{} → {role}", i.short()), o.spec().rate))
+        .collect();
+    rates.push(("command → plant".into(), atitude_msgs::graph::Rate::Control));
+    // the horizon and Sun samples the estimator dropped because they came
+    // after the gyro sample of a later step: it had published that step's
+    // estimate already, so those steps have no latency (output before input)
+    let estimator_log =
+        std::fs::read_to_string(fsw_out.join("logs/estimator.log")).expect("estimator log");
+    let late: u64 = estimator_log
+        .lines()
+        .find(|l| l.contains("came after the gyro sample of a later step"))
+        .and_then(|l| l.split(" late=").nth(1))
+        .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+        .map_or(0, |n| n.parse().expect("a count"));
     for h in hops {
-        // each hop saw most of its 7001 steps (1 Hz commands: 701)
-        assert!(h["count"].as_u64().unwrap_or(0) >= 600, "{h}");
+        // each hop has a latency for every step of the run (7001; the 1 Hz
+        // commands 701; the last command, at the last step, may be left
+        // unapplied by the plant) but those left out, and for the
+        // estimator's horizon and Sun inputs those it dropped as late
+        let name = h["name"].as_str().unwrap_or_default();
+        let rate = rates
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, r)| *r)
+            .unwrap_or_else(|| panic!("hop `{name}` is not in the graph: {rates:?}"));
+        let n: u64 = if rate == atitude_msgs::graph::Rate::Control {
+            700
+        } else {
+            7001
+        };
+        let dropped = if name == "horizon → estimator" || name == "sun → estimator" {
+            late
+        } else {
+            0
+        };
+        let count = h["count"].as_u64().unwrap_or(0);
+        assert!(
+            count + left_out + dropped >= n && count <= n + 1,
+            "{h} (left out {left_out}, dropped as late {dropped})"
+        );
         assert!(h["p99_us"].as_f64().unwrap_or(f64::NAN) > 0.0, "{h}");
     }
     // the chain's latency figures are the multihost bench's (`cargo bench
     // --workspace --bench multihost`); here: measured, once per command
     let e2e = &l["end_to_end"][0];
     assert_eq!(e2e["name"], "truth → command received by the plant");
-    assert!(e2e["count"].as_u64().unwrap_or(0) >= 600, "{e2e}");
+    let e2e_count = e2e["count"].as_u64().unwrap_or(0);
+    assert!(e2e_count + left_out >= 700 && e2e_count <= 701, "{e2e}");
     assert!(e2e["p99_us"].as_f64().unwrap_or(f64::NAN) > 0.0, "{e2e}");
     let misses = l["deadline_misses"].as_array().expect("deadline misses");
     assert_eq!(misses.len(), 6, "{l}");
@@ -234,8 +286,19 @@ fn realtime_across_two_hosts_meets_requirements_with_hop_latencies() {
         (&sim_out, "atitude/estimate"),
         (&sim_out, "atitude/command"),
     ] {
+        // every message published crossed, or is counted lost (a gap in
+        // its sequence): 7001 per step topic, 701 commands
         let t = bridge_hop(out, topic);
-        assert!(t["count"].as_u64().unwrap_or(0) >= 600, "{t}");
+        let n: u64 = if topic.ends_with("command") {
+            701
+        } else {
+            7001
+        };
+        let (count, lost) = (
+            t["count"].as_u64().unwrap_or(0),
+            t["lost"].as_u64().unwrap_or(0),
+        );
+        assert_eq!(count + lost, n, "{t}");
         assert!(t["p50_us"].as_f64().unwrap_or(0.0) > 0.0, "{t}");
     }
     nothing_left(sim_pid, &sim_out);

@@ -7,13 +7,11 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Output};
 
-use common::{python, root};
+use common::root;
 
-fn atitude() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_atitude"))
-}
+use common::atitude;
 
 fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("atitude-swap-{name}-{}", std::process::id()));
@@ -37,17 +35,19 @@ fn json(path: &Path) -> serde_json::Value {
 /// `atitude run` of a shipped scenario (or of an absolute path) into
 /// `out`; the launcher's pid and output.
 fn run(scenario: &str, out: &Path) -> (u32, Output) {
-    let child = atitude()
-        .arg("run")
-        .arg(root().join(scenario))
-        .arg("--out")
-        .arg(out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("atitude run starts");
+    let child = common::spawn(
+        atitude()
+            .arg("run")
+            .arg(root().join(scenario))
+            .arg("--out")
+            .arg(out),
+        &format!("atitude run {scenario}"),
+    );
     let pid = child.id();
-    (pid, child.wait_with_output().expect("atitude run ends"))
+    (
+        pid,
+        common::wait_or_kill(child, common::DEADLINE, "atitude run"),
+    )
 }
 
 /// The ctypes structures of examples/python/atitude_msgs.py have the Rust
@@ -74,12 +74,16 @@ for name, t in m.TOPICS.items():
     out[name] = dict(type_name=c.type_name(), size=ctypes.sizeof(c), align=ctypes.alignment(c), fields=fields)
 print(json.dumps(out))
 "#;
-    let o = Command::new(python())
-        .arg("-c")
-        .arg(script)
-        .arg(root().join("examples/python"))
-        .output()
-        .expect("python runs");
+    let Some(py) = common::python_for("python_ctypes_layouts_match_the_rust_layouts") else {
+        return;
+    };
+    let o = common::output(
+        Command::new(py)
+            .arg("-c")
+            .arg(script)
+            .arg(root().join("examples/python")),
+        "python: the ctypes layouts",
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let py: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
     let layouts = atitude_msgs::layouts();
@@ -108,6 +112,9 @@ print(json.dumps(out))
 #[test]
 fn python_and_rust_pd_controllers_run_the_loop() {
     let _one_at_a_time = serial();
+    if common::python_for("python_and_rust_pd_controllers_run_the_loop").is_none() {
+        return;
+    }
     let dir = scratch("pd");
     let mut trajectories = Vec::new();
     for (scenario, out) in [
@@ -156,7 +163,11 @@ fn python_and_rust_pd_controllers_run_the_loop() {
 #[test]
 fn the_python_controller_rides_out_an_estimator_restart_in_realtime() {
     let _one_at_a_time = serial();
-    let _ = python();
+    if common::python_for("the_python_controller_rides_out_an_estimator_restart_in_realtime")
+        .is_none()
+    {
+        return;
+    }
     let dir = scratch("py-restart");
     let sc = dir.join("py-restart.toml");
     std::fs::write(
@@ -202,13 +213,14 @@ fn replay_reproduces_the_recorded_outputs_bit_for_bit() {
     let _one_at_a_time = serial();
     let dir = scratch("replay");
     let out = dir.join("run");
-    let o = atitude()
-        .arg("run")
-        .arg(root().join("launch/nominal.toml"))
-        .args(["--duration", "600", "--out"])
-        .arg(&out)
-        .output()
-        .expect("atitude run");
+    let o = common::output(
+        atitude()
+            .arg("run")
+            .arg(root().join("launch/nominal.toml"))
+            .args(["--duration", "600", "--out"])
+            .arg(&out),
+        "atitude run",
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let log = out.join("flight.mcap");
     let roles: Vec<_> = atitude_msgs::LOOP
@@ -220,13 +232,14 @@ fn replay_reproduces_the_recorded_outputs_bit_for_bit() {
     for spec in roles {
         let role = spec.name;
         let j = dir.join(format!("{role}.json"));
-        let o = atitude()
-            .arg("replay")
-            .arg(&log)
-            .args(["--role", role, "--json"])
-            .arg(&j)
-            .output()
-            .expect("atitude replay");
+        let o = common::output(
+            atitude()
+                .arg("replay")
+                .arg(&log)
+                .args(["--role", role, "--json"])
+                .arg(&j),
+            "atitude replay",
+        );
         let stdout = String::from_utf8_lossy(&o.stdout);
         println!("{stdout}");
         assert!(
@@ -261,16 +274,17 @@ fn replay_reproduces_the_recorded_outputs_bit_for_bit() {
     let pd = root().join("target/release/pd-controller");
     assert!(pd.exists(), "build it: cargo build --release --workspace");
     let j = dir.join("pd.json");
-    let o = atitude()
-        .arg("replay")
-        .arg(&log)
-        .args(["--role", "controller", "--with"])
-        .arg(&pd)
-        .arg("--json")
-        .arg(&j)
-        .arg("--check")
-        .output()
-        .expect("atitude replay");
+    let o = common::output(
+        atitude()
+            .arg("replay")
+            .arg(&log)
+            .args(["--role", "controller", "--with"])
+            .arg(&pd)
+            .arg("--json")
+            .arg(&j)
+            .arg("--check"),
+        "atitude replay --with pd-controller",
+    );
     let stdout = String::from_utf8_lossy(&o.stdout);
     println!("{stdout}");
     assert_eq!(o.status.code(), Some(1), "{stdout}");
@@ -291,12 +305,13 @@ fn replay_reproduces_the_recorded_outputs_bit_for_bit() {
     );
     // a role with nothing in the log to compare is refused, naming those
     // that can be replayed
-    let o = atitude()
-        .arg("replay")
-        .arg(&log)
-        .args(["--role", "recorder"])
-        .output()
-        .expect("atitude replay");
+    let o = common::output(
+        atitude()
+            .arg("replay")
+            .arg(&log)
+            .args(["--role", "recorder"]),
+        "atitude replay --role recorder",
+    );
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(

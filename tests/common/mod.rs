@@ -151,6 +151,42 @@ pub fn python() -> PathBuf {
     p
 }
 
+/// [`python`] for `test`, or `None` after [`prerequisite`] has said why it
+/// is missing (a failure in CI).
+pub fn python_for(test: &str) -> Option<PathBuf> {
+    let p = root().join("target/pyenv/bin/python");
+    prerequisite(
+        test,
+        p.exists(),
+        &format!("{} is missing (launch/setup.sh makes it)", p.display()),
+    )
+    .then_some(p)
+}
+
+/// This run is CI's: `CI` is set to anything but `false` or `0`
+/// (`.ci/run` sets `CI=true`, as CI services do).
+pub fn in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "false" && v != "0")
+}
+
+/// Whether `test` can run: `ok` says its prerequisite (a tool, a
+/// permission, a package) is there. When it is not, the test fails in CI,
+/// where launch/setup.sh installs everything, and elsewhere prints one
+/// `SKIPPED: <test>: <why>` line past the harness's capture, which
+/// launch/test.sh counts; the caller then returns.
+pub fn prerequisite(test: &str, ok: bool, why: &str) -> bool {
+    if ok {
+        return true;
+    }
+    assert!(
+        !in_ci(),
+        "{test}: cannot run: {why} (CI=true: launch/setup.sh installs what the tests need)"
+    );
+    use std::io::Write as _;
+    let _ = writeln!(std::io::stderr(), "SKIPPED: {test}: {why}");
+    false
+}
+
 /// A fresh scratch folder for test `name` of this process.
 pub fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("atitude-{name}-{}", std::process::id()));
@@ -161,28 +197,73 @@ pub fn scratch(name: &str) -> PathBuf {
 
 /// Start `atitude run SCENARIO --out OUT`, its output piped.
 pub fn spawn_run(scenario: &Path, out: &Path) -> std::process::Child {
+    let mut cmd = atitude();
+    cmd.arg("run").arg(scenario).arg("--out").arg(out);
+    spawn(&mut cmd, "atitude run")
+}
+
+/// `cmd` starts and succeeds within a minute (a tool the tests need is
+/// there and works).
+pub fn tool_runs(cmd: &mut std::process::Command) -> bool {
+    use std::os::unix::process::CommandExt;
+    cmd.stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .process_group(0);
+    match cmd.spawn() {
+        Ok(c) => matches!(
+            wait_within(c, std::time::Duration::from_secs(60)),
+            Some(Ok(o)) if o.status.success()
+        ),
+        Err(_) => false,
+    }
+}
+
+/// `atitude` (the command under test), not yet started.
+pub fn atitude() -> std::process::Command {
     std::process::Command::new(env!("CARGO_BIN_EXE_atitude"))
-        .arg("run")
-        .arg(scenario)
-        .arg("--out")
-        .arg(out)
+}
+
+/// Start `cmd` with its output piped, no input, in a process group of its
+/// own (so that [`wait_within`] can stop it with everything it started).
+pub fn spawn(cmd: &mut std::process::Command, what: &str) -> std::process::Child {
+    use std::os::unix::process::CommandExt;
+    cmd.stdin(std::process::Stdio::null())
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
+        .process_group(0)
         .spawn()
-        .expect("atitude run starts")
+        .unwrap_or_else(|e| panic!("{what} does not start: {e}"))
+}
+
+/// How long a test waits for one command, at most: a liveness bound,
+/// never a speed target (a one-orbit lockstep run takes seconds; a loaded
+/// 2-core machine may take ten times as long).
+pub const DEADLINE: std::time::Duration = std::time::Duration::from_secs(600);
+
+/// Run `cmd` to its end ([`spawn`]), at most [`DEADLINE`]: its output.
+/// Past that it is killed with what it started, and the test fails naming
+/// `what`.
+pub fn output(cmd: &mut std::process::Command, what: &str) -> std::process::Output {
+    output_within(cmd, DEADLINE, what)
+}
+
+/// [`output`] with another deadline.
+pub fn output_within(
+    cmd: &mut std::process::Command,
+    within: std::time::Duration,
+    what: &str,
+) -> std::process::Output {
+    wait_or_kill(spawn(cmd, what), within, what)
 }
 
 /// Run `atitude ARGS` to its end: its output, and the pid it ran as (the
 /// name of the iceoryx2 domain it made, for [`leftovers`]).
 pub fn atitude_cmd(args: &[&str]) -> (std::process::Output, u32) {
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_atitude"))
-        .args(args)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("atitude");
+    let what = format!("atitude {}", args.join(" "));
+    let child = spawn(atitude().args(args), &what);
     let pid = child.id();
-    (child.wait_with_output().expect("ends"), pid)
+    (wait_or_kill(child, DEADLINE, &what), pid)
 }
 
 /// `atitude CMD SCENARIO --out OUT` (`run` or `sim`) to its end: its
@@ -229,11 +310,7 @@ pub fn nothing_left(pid: u32, out: &Path) {
 /// `atitude export LOG` into `LOG/../export`, then the integer columns
 /// `cols` of `<topic>.csv`, row by row.
 pub fn exported(log: &Path, topic: &str, cols: &[&str]) -> Vec<Vec<u64>> {
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_atitude"))
-        .arg("export")
-        .arg(log)
-        .output()
-        .expect("atitude export");
+    let o = output(atitude().arg("export").arg(log), "atitude export");
     assert!(
         o.status.success(),
         "export: {}",
@@ -285,8 +362,12 @@ pub fn wait_within(
     let r = rx.recv_timeout(within).ok();
     if r.is_none() {
         // SAFETY: SIGKILL to our own child, which has not been reaped
-        // (the waiter thread still waits for it).
-        unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+        // (the waiter thread still waits for it), and to the process
+        // group it leads when [`spawn`] started it (a no-op otherwise).
+        unsafe {
+            libc::kill(-(pid as i32), libc::SIGKILL);
+            libc::kill(pid as i32, libc::SIGKILL);
+        }
     }
     let _ = waiter.join();
     r

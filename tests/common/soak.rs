@@ -115,7 +115,7 @@ pub fn run(p: &Plan, dir: &Path, deadline: Duration) -> Outcome {
     let (ending, exit_code) = match super::wait_within(child, deadline) {
         Some(Ok(o)) => {
             let err = String::from_utf8_lossy(&o.stderr).into_owned();
-            (classify(o.status.code(), &err, &out), o.status.code())
+            (classify(p, o.status.code(), &err, &out), o.status.code())
         }
         Some(Err(e)) => (Ending::Unexplained(format!("waiting for it: {e}")), None),
         None => (
@@ -133,7 +133,19 @@ pub fn run(p: &Plan, dir: &Path, deadline: Duration) -> Outcome {
     }
 }
 
-fn classify(code: Option<i32>, stderr: &str, out: &Path) -> Ending {
+/// Whether `e` names `role` (as the role that failed, stalled or stopped
+/// answering) or one of the topics it publishes.
+fn names(e: &str, role: &str) -> bool {
+    let topics = atitude_msgs::LOOP
+        .roles()
+        .iter()
+        .find(|r| r.name == role)
+        .map(|r| r.publishes)
+        .unwrap_or_default();
+    e.contains(&format!("`{role}`")) || topics.iter().any(|t| e.contains(&format!("`{t}`")))
+}
+
+fn classify(p: &Plan, code: Option<i32>, stderr: &str, out: &Path) -> Ending {
     if stderr.contains("panicked") {
         return Ending::Unexplained(format!("a panic: {}", first_error(stderr)));
     }
@@ -158,8 +170,9 @@ fn classify(code: Option<i32>, stderr: &str, out: &Path) -> Ending {
             }) {
                 e += &format!("; {stall}");
             }
-            // a cause is named: a role, the recorder's log, the bridge
-            if e.contains("role `") || e.contains("`atitude/") || e.contains("stopped answering") {
+            // a cause is named: the role that was killed or the one that
+            // was hung (or a topic it publishes), not any role
+            if names(&e, p.kill.0) || names(&e, p.hang.0) {
                 Ending::Named(format!("exit {c}: {e}"))
             } else {
                 Ending::Unexplained(format!("exit {c}: {e}"))

@@ -5,7 +5,7 @@
     foxglove_client.py URL MIN_MESSAGES TOPIC...
 
 Connects (retrying until the server is up, at most 60 s), subscribes to
-TOPICs, decodes messages until it has MIN_MESSAGES, disconnects, and prints
+TOPICs, decodes messages until it has MIN_MESSAGES of each, disconnects, and prints
 JSON: what was advertised, what was decoded per topic, the steps of the
 estimates, the frames of the transforms.
 """
@@ -57,11 +57,10 @@ def main():
 def run(ws, want, topics, factory, out, decoders, topic_of):
     out["subprotocol"] = ws.subprotocol
     subscribed = False
-    total = 0
     t0 = time.monotonic()
-    while total < want:
+    while min(out["decoded"].values()) < want:
         if time.monotonic() - t0 > 60:
-            out["error"] = f"only {total} messages in 60 s"
+            out["error"] = f"only {out['decoded']} messages in 60 s"
             break
         msg = ws.recv(timeout=60)
         if isinstance(msg, str):
@@ -102,7 +101,6 @@ def run(ws, want, topics, factory, out, decoders, topic_of):
         d = decoders[sub](msg[13:])
         topic = topic_of[sub]
         out["decoded"][topic] += 1
-        total += 1
         out["log_times_s"].append(log_time / 1e9)
         if topic == "/atitude/estimate":
             out["estimate_steps"].append(d.header.step)

@@ -169,7 +169,7 @@ mod tests {
     use atitude_runtime::domain::Domain;
     use atitude_runtime::port::{Check, Input};
 
-    /// Gives every topic's message type a recognisable header.
+    /// Gives every topic's message type a recognisable header and payload.
     struct Probe<'a>(&'a iceoryx2::prelude::Node<Ipc>);
 
     impl Visit for Probe<'_> {
@@ -191,12 +191,25 @@ mod tests {
                 flags: FLAG_LAST,
                 _pad: 0,
             };
-            d.deliver(m.as_bytes(), 3_000).map_err(|e| e.to_string())?;
+            // every byte after the header different from its neighbours
+            // (a payload of zeros would not show a field lost or moved)
+            let header = std::mem::size_of::<atitude_msgs::Header>();
+            let mut bytes = m.as_bytes().to_vec();
+            for (i, b) in bytes.iter_mut().enumerate().skip(header) {
+                *b = (i * 37 + 11) as u8;
+            }
+            d.deliver(&bytes, 3_000).map_err(|e| e.to_string())?;
             d.flush().map_err(|e| e.to_string())?;
             reader.drain().map_err(|e| e.to_string())?;
             let got = reader.pop().ok_or("nothing published")?;
-            // forwarded with the remote publisher's header, untouched
+            // forwarded with the remote publisher's header, untouched, and
+            // the payload byte for byte
             assert_eq!(got.header(), m.header(), "{}", T::TOPIC);
+            assert!(
+                got.as_bytes() == &bytes[..],
+                "{}: payload changed",
+                T::TOPIC
+            );
             assert!(d.done() || !T::spec().ends());
             assert_eq!(d.latency().count, 1);
             // another size is another layout: refused, naming the topic
