@@ -1,9 +1,23 @@
 #!/usr/bin/env bash
 # Everything the tests need, then the tests (release build, shared with
-# launch/sil.sh so the build is reused).
+# launch/sil.sh so the build is reused). The output also goes to
+# target/test.log; tests whose prerequisite is missing print one
+# `SKIPPED: <test>: <why>` line (with CI=true they fail instead), and the
+# count of those lines is printed at the end.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash launch/setup.sh
 # the example components (examples/) are programs the tests start
 cargo build --release --workspace --bins
-cargo test --release --workspace "$@"
+log=target/test.log
+rc=0
+cargo test --release --workspace "$@" 2>&1 | tee "$log" || rc=$?
+skipped=$(grep -c '^SKIPPED: ' "$log" || true)
+if [ "$skipped" -gt 0 ]; then
+  echo
+  echo "$skipped test(s) SKIPPED for a missing prerequisite (CI=true makes them fail):"
+  grep '^SKIPPED: ' "$log" | sed 's/^/  /'
+else
+  echo "no test skipped"
+fi
+exit "$rc"
