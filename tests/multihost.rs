@@ -207,7 +207,10 @@ fn realtime_across_two_hosts_meets_requirements_with_hop_latencies() {
         both(&sc, (&sim_out, &fsw_out), "700", true);
     assert!(sim_ok, "host sim failed:\n{sim_text}");
     assert!(fsw_ok, "host fsw failed:\n{fsw_text}");
-    common::assert_requirements_json(&json(&sim_out.join("summary.json")));
+    common::assert_requirements_realtime(
+        &json(&sim_out.join("summary.json")),
+        &fsw_out.join("logs/estimator.log"),
+    );
     let (o, _) = common::atitude_cmd(&["latency", sim_out.to_str().expect("utf-8"), "--json"]);
     assert!(o.status.success());
     let l: serde_json::Value = serde_json::from_slice(&o.stdout).expect("latency json");

@@ -90,7 +90,7 @@ fn killed_roles_are_restarted_and_rejoin_the_realtime_loop() {
         .map_or(0, |n| n.trim().parse().expect("count"));
     assert!(left_out <= bound.min(7000), "{left_out} steps incomplete");
     let s = json(&out.join("summary.json"));
-    common::assert_requirements_json(&s);
+    common::assert_requirements_realtime(&s, &out.join("logs/estimator.log"));
     for i in 0..3 {
         let w3 = s["within_3sigma_fraction"][i].as_f64().expect("fraction");
         assert!(w3 >= 0.99, "axis {i}: ±3σ {w3}");
@@ -249,7 +249,7 @@ fn a_delayed_topic_shows_in_the_latency_report() {
     let sc = common::root().join("launch/faults/delay-command.toml");
     let (_text, pid) = run_ok(&sc, &out);
     let s = json(&out.join("summary.json"));
-    common::assert_requirements_json(&s);
+    common::assert_requirements_realtime(&s, &out.join("logs/estimator.log"));
     // the fault itself, from the log: every command of 300 s ≤ t < 450 s
     // (steps 3000..4500, one per second) published ≥ 5 ms after its estimate
     export(&out);

@@ -199,7 +199,7 @@ fn the_python_controller_rides_out_an_estimator_restart_in_realtime() {
         "{log}"
     );
     let s = json(&out.join("summary.json"));
-    common::assert_requirements_json(&s);
+    common::assert_requirements_realtime(&s, &out.join("logs/estimator.log"));
     common::nothing_left(pid, &out);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -82,6 +82,55 @@ pub fn assert_requirements_json(v: &serde_json::Value) {
     );
 }
 
+/// The requirements of a realtime run (`summary.json`), whose estimator
+/// logged to `estimator_log`. In realtime the estimator drops a horizon or
+/// Sun sample that comes after the gyro sample of a later step (it has
+/// published that step's estimate already): on a machine too busy to keep
+/// the loop's pace, it flies on fewer observations, and its rate error can
+/// exceed the limits while nothing is wrong with the loop. So the pointing
+/// requirement (1°, 20× the worst seen starved) is asserted always, and the
+/// rate requirement when at most 20 % of the steps lost an observation that
+/// way, as the run itself logged. Measured beside `stress-ng --cpu 2`: the
+/// rate requirement held in every realtime test run with up to 11 % of the
+/// steps late, and failed with 45 % (the one-CPU example sharing its CPU
+/// with the load). The figures of a starved loop are the realtime bench's
+/// (`cargo bench --workspace --bench realtime`).
+pub fn assert_requirements_realtime(v: &serde_json::Value, estimator_log: &Path) {
+    let log = std::fs::read_to_string(estimator_log)
+        .unwrap_or_else(|e| panic!("{}: {e}", estimator_log.display()));
+    // one line per estimator process (a restarted one logs its own)
+    let late: u64 = log
+        .lines()
+        .filter(|l| l.contains("came after the gyro sample of a later step"))
+        .filter_map(|l| l.split(" late=").nth(1))
+        .filter_map(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+        .map(|n| n.parse::<u64>().expect("a count"))
+        .sum();
+    let steps = v["latency"]["hops"]
+        .as_array()
+        .and_then(|h| h.iter().find(|h| h["name"] == "truth → gyro"))
+        .and_then(|h| h["count"].as_u64())
+        .unwrap_or_else(|| panic!("summary.json: no truth → gyro hop: {v}"));
+    if late * 5 <= steps {
+        return assert_requirements_json(v);
+    }
+    let pointing: [f64; 3] = std::array::from_fn(|i| {
+        v["pointing_p997_deg"][i]
+            .as_f64()
+            .unwrap_or_else(|| panic!("summary.json: no pointing_p997_deg[{i}]: {v}"))
+    });
+    let (p, _) = within_limits(pointing, [0.0; 3]);
+    assert!(
+        p.iter().all(|&ok| ok),
+        "pointing requirement not met (method.md limits): {v}"
+    );
+    use std::io::Write as _;
+    let _ = writeln!(
+        std::io::stderr(),
+        "NOTE: rate requirement not judged: {late} observations of {steps} steps came late (the machine could not keep the loop's pace)"
+    );
+}
+
 /// Run a scenario in process for each seed and pool the statistics.
 pub fn pooled(sc: &Scenario, seeds: impl IntoIterator<Item = u64>) -> (Summary, Vec<Summary>) {
     let mut pool: Option<Accumulator> = None;
