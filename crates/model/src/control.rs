@@ -267,6 +267,32 @@ mod tests {
         }
     }
 
+    /// The law is affine in the estimate: about a non-zero attitude
+    /// reference its closed loop is the same linear map as about zero (the
+    /// linearisation subtracts the affine part, which is 0 only at
+    /// Z_ref = 0). And law C's poles do not depend on the control period:
+    /// {0, 0.6} at Δt = 2 s as at 1 s.
+    #[test]
+    fn the_closed_loop_is_the_same_about_any_reference_and_period() {
+        for l in [Law::A, Law::B, Law::C] {
+            let mut p = Params::default();
+            p.controller.law = l;
+            let zero = ControllerModel::new(&p);
+            p.controller.attitude_ref_deg = [5.0, -3.0, 2.0];
+            let off = ControllerModel::new(&p);
+            let a = zero.law().closed_loop(zero.k_nom(), 0.1);
+            let b = off.law().closed_loop(off.k_nom(), 0.1);
+            assert!((a - b).amax() <= 1e-9 * a.amax(), "{l:?}: {a} vs {b}");
+        }
+        let mut p = Params::default();
+        p.controller.law = Law::C;
+        p.controller.rho = 1.0;
+        p.controller.period_s = 2.0;
+        let c = ControllerModel::new(&p);
+        let r = spectral_radius(&c.law().closed_loop(c.k_nom(), 0.0));
+        assert!((r - 0.6).abs() < 1e-3, "Δt = 2 s: |λ| {r}");
+    }
+
     #[test]
     fn law_b_has_modulus_0707() {
         let c = law(Law::B, 1.0);

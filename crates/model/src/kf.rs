@@ -187,3 +187,116 @@ impl Kf {
         out
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A filter whose Φ and Γ couple roll and yaw strongly (w0·dt = 0.3),
+    /// so that a wrong sign or term in any block shows, with a full
+    /// covariance (every block populated, symmetric positive definite).
+    fn filter() -> (Kf, Discrete) {
+        let (w0, dt) = (0.03, 10.0);
+        let mut kf = Kf::new(w0, dt, 3e-6, 4e-9, 2.0, [1e-6, 2e-6, 3e-6]);
+        kf.x = Vector6::new(0.01, -0.02, 0.015, 1e-5, -2e-5, 3e-5);
+        let a = Matrix6::from_fn(|i, j| ((i * 7 + j * 3) % 11) as f64 * 1e-4 - 5e-4);
+        kf.p = a * a.transpose() + Matrix6::from_diagonal(&Vector6::from([1e-6; 6]));
+        (kf, Discrete::new(w0, dt))
+    }
+
+    fn close(a: &Matrix6<f64>, b: &Matrix6<f64>, what: &str) {
+        let scale = b.amax();
+        for i in 0..6 {
+            for j in 0..6 {
+                assert!(
+                    (a[(i, j)] - b[(i, j)]).abs() <= 1e-12 * scale,
+                    "{what} ({i}, {j}): {} vs {}",
+                    a[(i, j)],
+                    b[(i, j)]
+                );
+            }
+        }
+    }
+
+    /// The module's propagation, `x⁻ = Φ6 x + [Γ; 0](w̄ − D)` and
+    /// `P⁻ = Φ6 P Φ6ᵀ + Qd`, against the dense products of method.md §7
+    /// (the filter computes them by sparse blocks).
+    #[test]
+    fn propagation_equals_the_dense_products() {
+        let (mut kf, d) = filter();
+        let w_bar = Vector3::new(2e-4, -1.1e-3, 3e-4);
+        let (x0, p0) = (kf.x, kf.p);
+        kf.propagate(&w_bar);
+        let phi6 = d.phi6();
+        let mut g = nalgebra::SMatrix::<f64, 6, 3>::zeros();
+        g.fixed_view_mut::<3, 3>(0, 0).copy_from(&d.gamma);
+        let w0 = Vector3::new(0.0, 0.03, 0.0);
+        let x = phi6 * x0 + g * (w_bar - w0);
+        for i in 0..6 {
+            assert!(
+                (kf.x[i] - x[i]).abs() <= 1e-15,
+                "x[{i}]: {} vs {}",
+                kf.x[i],
+                x[i]
+            );
+        }
+        let p = phi6 * p0 * phi6.transpose() + d.qd(3e-6, 4e-9) * 2.0;
+        close(&kf.p, &p, "P⁻");
+    }
+
+    /// The batch Joseph update equals the observations processed one at a
+    /// time (the paper's sequential processing; R is diagonal), for every
+    /// set of observed axes: state, covariance, NIS (the sum of the
+    /// sequential ν²/S) and the reported innovations.
+    #[test]
+    fn the_batch_update_equals_sequential_scalar_updates() {
+        let y = [0.0112, -0.0185, 0.0161];
+        let r = [1e-6, 2e-6, 3e-6];
+        for mask in 1..8u32 {
+            let observed: [bool; 3] = std::array::from_fn(|i| mask & (1 << i) != 0);
+            let (mut kf, _) = filter();
+            let (mut x, mut p) = (kf.x, kf.p);
+            let prior = (kf.x, kf.p);
+            let up = kf.update(y, observed);
+            let mut nis = 0.0;
+            for i in (0..3).filter(|&i| observed[i]) {
+                let s = p[(i, i)] + r[i];
+                let nu = y[i] - x[i];
+                let k: Vector6<f64> = p.column(i) / s;
+                x += k * nu;
+                p -= k * k.transpose() * s;
+                nis += nu * nu / s;
+            }
+            for i in 0..6 {
+                assert!((kf.x[i] - x[i]).abs() <= 1e-14, "{observed:?} x[{i}]");
+            }
+            close(&kf.p, &p, &format!("{observed:?} P⁺"));
+            assert!(
+                (up.nis - nis).abs() <= 1e-9 * nis,
+                "{observed:?}: NIS {} vs {nis}",
+                up.nis
+            );
+            assert_eq!(up.n_obs, mask.count_ones(), "{observed:?}");
+            for i in 0..3 {
+                let (nu, s) = if observed[i] {
+                    (y[i] - prior.0[i], prior.1[(i, i)] + r[i])
+                } else {
+                    (0.0, 0.0)
+                };
+                assert!(
+                    (up.innovation_rad[i] - nu).abs() <= 1e-15,
+                    "{observed:?} ν[{i}]"
+                );
+                assert!(
+                    (up.innovation_var_rad2[i] - s).abs() <= 1e-15,
+                    "{observed:?} S[{i}]"
+                );
+            }
+        }
+        // nothing observed: nothing changes
+        let (mut kf, _) = filter();
+        let before = (kf.x, kf.p);
+        assert_eq!(kf.update(y, [false; 3]), Update::default());
+        assert_eq!((kf.x, kf.p), before);
+    }
+}
