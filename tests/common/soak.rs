@@ -183,14 +183,19 @@ fn classify(p: &Plan, code: Option<i32>, stderr: &str, out: &Path) -> Ending {
 }
 
 /// The first `error:` line of stderr (or its first line).
+/// The launcher's error line, with the failed role's own last error when
+/// the launcher quotes it on the next line (`  error: controller: no
+/// message on topic ...`): that line names the input that went silent.
 fn first_error(stderr: &str) -> String {
-    stderr
-        .lines()
-        .find(|l| l.starts_with("error:"))
-        .or_else(|| stderr.lines().next())
-        .unwrap_or("(nothing on stderr)")
-        .trim_start_matches("error: ")
-        .to_string()
+    let lines: Vec<&str> = stderr.lines().collect();
+    let Some(i) = lines.iter().position(|l| l.starts_with("error:")) else {
+        return lines.first().unwrap_or(&"(nothing on stderr)").to_string();
+    };
+    let mut e = lines[i].trim_start_matches("error: ").to_string();
+    if let Some(own) = lines.get(i + 1).and_then(|l| l.trim().strip_prefix("error: ")) {
+        e += &format!("; {own}");
+    }
+    e
 }
 
 /// The cause of a named ending, without its run-specific numbers: `role
