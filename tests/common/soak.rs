@@ -192,7 +192,10 @@ fn first_error(stderr: &str) -> String {
         return lines.first().unwrap_or(&"(nothing on stderr)").to_string();
     };
     let mut e = lines[i].trim_start_matches("error: ").to_string();
-    if let Some(own) = lines.get(i + 1).and_then(|l| l.trim().strip_prefix("error: ")) {
+    if let Some(own) = lines
+        .get(i + 1)
+        .and_then(|l| l.trim().strip_prefix("error: "))
+    {
         e += &format!("; {own}");
     }
     e
