@@ -244,11 +244,25 @@ fn realtime_across_two_hosts_meets_requirements_with_hop_latencies() {
         .and_then(|l| l.split(" late=").nth(1))
         .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
         .map_or(0, |n| n.parse().expect("a count"));
+    // the plant takes the newest command at each tick: a command is left
+    // unapplied (superseded) only when it or the plant's tick came late,
+    // which the run's deadline-miss counts bound
+    let misses_of = |who: &str| -> u64 {
+        l["deadline_misses"]
+            .as_array()
+            .expect("deadline misses")
+            .iter()
+            .filter(|m| m["component"].as_str().is_some_and(|c| c.starts_with(who)))
+            .filter_map(|m| m["misses"].as_u64())
+            .sum()
+    };
+    let superseded = misses_of("controller") + misses_of("plant");
     for h in hops {
         // each hop has a latency for every step of the run (7001; the 1 Hz
         // commands 701; the last command, at the last step, may be left
-        // unapplied by the plant) but those left out, and for the
-        // estimator's horizon and Sun inputs those it dropped as late
+        // unapplied by the plant) but those left out, for the estimator's
+        // horizon and Sun inputs those it dropped as late, and for the
+        // command's way to the plant those superseded
         let name = h["name"].as_str().unwrap_or_default();
         let rate = rates
             .iter()
@@ -262,6 +276,8 @@ fn realtime_across_two_hosts_meets_requirements_with_hop_latencies() {
         };
         let dropped = if name == "horizon → estimator" || name == "sun → estimator" {
             late
+        } else if name == "command → plant" {
+            superseded
         } else {
             0
         };
@@ -277,7 +293,10 @@ fn realtime_across_two_hosts_meets_requirements_with_hop_latencies() {
     let e2e = &l["end_to_end"][0];
     assert_eq!(e2e["name"], "truth → command received by the plant");
     let e2e_count = e2e["count"].as_u64().unwrap_or(0);
-    assert!(e2e_count + left_out >= 700 && e2e_count <= 701, "{e2e}");
+    assert!(
+        e2e_count + left_out + superseded >= 700 && e2e_count <= 701,
+        "{e2e} (left out {left_out}, superseded at most {superseded})"
+    );
     assert!(e2e["p99_us"].as_f64().unwrap_or(f64::NAN) > 0.0, "{e2e}");
     let misses = l["deadline_misses"].as_array().expect("deadline misses");
     assert_eq!(misses.len(), 6, "{l}");
