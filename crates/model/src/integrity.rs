@@ -295,6 +295,44 @@ mod tests {
         assert!((a.angle_var_added_rad2[0] - 1e-6).abs() < 1e-15, "{a:?}");
     }
 
+    /// An update without observations (dof 0) or with a NIS that is not
+    /// finite is not a test: it leaves the window as it was, and an axis
+    /// that was not observed (innovation variance 0) takes no part. The
+    /// alarm of a window of too-large innovations on roll alone comes at
+    /// the same update, with the same figures, whatever is pushed between.
+    #[test]
+    fn updates_without_observations_are_not_tests() {
+        let s = 1e-6;
+        let run = |noise: bool| {
+            let mut w = NisWindow::new(30, 1e-9);
+            for k in 0..200u64 {
+                if noise {
+                    assert_eq!(w.push(k, 0.0, 0, [0.0; 3], [0.0; 3]), None);
+                    assert_eq!(w.push(k, f64::NAN, 1, [0.0; 3], [s, 0.0, 0.0]), None);
+                }
+                let nu = if k < 100 { 1e-3 } else { 3e-3 };
+                let nu = if k.is_multiple_of(2) { nu } else { -nu };
+                if let Some(a) = w.push(
+                    k * 1_000_000_000,
+                    nu * nu / s,
+                    1,
+                    [nu, 0.0, 0.0],
+                    [s, 0.0, 0.0],
+                ) {
+                    return (k, a);
+                }
+            }
+            panic!("no alarm (noise {noise})");
+        };
+        let (k, a) = run(false);
+        assert_eq!(run(true), (k, a));
+        assert!(k < 130, "tripped at {k}");
+        assert_eq!(a.dof, 30);
+        // pitch and yaw were never observed: nothing is added to them
+        assert!(a.angle_var_added_rad2[0] > 0.0, "{a:?}");
+        assert_eq!(a.angle_var_added_rad2[1..], [0.0, 0.0], "{a:?}");
+    }
+
     /// Consistent innovations (NIS at its mean) never trip; a window of
     /// innovations three times too large does, and says how much.
     #[test]
