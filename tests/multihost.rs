@@ -236,14 +236,7 @@ fn realtime_across_two_hosts_meets_requirements_with_hop_latencies() {
     // the horizon and Sun samples the estimator dropped because they came
     // after the gyro sample of a later step: it had published that step's
     // estimate already, so those steps have no latency (output before input)
-    let estimator_log =
-        std::fs::read_to_string(fsw_out.join("logs/estimator.log")).expect("estimator log");
-    let late: u64 = estimator_log
-        .lines()
-        .find(|l| l.contains("came after the gyro sample of a later step"))
-        .and_then(|l| l.split(" late=").nth(1))
-        .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
-        .map_or(0, |n| n.parse().expect("a count"));
+    let late = common::dropped_as_late(&fsw_out.join("logs/estimator.log"));
     // the plant takes the newest command at each tick: a command is left
     // unapplied (superseded) only when it or the plant's tick came late,
     // which the run's deadline-miss counts bound

@@ -82,6 +82,20 @@ pub fn assert_requirements_json(v: &serde_json::Value) {
     );
 }
 
+/// The horizon and Sun samples the estimator whose log is `estimator_log`
+/// dropped because they came after the gyro sample of a later step, summed
+/// over its processes (a restarted one logs its own line).
+pub fn dropped_as_late(estimator_log: &Path) -> u64 {
+    let log = std::fs::read_to_string(estimator_log)
+        .unwrap_or_else(|e| panic!("{}: {e}", estimator_log.display()));
+    log.lines()
+        .filter(|l| l.contains("came after the gyro sample of a later step"))
+        .filter_map(|l| l.split(" late=").nth(1))
+        .filter_map(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+        .map(|n| n.parse::<u64>().expect("a count"))
+        .sum()
+}
+
 /// The requirements of a realtime run (`summary.json`), whose estimator
 /// logged to `estimator_log`. In realtime the estimator drops a horizon or
 /// Sun sample that comes after the gyro sample of a later step (it has
@@ -96,16 +110,7 @@ pub fn assert_requirements_json(v: &serde_json::Value) {
 /// with the load). The figures of a starved loop are the realtime bench's
 /// (`cargo bench --workspace --bench realtime`).
 pub fn assert_requirements_realtime(v: &serde_json::Value, estimator_log: &Path) {
-    let log = std::fs::read_to_string(estimator_log)
-        .unwrap_or_else(|e| panic!("{}: {e}", estimator_log.display()));
-    // one line per estimator process (a restarted one logs its own)
-    let late: u64 = log
-        .lines()
-        .filter(|l| l.contains("came after the gyro sample of a later step"))
-        .filter_map(|l| l.split(" late=").nth(1))
-        .filter_map(|r| r.split(|c: char| !c.is_ascii_digit()).next())
-        .map(|n| n.parse::<u64>().expect("a count"))
-        .sum();
+    let late = dropped_as_late(estimator_log);
     let steps = v["latency"]["hops"]
         .as_array()
         .and_then(|h| h.iter().find(|h| h["name"] == "truth → gyro"))
