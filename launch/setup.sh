@@ -30,3 +30,18 @@ if [ ! -x "$py" ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
     -r examples/python/requirements.txt -r tests/python/requirements.txt
   echo "$want" >"$stamp"
 fi
+# Node: the readers and clients Foxglove and Lichtblick are built on
+# (tests/node/package.json: @mcap/core's stream reader, @foxglove/ws-protocol's
+# client), for tests/telemetry.rs. Node and npm from the Debian packages;
+# installed again whenever the lock file changes.
+if ! command -v node >/dev/null 2>&1 || ! command -v npm >/dev/null 2>&1; then
+  if command -v apt-get >/dev/null 2>&1; then
+    apt-get update -qq && apt-get install -y -qq nodejs npm >/dev/null
+  fi
+fi
+nstamp=tests/node/node_modules/.package-lock.sha256
+nwant=$(sha256sum tests/node/package-lock.json | cut -d' ' -f1)
+if [ "$(cat "$nstamp" 2>/dev/null)" != "$nwant" ]; then
+  (cd tests/node && npm ci --no-audit --no-fund --loglevel=error)
+  echo "$nwant" >"$nstamp"
+fi

@@ -253,6 +253,186 @@ fn a_recorder_killed_at_300_s_leaves_a_log_read_to_299_s() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// One JSON object per line of a reader's output.
+fn json_lines(o: &std::process::Output, what: &str) -> Vec<Value> {
+    assert!(
+        o.status.success(),
+        "{what}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{what}: {e}: {l}")))
+        .collect()
+}
+
+/// The recorder SIGKILLed at 22 moments drawn with a seeded RNG, half in
+/// lockstep runs (at 0.5–1500 s of 2000 s) and half in realtime ×50 runs
+/// (at 0.5–30 s of 40 s): wherever the kill lands in the recorder's
+/// writing, the file it leaves (kept as `flight.cut.mcap`) reads to its
+/// last whole record in three stream readers that share no code: the
+/// Python `mcap` package's `StreamReader` (it ends in `EndOfFile`, never
+/// in another error), `@mcap/core`'s `McapStreamReader`, which Foxglove and
+/// Lichtblick use (no exception), and `atitude export`. All three read the
+/// same messages. The launcher's repaired `flight.mcap` reads in the Python
+/// indexed reader (summary, chunk index, footer) with every one of them.
+/// The run names the recorder and says where the loop was and where the
+/// log ends (`summary.json` `flight_log`); in lockstep the log ends at most
+/// (recorder_lag_periods + 1) control periods before the loop, which the
+/// plant's wait for the recorder's on-disk progress bounds however loaded
+/// the machine is (docs/runtime.md §4). The realtime loss depends on the
+/// machine and is printed: the bench `recorder_kill` gives its distribution.
+#[test]
+fn a_recorder_killed_at_any_moment_leaves_a_log_every_reader_reads() {
+    use rand::{RngExt, SeedableRng};
+    let _one = serial();
+    let dir = scratch("telemetry-cuts");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(31);
+    let text = |rel: &str| std::fs::read_to_string(root().join(rel)).expect("scenario");
+    let (lockstep, realtime) = (text("launch/nominal.toml"), text("launch/realtime.toml"));
+    let sc = common::scenario("launch/nominal.toml");
+    let bound_steps = (sc.runtime.recorder_lag_periods + 1) * sc.ctl_steps();
+    let mut runs = Vec::new();
+    for i in 0..22 {
+        let rt = i % 2 == 1;
+        let (base, duration, at_s) = if rt {
+            (&realtime, "40", rng.random_range(0.5..30.0))
+        } else {
+            (&lockstep, "2000", rng.random_range(0.5..1500.0))
+        };
+        let scenario = dir.join(format!("kill-{i}.toml"));
+        std::fs::write(
+            &scenario,
+            format!("{base}\n[[faults]]\nkind = \"kill\"\nrole = \"recorder\"\nat_s = {at_s}\n"),
+        )
+        .expect("scenario");
+        let out = dir.join(format!("run-{i}"));
+        let (code, _, stderr, pid) = run(&scenario, &out, &["--duration", duration]);
+        let what = format!(
+            "run {i} ({}, kill at {at_s:.2} s)",
+            if rt { "realtime" } else { "lockstep" }
+        );
+        assert_eq!(
+            code,
+            Some(Role::Recorder.spec().exit_code as i32),
+            "{what}: {stderr}"
+        );
+        assert!(
+            stderr.contains("role `recorder` failed"),
+            "{what}: {stderr}"
+        );
+        nothing_left(pid, &out);
+        runs.push((out, rt, what));
+    }
+    let files = |name: &str| -> Vec<String> {
+        runs.iter()
+            .map(|(out, _, _)| out.join(name).to_string_lossy().into_owned())
+            .collect()
+    };
+    let (cut, repaired) = (files("flight.cut.mcap"), files("flight.mcap"));
+    let py = |how: &str, f: &[String]| {
+        json_lines(
+            &common::output(
+                Command::new(python())
+                    .arg(root().join("tests/python/mcap_cut.py"))
+                    .arg(how)
+                    .args(f),
+                "tests/python/mcap_cut.py",
+            ),
+            "mcap_cut.py",
+        )
+    };
+    let (py_cut, py_repaired) = (py("stream", &cut), py("indexed", &repaired));
+    let js = json_lines(
+        &common::output(
+            common::node().arg("mcap_stream.mjs").args(&cut),
+            "tests/node/mcap_stream.mjs",
+        ),
+        "mcap_stream.mjs",
+    );
+    println!(
+        "run                                  messages  log ends (s)  loop at (s)  not logged (s)"
+    );
+    let mut worst = [0.0f64; 2];
+    for (i, (out, rt, what)) in runs.iter().enumerate() {
+        let end = &common::json(&out.join("summary.json"))["flight_log"];
+        assert_eq!(end["cut"].as_str(), Some(cut[i].as_str()), "{what}: {end}");
+        assert_eq!(
+            end["repaired"].as_str(),
+            Some(repaired[i].as_str()),
+            "{what}: {end}"
+        );
+        let n = end["messages"].as_u64().expect("messages");
+        assert!(n > 0, "{what}: {end}");
+        // the Python stream reader: whole records, then the end of the file
+        let p = &py_cut[i];
+        assert_eq!(p["end"], "end of file", "{what}: {p}");
+        assert_eq!(
+            p["messages"].as_u64(),
+            Some(n),
+            "{what}: Python {p}, atitude {end}"
+        );
+        // @mcap/core: no exception, nothing left over but a record cut short
+        let j = &js[i];
+        assert!(j["error"].is_null(), "{what}: @mcap/core {j}");
+        assert_eq!(j["messages"].as_u64(), Some(n), "{what}: @mcap/core {j}");
+        assert_eq!(j["last_log_time_ns"], p["last_log_time_ns"], "{what}");
+        // atitude export reads the same, and says where the cut file ends
+        let o = common::output(
+            common::atitude()
+                .arg("export")
+                .arg(&cut[i])
+                .arg("--out")
+                .arg(out.join("export-cut")),
+            "atitude export",
+        );
+        let said = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "{what}: {said}");
+        let rows: u64 = said
+            .lines()
+            .filter_map(|l| {
+                l.rsplit_once(" (")?
+                    .1
+                    .strip_suffix(" rows)")?
+                    .parse::<u64>()
+                    .ok()
+            })
+            .sum();
+        assert_eq!(rows, n, "{what}: {said}");
+        assert!(said.contains(&format!("({n} messages)")), "{what}: {said}");
+        // the repaired log: indexed, every message of the cut one
+        let r = &py_repaired[i];
+        assert!(r["error"].is_null(), "{what}: indexed {r}");
+        assert_eq!(r["messages"].as_u64(), Some(n), "{what}: indexed {r}");
+        assert_eq!(r["last_log_time_ns"], p["last_log_time_ns"], "{what}: {r}");
+        assert!(r["chunks"].as_u64() > Some(0), "{what}: {r}");
+        let (loop_step, logged) = (
+            end["loop_step"].as_u64().expect("loop_step"),
+            end["logged_step"].as_u64().expect("logged_step"),
+        );
+        assert!(loop_step >= logged, "{what}: {end}");
+        if !rt {
+            assert!(
+                loop_step - logged <= bound_steps,
+                "{what}: the log ends {} steps before the loop, more than (lag + 1) control periods ({bound_steps} steps): {end}",
+                loop_step - logged
+            );
+        }
+        let lost = end["lost_s"].as_f64().expect("lost_s");
+        worst[*rt as usize] = worst[*rt as usize].max(lost);
+        println!(
+            "{what:<36} {n:>8}  {:>12.1}  {:>11.1}  {lost:>14.1}",
+            end["logged_t_s"].as_f64().unwrap_or(0.0),
+            end["loop_t_s"].as_f64().unwrap_or(0.0),
+        );
+    }
+    println!(
+        "largest loss: lockstep {:.1} s, realtime ×50 {:.1} s of simulated time",
+        worst[0], worst[1]
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// `unshare -m` works here (root, or a user namespace): a private mount
 /// namespace for a small tmpfs.
 fn can_unshare() -> bool {

@@ -205,6 +205,21 @@ pub fn python() -> PathBuf {
     p
 }
 
+/// `node` with the packages of tests/node (launch/setup.sh installs both;
+/// without them the test fails, as without [`python`]), in tests/node so
+/// that its scripts find their `node_modules`.
+pub fn node() -> std::process::Command {
+    let dir = root().join("tests/node");
+    assert!(
+        dir.join("node_modules/@mcap/core").exists(),
+        "{} missing: run launch/setup.sh (launch/test.sh does)",
+        dir.join("node_modules").display()
+    );
+    let mut cmd = std::process::Command::new("node");
+    cmd.current_dir(dir);
+    cmd
+}
+
 /// [`python`] for `test`, or `None` after [`prerequisite`] has said why it
 /// is missing (a failure in CI).
 pub fn python_for(test: &str) -> Option<PathBuf> {

@@ -9,6 +9,7 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use atitude_model::Nanos;
 use atitude_scenario::Scenario;
 use atitude_sim::campaign::{Campaign, EpochRow, STATES};
 use plotters::prelude::*;
@@ -97,7 +98,8 @@ fn write_runs_csv(dir: &Path, c: &Campaign) -> anyhow::Result<PathBuf> {
                     q[0],
                     q[1],
                     q[2],
-                    s.settling_s.map_or(String::new(), |v| v.to_string()),
+                    s.settling_s
+                        .map_or(String::new(), |v| Nanos::from_s(v).to_string()),
                     s.saturated_fraction,
                     s.max_wheel_momentum_nms,
                     s.nees_mean,
@@ -137,7 +139,8 @@ fn write_epochs_csv(dir: &Path, c: &Campaign) -> anyhow::Result<PathBuf> {
     for e in &c.epochs {
         let mut line = format!(
             "{},{},{},{},{},{},{},{},{}",
-            e.t_s,
+            // the epoch's exact time (t_s is its integer nanoseconds × 1e-9)
+            Nanos::from_s(e.t_s),
             e.in_window as u8,
             e.runs,
             e.nees_mean,

@@ -469,9 +469,10 @@ fn export(a: ExportArgs) -> anyhow::Result<End> {
     for (p, rows) in &files {
         println!("wrote {} ({rows} rows)", p.display());
     }
-    if let Some((at, why)) = contents.tail {
+    if let Some(t) = contents.tail {
         println!(
-            "note: the log ends in a damaged record at byte {at} ({why}); everything before it was exported"
+            "note: the log was not finished: {t}; everything before it ({} messages) was exported",
+            contents.records.len()
         );
     }
     Ok(End::Ok)

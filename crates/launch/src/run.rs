@@ -155,7 +155,7 @@ pub fn run_observed(
     }
     let t0 = Instant::now();
     let deadline = sc.runtime.run_timeout_s.map(Duration::from_secs_f64);
-    let (report, hung_notes, restarts) = {
+    let (report, hung_notes, restarts, loop_at) = {
         let mut session = Session::new(graph, sc, names, &dom, opts.progress, &mut say);
         let report = supervisor::run(&specs, deadline, Duration::from_secs(2), &mut session);
         session.bar.finish();
@@ -165,7 +165,16 @@ pub fn run_observed(
             .filter(|r| r.restarted())
             .map(|r| r.note())
             .collect();
-        (report, std::mem::take(&mut session.hung_notes), restarts)
+        let loop_at = session
+            .recorder_died
+            .map(|(k, _)| k)
+            .unwrap_or(session.loop_step);
+        (
+            report,
+            std::mem::take(&mut session.hung_notes),
+            restarts,
+            loop_at,
+        )
     };
     // the summary and the report are not the loop's: back to every CPU
     drop(moved);
@@ -177,6 +186,26 @@ pub fn run_observed(
         && let Some(line) = viewer_line(&rd)
     {
         say(&line);
+    }
+    // a log the recorder did not finish (it died, or the run was stopped):
+    // repaired, and where it ends said
+    let log_end = if primary {
+        repair(graph, sc, &rd, loop_at, &mut say)
+    } else {
+        None
+    };
+    // a run that went well has a finished log, compacted with the rest
+    let ended_badly = report.interrupted || report.first_failure.is_some() || report.timed_out;
+    if ended_badly && primary {
+        let (outcome, role) = match &report.first_failure {
+            _ if report.interrupted => ("interrupted", None),
+            Some((role, _)) => ("failed", Some(role.as_str())),
+            None => ("timed out", None),
+        };
+        // (a full disk may refuse it too: the run's own error comes first)
+        if let Err(e) = write_ended_summary(&rd, outcome, role, log_end.as_ref()) {
+            say(&format!("warning: {e:#}"));
+        }
     }
     if report.interrupted {
         return Ok(Outcome::Interrupted);
@@ -215,6 +244,128 @@ pub fn run_observed(
         sc.duration_s / wall
     ));
     Ok(Outcome::Ok(Box::new(finished)))
+}
+
+/// Where the flight log of a run that did not end well stops, and where
+/// the loop was (`summary.json` `flight_log`).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct LogEnd {
+    /// The newest step of the loop's clock the launcher saw (when the
+    /// recorder ended, if it did), and its simulated time.
+    pub loop_step: u64,
+    pub loop_t_s: f64,
+    /// The last step with a truth message in the log, and its time.
+    pub logged_step: Option<u64>,
+    pub logged_t_s: Option<f64>,
+    /// Simulated time the log lacks: from the last logged truth to the
+    /// loop's clock.
+    pub lost_s: f64,
+    /// Messages in the log.
+    pub messages: usize,
+    /// Why it stops, and where (the first byte of a damaged record, or
+    /// the end of the file).
+    pub why: String,
+    pub at_byte: u64,
+    pub whole_records: u64,
+    /// The repaired file (summary, index, footer), and the cut original.
+    pub repaired: Option<std::path::PathBuf>,
+    pub cut: Option<std::path::PathBuf>,
+}
+
+/// A log the recorder did not finish (it lacks its footer): the cut file
+/// moved to `flight.cut.mcap`, and `flight.mcap` written again from what it
+/// holds with summary, index and footer (and the viewers' channels), as
+/// `mcap recover` would. Says where the loop was and where the log ends.
+/// None if the log is whole or absent.
+fn repair(
+    graph: &Graph,
+    sc: &Scenario,
+    rd: &RunDir,
+    loop_step: u64,
+    say: &mut dyn FnMut(&str),
+) -> Option<LogEnd> {
+    let contents = atitude_runtime::log::read(&rd.log()).ok()?;
+    let tail = contents.tail.clone()?;
+    let step_s = atitude_model::ns_to_s(sc.params().base_step_ns());
+    let logged_step = atitude_runtime::log::messages::<atitude_msgs::Truth>(&contents.records)
+        .map(|t| t.header.step)
+        .max();
+    let logged_t_s = logged_step.map(|k| k as f64 * step_s);
+    let loop_step = loop_step.max(logged_step.unwrap_or(0));
+    let loop_t_s = loop_step as f64 * step_s;
+    let lost_s = loop_t_s - logged_t_s.unwrap_or(0.0);
+    say(&format!(
+        "flight log: not finished by the recorder: {tail}; it holds {} messages, the truth up to {}; the loop was at t = {loop_t_s:.1} s (step {loop_step}): {lost_s:.1} s of simulated time not logged",
+        contents.records.len(),
+        match (logged_t_s, logged_step) {
+            (Some(t), Some(k)) => format!("t = {t:.1} s (step {k})"),
+            _ => "no step".into(),
+        },
+    ));
+    let mut end = LogEnd {
+        loop_step,
+        loop_t_s,
+        logged_step,
+        logged_t_s,
+        lost_s,
+        messages: contents.records.len(),
+        why: tail.why.clone(),
+        at_byte: tail.at_byte,
+        whole_records: tail.whole_records,
+        repaired: None,
+        cut: None,
+    };
+    let (log, cut) = (rd.log(), rd.cut_log());
+    if let Err(e) = fs::rename(&log, &cut) {
+        say(&format!(
+            "warning: the log was not repaired: cannot move it to {}: {e}",
+            cut.display()
+        ));
+        return Some(end);
+    }
+    match atitude_runtime::log::compact(&log, graph, sc.ctl_steps(), &contents) {
+        Ok(()) => {
+            say(&format!(
+                "flight log repaired: {} (summary, index, footer; every whole record); the cut original: {}",
+                log.display(),
+                cut.display()
+            ));
+            end.repaired = Some(log);
+            end.cut = Some(cut);
+        }
+        Err(e) => {
+            // the cut file is the log again: readable to its last record
+            let back = fs::rename(&cut, &log);
+            say(&format!(
+                "warning: the log was not repaired ({}); {} is as the recorder left it{}",
+                atitude_runtime::exit::chain(&e),
+                log.display(),
+                match back {
+                    Ok(()) => String::new(),
+                    Err(e) => format!(" (at {}: {e})", cut.display()),
+                }
+            ));
+        }
+    }
+    Some(end)
+}
+
+/// `summary.json` of a run that did not end well: how it ended, and where
+/// its flight log stops.
+fn write_ended_summary(
+    rd: &RunDir,
+    outcome: &str,
+    role: Option<&str>,
+    log_end: Option<&LogEnd>,
+) -> anyhow::Result<()> {
+    let v = serde_json::json!({
+        "outcome": outcome,
+        "failed_role": role,
+        "flight_log": log_end,
+    });
+    let path = rd.dir.join("summary.json");
+    fs::write(&path, serde_json::to_string_pretty(&v)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 /// What the live viewer said it did (its `viewer.json`), in one line.
@@ -258,11 +409,8 @@ fn outputs(
     let t0 = Instant::now();
     let contents = atitude_runtime::log::read(&rd.log())?;
     tracing::debug!(s = t0.elapsed().as_secs_f64(), "log read");
-    if let Some((at, why)) = &contents.tail {
-        say(&format!(
-            "warning: {}: {why} at byte {at}",
-            rd.log().display()
-        ));
+    if let Some(t) = &contents.tail {
+        say(&format!("warning: {}: {t}", rd.log().display()));
     }
     let mut left_out = 0;
     let (compacted, done) = std::thread::scope(|s| {

@@ -18,6 +18,11 @@ impl RunDir {
     pub fn log(&self) -> PathBuf {
         self.dir.join("flight.mcap")
     }
+    /// The recorder's log as it was cut (a crash), kept beside the
+    /// repaired `flight.mcap`.
+    pub fn cut_log(&self) -> PathBuf {
+        self.dir.join("flight.cut.mcap")
+    }
     /// The scenario as every process reads it.
     pub fn scenario(&self) -> PathBuf {
         self.dir.join("scenario.toml")

@@ -158,8 +158,12 @@ pub struct Session<'s> {
     pub bar: Bar,
     injections: Vec<Injection>,
     logged_step: u64,
-    /// The newest step of the loop's clock seen on its stream (realtime).
-    loop_step: u64,
+    /// The newest step of the loop's clock seen on its stream.
+    pub loop_step: u64,
+    /// Where the loop's clock was when the recorder first ended other than
+    /// well (killed, failed, or stopped with the run), and what it had said
+    /// it had logged.
+    pub recorder_died: Option<(u64, u64)>,
     step_s: f64,
     polls: u64,
     /// The roles that died, in order, and their recovery.
@@ -203,6 +207,12 @@ impl<'s> Session<'s> {
                     .filter_map(|w| w.topic.visit(OpenTap(n, q)))
                     .collect()
             }
+            // lockstep: only where the loop's clock is, for what a dead
+            // recorder's log missed
+            (Some(n), false) => TopicId::Truth
+                .visit(OpenTap(n, atitude_runtime::role::queue_steps(sc)))
+                .into_iter()
+                .collect(),
             (None, true) => {
                 say(
                     "warning: the launcher has no iceoryx2 node: no progress bar and no hang watchdog in this run",
@@ -251,6 +261,7 @@ impl<'s> Session<'s> {
             injections,
             logged_step: 0,
             loop_step: 0,
+            recorder_died: None,
             step_s: atitude_model::ns_to_s(sc.params().base_step_ns()),
             polls: 0,
             restarts: Vec::new(),
@@ -318,21 +329,29 @@ impl<'s> Session<'s> {
         }
     }
 
-    /// A role still running after the end of the run, or one that has
-    /// stopped answering (realtime), with why.
-    fn stuck(&mut self, running: &dyn Fn(&str) -> bool) -> Option<(String, String)> {
-        let now = Instant::now();
+    /// What arrived on the taps: the loop's clock, and in realtime the
+    /// watchdog's view of every stream.
+    fn drain_taps(&mut self, now: Instant) {
         for t in self.taps.iter_mut() {
             if let Some((k, ended, t_pub)) = t.newest() {
                 if t.topic() == TopicId::Truth {
                     self.loop_step = self.loop_step.max(k);
                 }
-                self.watchdog.saw(t.topic(), k, ended, t_pub, now);
+                if self.realtime {
+                    self.watchdog.saw(t.topic(), k, ended, t_pub, now);
+                }
                 if ended {
                     self.run_ended.get_or_insert(now);
                 }
             }
         }
+    }
+
+    /// A role still running after the end of the run, or one that has
+    /// stopped answering (realtime), with why.
+    fn stuck(&mut self, running: &dyn Fn(&str) -> bool) -> Option<(String, String)> {
+        let now = Instant::now();
+        self.drain_taps(now);
         let late = |role: &str| {
             self.run_ended.is_some_and(|at| {
                 let extra = if Some(role) == self.recorder {
@@ -448,6 +467,9 @@ impl Watch for Session<'_> {
     }
     fn poll(&mut self, running: &dyn Fn(&str) -> bool) -> Poll {
         self.follow_progress();
+        if !self.realtime {
+            self.drain_taps(Instant::now());
+        }
         if self.realtime
             && let Some((role, why)) = self.stuck(running)
         {
@@ -473,6 +495,10 @@ impl Watch for Session<'_> {
                 self.say(&format!("{role}: {exit}"));
                 let (died, died_mono_ns) = (Instant::now(), atitude_runtime::monotonic_ns());
                 self.follow_progress();
+                if Some(role) == self.recorder && self.recorder_died.is_none() {
+                    self.drain_taps(died);
+                    self.recorder_died = Some((self.loop_step, self.logged_step));
+                }
                 self.restarts.push(Recovery {
                     role: role.to_string(),
                     ended: exit.to_string(),

@@ -15,12 +15,19 @@
 //!   recorder has finished, `atitude.recorded` ([`RECORDED`]): what it
 //!   received per topic;
 //! - written in two passes. While the loop runs, the recorder writes the
-//!   loop's channels in uncompressed chunks ([`Mode::Live`]), one finished
-//!   and handed to the OS at least every second of simulated time: a crash
-//!   of any process, the recorder included, leaves the file readable up to
-//!   its last chunk, at most a second of simulated time before it ([`read`]
-//!   reports and skips the damaged tail). When the run has ended, the
-//!   launcher rewrites it ([`compact`], [`Mode::Compact`]): zstd chunks,
+//!   loop's messages as they come, unchunked and uncompressed
+//!   ([`Mode::Live`]), and hands them to the OS only at record boundaries,
+//!   in one `write` each ([`Sink`]), at least every [`COMMIT_EVERY_NS`] of
+//!   simulated time and every [`COMMIT_EVERY_WALL`] of wall time: no record
+//!   whose length is not yet known is ever in the file, so a SIGKILL of any
+//!   process, the recorder included, leaves a file that every stream reader
+//!   (`@mcap/core`'s `McapStreamReader`, the Python `mcap` reader, [`read`])
+//!   reads to its last whole record. (A kill during a `write` of more than
+//!   a page can leave part of the last record: the readers then stop before
+//!   it, as at any end of a file without a footer.) What such a file lacks
+//!   (summary, index, footer) the launcher restores: [`repair`]. When the
+//!   run has ended, the launcher rewrites it ([`compact`],
+//!   [`Mode::Compact`]): zstd chunks,
 //!   and derived channels for viewers ([`crate::derive`]): the attitude as
 //!   `tf2_msgs/msg/TFMessage` on [`TF_TOPIC`] (orbit → body, orbit →
 //!   body_estimated), the paper's figures in degrees on [`FIGURES_TOPIC`],
@@ -31,8 +38,9 @@
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 use atitude_msgs as w;
 use atitude_msgs::graph::Graph;
@@ -52,9 +60,77 @@ pub const RECORDED: &str = "atitude.recorded";
 /// The first bytes of every MCAP file.
 pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
-/// Finish a chunk (and hand it to the OS) at least this often, in simulated
-/// time: what a crash may lose.
-pub const CHUNK_EVERY_NS: u64 = 1_000_000_000;
+/// Hand what the recorder has written to the OS at least this often, in
+/// simulated time (lockstep: what a crash may lose beyond what the recorder
+/// had not yet received)...
+pub const COMMIT_EVERY_NS: u64 = 500_000_000;
+
+/// ... and in wall time (realtime: at ×50, 5 ms is 0.25 s simulated).
+pub const COMMIT_EVERY_WALL: Duration = Duration::from_millis(5);
+
+/// The file under the MCAP writer. With `whole` (the recorder's log,
+/// [`Mode::Live`]) what the writer gives it is held in memory and handed to
+/// the OS only by [`Write::flush`], which the writer calls only between
+/// records (`mcap::Writer::flush`, `finish`): the file always ends at a
+/// record boundary, and never holds a record whose length field is still a
+/// placeholder (the writer's chunks, written directly to a seekable file,
+/// have one until the chunk is finished). Without `whole`, a buffered file.
+pub struct Sink {
+    file: File,
+    pending: Vec<u8>,
+    /// The file's position (where `pending` goes).
+    pos: u64,
+    whole: bool,
+}
+
+impl Sink {
+    fn new(file: File, whole: bool) -> Self {
+        Self {
+            file,
+            pending: Vec::with_capacity(1 << 18),
+            pos: 0,
+            whole,
+        }
+    }
+
+    /// One `write` (unless the disk takes less at a time) of what is held.
+    fn commit(&mut self) -> io::Result<()> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        let r = self.file.write_all(&self.pending);
+        // on an error (a full disk) the file may end in part of a record;
+        // the readers stop before it
+        self.pos = self.file.stream_position()?;
+        self.pending.clear();
+        r
+    }
+}
+
+impl Write for Sink {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        self.pending.extend_from_slice(buf);
+        if !self.whole && self.pending.len() >= 1 << 18 {
+            self.commit()?;
+        }
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        self.commit()
+    }
+}
+
+impl Seek for Sink {
+    fn seek(&mut self, to: SeekFrom) -> io::Result<u64> {
+        if to == SeekFrom::Current(0) {
+            return Ok(self.pos + self.pending.len() as u64);
+        }
+        self.commit()?;
+        self.pos = self.file.seek(to)?;
+        Ok(self.pos)
+    }
+}
 
 /// One logged message: its topic and its raw bytes (the `#[repr(C)]`
 /// payload, native endian).
@@ -142,8 +218,9 @@ pub enum WriteError {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
     /// As the recorder writes it while the loop runs: the loop's channels,
-    /// chunks uncompressed (a crash leaves them readable; compressing here
-    /// would take CPU from the loop on a small machine).
+    /// unchunked and uncompressed, handed to the OS at record boundaries
+    /// only (a crash leaves a file that reads to its last whole record;
+    /// compressing here would take CPU from the loop on a small machine).
     Live,
     /// As the launcher leaves it at the end of a run ([`compact`]): zstd
     /// chunks, and the derived channels for viewers.
@@ -152,7 +229,7 @@ pub enum Mode {
 
 /// Writes the flight log.
 pub struct FlightWriter {
-    mcap: mcap::Writer<BufWriter<File>>,
+    mcap: mcap::Writer<Sink>,
     /// The channel of each logged topic, by [`TopicId`] index.
     channels: Vec<Option<u16>>,
     derive: Option<Derive>,
@@ -161,9 +238,11 @@ pub struct FlightWriter {
     derived: Vec<crate::derive::Out>,
     records: u64,
     path: PathBuf,
-    /// Simulated time of the newest message, and of the last finished chunk.
+    /// Simulated time of the newest message, and of the last commit, and
+    /// when that was.
     newest_ns: u64,
-    chunked_ns: u64,
+    committed_ns: u64,
+    committed_at: Instant,
     buf: Vec<u8>,
 }
 
@@ -193,7 +272,7 @@ impl FlightWriter {
         let opts = match mode {
             // message indexes only speed up seeking, and the compaction
             // writes them; without, the recorder has less to do per chunk
-            Mode::Live => opts.compression(None).emit_message_indexes(false),
+            Mode::Live => opts.compression(None).use_chunks(false),
             // the loop is over: both cores may compress
             Mode::Compact => opts
                 .compression(Some(mcap::Compression::Zstd))
@@ -201,7 +280,7 @@ impl FlightWriter {
                 .chunk_size(Some(4 << 20)),
         };
         let mut mcap = opts
-            .create(BufWriter::with_capacity(1 << 18, file))
+            .create(Sink::new(file, mode == Mode::Live))
             .map_err(mio)?;
         let none = BTreeMap::new();
         let mut add = |s: ros2::Schema, topic: &str| -> mcap::McapResult<u16> {
@@ -227,6 +306,9 @@ impl FlightWriter {
             metadata,
         })
         .map_err(mio)?;
+        // the header, schemas, channels and metadata: from now on the file
+        // reads as an MCAP stream
+        mcap.flush().map_err(mio)?;
         Ok(Self {
             mcap,
             channels,
@@ -236,7 +318,8 @@ impl FlightWriter {
             records: 0,
             path: path.to_owned(),
             newest_ns: 0,
-            chunked_ns: 0,
+            committed_ns: 0,
+            committed_at: Instant::now(),
             buf: Vec::with_capacity(1024),
         })
     }
@@ -299,24 +382,24 @@ impl FlightWriter {
         Ok(())
     }
 
-    /// After a batch: finish the chunk and hand it to the OS if the log has
-    /// gone a second of simulated time past the last one ([`CHUNK_EVERY_NS`]).
-    pub fn batch_done(&mut self) -> Result<(), WriteError> {
-        if self.newest_ns >= self.chunked_ns + CHUNK_EVERY_NS {
-            self.chunked_ns = self.newest_ns;
-            self.mcap.flush().map_err(|source| WriteError::Mcap {
-                path: self.path.clone(),
-                source,
-            })?;
+    /// After a batch: hand what was written to the OS if the log has gone
+    /// [`COMMIT_EVERY_NS`] of simulated time, or [`COMMIT_EVERY_WALL`] of
+    /// wall time, past the last commit.
+    /// Whether it did.
+    pub fn batch_done(&mut self) -> Result<bool, WriteError> {
+        let due = self.newest_ns >= self.committed_ns + COMMIT_EVERY_NS
+            || self.committed_at.elapsed() >= COMMIT_EVERY_WALL;
+        if due {
+            self.write_out()?;
         }
-        Ok(())
+        Ok(due)
     }
 
-    /// Finish the chunk and hand everything written to the OS now: the file
-    /// then reads to the last message appended (the recorder, when the
-    /// loop has gone idle).
+    /// Hand everything written to the OS now: the file then reads to the
+    /// last message appended (the recorder, when the loop has gone idle).
     pub fn write_out(&mut self) -> Result<(), WriteError> {
-        self.chunked_ns = self.newest_ns;
+        self.committed_ns = self.newest_ns;
+        self.committed_at = Instant::now();
         self.mcap.flush().map_err(|source| WriteError::Mcap {
             path: self.path.clone(),
             source,
@@ -342,7 +425,7 @@ impl FlightWriter {
             source,
         };
         out.flush().map_err(io)?;
-        out.get_ref().sync_all().map_err(io)
+        out.file.sync_all().map_err(io)
     }
 
     /// Write a metadata record `name` (the recorder's counts at the end,
@@ -428,17 +511,58 @@ pub enum LogError {
     Magic { path: PathBuf },
 }
 
+/// Where and why a log that was not finished stops: it lacks its footer
+/// (the recorder did not finish it), and may end in a damaged record.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Tail {
+    /// Where the reading stopped: the first byte of the damaged record, or
+    /// the file's size if it ends at a record boundary.
+    pub at_byte: u64,
+    /// Whole top-level records before it (the header, schemas, channels,
+    /// metadata and messages of an unchunked live log; chunks in others).
+    pub whole_records: u64,
+    /// What is wrong.
+    pub why: String,
+}
+
+impl std::fmt::Display for Tail {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} at byte {}, after {} whole records",
+            self.why, self.at_byte, self.whole_records
+        )
+    }
+}
+
 /// What was read from a log.
 #[derive(Debug)]
 pub struct LogContents {
     pub records: Vec<Record>,
-    /// Set if the file ends early or in a damaged record (a crash): the
-    /// byte count and what is wrong. Everything before it was read.
-    pub tail: Option<(u64, String)>,
+    /// Set if the file ends early or in a damaged record (a crash).
+    /// Everything before it was read.
+    pub tail: Option<Tail>,
     /// The run's metadata (`atitude`), if the file holds it.
     pub metadata: BTreeMap<String, String>,
     /// What the recorder received per topic ([`RECORDED`]), if it finished.
     pub recorded: BTreeMap<String, String>,
+}
+
+/// The offset of the `n`th top-level record (0: the first after the magic),
+/// from the records' own lengths; at most the file's size.
+fn record_start(bytes: &[u8], n: u64) -> u64 {
+    let end = bytes.len() as u64;
+    let mut at = MAGIC.len() as u64;
+    for _ in 0..n {
+        let Some(len) = bytes
+            .get(at as usize + 1..at as usize + 9)
+            .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+        else {
+            return end;
+        };
+        at = at.saturating_add(9).saturating_add(len).min(end);
+    }
+    at
 }
 
 /// Read a whole flight log: the loop's messages (the derived channels are
@@ -459,6 +583,12 @@ pub fn read(path: &Path) -> Result<LogContents, LogError> {
     let mut recorded = BTreeMap::new();
     let opts = mcap::read::Options::IgnoreEndMagic.into();
     let mut footer = false;
+    let mut whole = 0u64;
+    let damaged = |whole: u64, why: String| Tail {
+        at_byte: record_start(&bytes, whole),
+        whole_records: whole,
+        why,
+    };
     match mcap::read::LinearReader::new_with_options(&bytes, opts) {
         Ok(recs) => {
             for r in recs {
@@ -472,17 +602,18 @@ pub fn read(path: &Path) -> Result<LogContents, LogError> {
                     Ok(mcap::records::Record::Footer(_)) => footer = true,
                     Ok(_) => {}
                     Err(e) => {
-                        tail = Some((bytes.len() as u64, e.to_string()));
+                        tail = Some(damaged(whole, format!("a damaged record ({e})")));
                         break;
                     }
                 }
+                whole += 1;
             }
         }
-        Err(e) => tail = Some((bytes.len() as u64, e.to_string())),
+        Err(e) => tail = Some(damaged(0, e.to_string())),
     }
     if !footer && tail.is_none() {
-        tail = Some((
-            bytes.len() as u64,
+        tail = Some(damaged(
+            whole,
             "the file ends before its footer (the recorder did not finish it)".into(),
         ));
     }
@@ -499,14 +630,14 @@ pub fn read(path: &Path) -> Result<LogContents, LogError> {
                         }
                     }
                     Err(e) => {
-                        tail.get_or_insert((bytes.len() as u64, e.to_string()));
+                        tail.get_or_insert_with(|| damaged(whole, e.to_string()));
                         break;
                     }
                 }
             }
         }
         Err(e) => {
-            tail.get_or_insert((bytes.len() as u64, e.to_string()));
+            tail.get_or_insert_with(|| damaged(whole, e.to_string()));
         }
     }
     Ok(LogContents {
@@ -624,7 +755,7 @@ mod tests {
     }
 
     #[test]
-    fn every_message_reads_back_bit_for_bit_and_a_crashed_file_up_to_its_last_chunk() {
+    fn every_message_reads_back_bit_for_bit_and_a_crashed_file_up_to_its_last_record() {
         let dir = scratch("rw");
         let path = dir.join("f.mcap");
         assert_eq!(write(&path, 30, false), 90);
@@ -656,23 +787,42 @@ mod tests {
             assert!(topics.contains(&t), "{topics:?}");
         }
         assert!(bytes.len() as u64 > live / 10, "{} of {live}", bytes.len());
-        // a crash: the chunks finished at 1 s and 2 s (steps 0–20) are on
-        // disk, the rest was still in the writer
+        // a crash: what was handed to the OS is on disk, at least every
+        // 0.5 s of simulated time (steps 0–25; more if the test was slow
+        // enough for a commit by wall time), the rest was still in the
+        // writer
         assert_eq!(write(&path, 30, true), 90);
         let c = read(&path).unwrap();
         let steps: Vec<u64> = messages::<Gyro>(&c.records)
             .map(|g| g.header.step)
             .collect();
-        assert_eq!(steps, (0..=20).collect::<Vec<_>>());
-        assert!(c.tail.is_some());
-        // cut anywhere: whole chunks are read, in order, and the tail is
-        // reported; never an error or a panic
+        let on_disk = steps.len() as u64;
+        assert!((26..30).contains(&on_disk), "{steps:?}");
+        assert_eq!(steps, (0..on_disk).collect::<Vec<_>>());
+        // it ends at a record boundary: no damaged record, only no footer
+        let t = c.tail.as_ref().expect("no footer");
+        assert_eq!(t.at_byte, std::fs::metadata(&path).unwrap().len(), "{t}");
+        assert!(t.why.contains("footer"), "{t}");
+        // header, 2 × (schema, channel) per logged topic, metadata, messages
+        let logged = LOOP.logged().len() as u64;
+        assert_eq!(t.whole_records, 1 + 2 * logged + 1 + 3 * on_disk, "{t}");
+        // cut anywhere: whole messages are read, in order, and the tail
+        // names the first byte of the record cut short; never an error or
+        // a panic
         let bytes = std::fs::read(&path).unwrap();
         let mut seen = Vec::new();
+        let mut starts = Vec::new();
         for cut in MAGIC.len()..bytes.len() {
             std::fs::write(&path, &bytes[..cut]).unwrap();
             let c = read(&path).unwrap();
-            assert!(c.tail.is_some(), "cut at {cut}");
+            let t = c.tail.expect("cut short");
+            assert!(t.at_byte <= cut as u64, "cut at {cut}: {t}");
+            if t.at_byte < cut as u64 {
+                assert!(t.why.contains("damaged"), "cut at {cut}: {t}");
+            }
+            if starts.last() != Some(&t.at_byte) {
+                starts.push(t.at_byte);
+            }
             let steps: Vec<u64> = messages::<Gyro>(&c.records)
                 .map(|g| g.header.step)
                 .collect();
@@ -685,10 +835,14 @@ mod tests {
                 seen.push(steps.len());
             }
         }
-        // whole messages: in uncompressed chunks, each one, in order
+        // every whole record is read: each one, in order
         assert_eq!(seen.first(), Some(&0));
-        assert_eq!(seen.last(), Some(&21));
+        assert_eq!(seen.last(), Some(&(on_disk as usize)));
         assert!(seen.windows(2).all(|w| w[0] < w[1]), "{seen:?}");
+        // the damaged record is named where it starts: at every record's
+        // first byte, the last whole record's end
+        assert_eq!(starts.len() as u64, t.whole_records, "{starts:?}");
+        assert!(starts.windows(2).all(|w| w[0] < w[1]), "{starts:?}");
         std::fs::write(&path, &bytes[..bytes.len() * 3 / 4]).unwrap();
         let c = read(&path).unwrap();
         let files = export_csv(&c.records, &dir).unwrap();

@@ -415,13 +415,6 @@ impl Scenario {
                 return Err(bad("runtime.cpus", v, "names a CPU twice"));
             }
         }
-        if rt.recorder_lag_periods == 0 {
-            return Err(bad(
-                "runtime.recorder_lag_periods",
-                "0".into(),
-                "must be at least 1",
-            ));
-        }
         Ok(())
     }
 

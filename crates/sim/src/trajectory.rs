@@ -5,7 +5,7 @@
 
 use std::io::{self, Write};
 
-use atitude_model::{DEG, DEG_PER_H, ns_to_s};
+use atitude_model::{DEG, DEG_PER_H, Nanos};
 
 use crate::harness::{Observer, StepRecord};
 
@@ -92,7 +92,8 @@ impl<W: Write> Observer for Trajectory<W> {
         let l = &mut self.line;
         let num = &mut self.num;
         l.clear();
-        l.push_str(num.format(ns_to_s(t.t_ns)));
+        // exact: the integer nanoseconds, not a binary fraction of them
+        let _ = write!(l, "{}", Nanos(t.t_ns));
         let mut put = |v: f64| {
             l.push(',');
             l.push_str(num.format(v));
@@ -160,6 +161,8 @@ mod tests {
             row[i].parse::<f64>().expect("a number")
         };
         assert_eq!(col("t_s"), 6180.1);
+        // the time as its nanoseconds say it, no binary-fraction digits
+        assert_eq!(row[0], "6180.1");
         let q = ["q_bi_w", "q_bi_x", "q_bi_y", "q_bi_z"].map(col);
         let w = ["wx_bi_rps", "wy_bi_rps", "wz_bi_rps"].map(col);
         let u = ["ux_nm", "uy_nm", "uz_nm"].map(col);

@@ -6,7 +6,7 @@
 //! never runs more than a few control periods ahead of what is written.
 
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use atitude_msgs::graph::{LOOP, Rate, Visit};
 use atitude_msgs::{FLAG_FLUSHED, Message, Progress, TopicId};
@@ -75,17 +75,25 @@ struct Status {
     done: bool,
 }
 
+/// What is on disk: every stream up to step `count − 1` (the slowest
+/// stream's count at the last commit).
+struct OnDisk {
+    count: u64,
+    /// Steps of a control period: the log is handed to the OS at least
+    /// whenever the slowest stream passes a control instant, where the
+    /// lockstep plant waits for it.
+    ctl: u64,
+}
+
 fn batch(
     ctx: &Ctx,
     streams: &mut [Box<dyn Stream>],
     log: &mut FlightWriter,
+    disk: &mut OnDisk,
 ) -> Result<Status, RunError> {
     let mut n = 0;
     for s in streams.iter_mut() {
         n += s.take(ctx, log)?;
-    }
-    if n > 0 {
-        log.batch_done().map_err(|e| io_err(ctx, e))?;
     }
     let slowest = streams
         .iter()
@@ -93,6 +101,21 @@ fn batch(
         .map(|s| (s.topic(), s.received()))
         .min_by_key(|c| c.1)
         .unwrap_or((TopicId::Truth, 0));
+    if n > 0 {
+        let count = slowest.1;
+        // a control instant passed: steps 0 … count − 1 hold more of them
+        // than what is on disk
+        let instants = |c: u64| c.div_ceil(disk.ctl.max(1));
+        let instant = instants(count) > instants(disk.count);
+        let committed = if instant {
+            log.write_out().map(|()| true)
+        } else {
+            log.batch_done()
+        };
+        if committed.map_err(|e| io_err(ctx, e))? {
+            disk.count = count;
+        }
+    }
     Ok(Status {
         arrived: n,
         slowest,
@@ -118,16 +141,22 @@ pub fn run(ctx: &Ctx, path: &Path) -> Result<(), RoleError> {
         .unzip();
     let mut progress = ctx.output::<Progress>()?;
     let lr: Vec<&Listener<Ipc>> = listeners.iter().collect();
+    let mut disk = OnDisk {
+        count: 0,
+        ctl: ctx.sc.ctl_steps(),
+    };
     ctx.announce_until(TopicId::Truth, &lr, || {
-        Ok(batch(ctx, &mut streams, &mut log)?.arrived > 0)
+        Ok(batch(ctx, &mut streams, &mut log, &mut disk)?.arrived > 0)
     })?;
     let mut reported = 0u64;
-    // in realtime the recorder is off the hot path: it drains on a 10 ms
-    // tick instead of waking on every message; in lockstep it also wakes
-    // on a tick, to see that the loop has gone idle
+    // in realtime the recorder is off the hot path: it drains on a tick
+    // instead of waking on every message, and hands what it drained to the
+    // OS (at ×50, 5 ms is 0.25 s of simulated time that a crash can lose);
+    // in lockstep it also wakes on a tick, to see that the loop has gone
+    // idle
     let (cfg, wake) = if ctx.realtime() {
         let cfg = CycleCfg {
-            tick: Some(Duration::from_millis(10)),
+            tick: Some(crate::log::COMMIT_EVERY_WALL),
             ..ctx.cfg.clone()
         };
         (cfg, Vec::new())
@@ -142,19 +171,25 @@ pub fn run(ctx: &Ctx, path: &Path) -> Result<(), RoleError> {
     cycle(&cfg, &wake, || {
         // the clock is read only where the idle flush is on (lockstep)
         let started = if idle.on { crate::monotonic_ns() } else { 0 };
-        let s = batch(ctx, &mut streams, &mut log)?;
+        let s = batch(ctx, &mut streams, &mut log, &mut disk)?;
         if s.done {
             return Ok(Flow::Done);
         }
         let (topic, count) = s.slowest;
         let flushed = idle.after_batch(s.arrived > 0, started, &mut log);
         let flushed = flushed.map_err(|e| io_err(ctx, e))?;
-        if count > reported || flushed.is_some() {
-            reported = reported.max(count);
+        if flushed.is_some() {
+            disk.count = count;
+        }
+        // the progress is what is on disk: the lockstep plant runs at most
+        // its lag ahead of what a crash leaves in the file
+        let on_disk = disk.count;
+        if on_disk > reported || flushed.is_some() {
+            reported = reported.max(on_disk);
             let mut pmsg = Progress::zeroed();
             pmsg.header = match flushed {
-                Some(drained_at) => header(count.max(1) - 1, 0, drained_at, FLAG_FLUSHED),
-                None => header(count - 1, 0, 0, 0),
+                Some(drained_at) => header(on_disk.max(1) - 1, 0, drained_at, FLAG_FLUSHED),
+                None => header(on_disk - 1, 0, 0, 0),
             };
             pmsg.records = log.records();
             progress.publish(pmsg).map_err(|e| ctx.port(e))?;
