@@ -518,12 +518,86 @@ exit $rc"#;
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// What tests/node/foxglove_live.mjs (`FoxgloveClient` of
+/// `@foxglove/ws-protocol` 0.8.0, offering `foxglove.websocket.v1` only)
+/// got from the live view: a handshake with a protocol the server does not
+/// speak refused with HTTP 400 and a text naming it and the ones it speaks;
+/// then the connection under the protocol's first name, the `time`
+/// capability, the channels the Python client saw, every message decoded
+/// with its advertised schema, time messages in simulated time (base-step
+/// multiples, never going back, up to where the truth it got had come: the
+/// viewer sends each with the truth of its time, on the same socket), and
+/// close code 1000 in answer to its close.
+fn foxglove_client_was_served(o: &std::process::Output, advertised: &[&str]) {
+    assert!(
+        o.status.success(),
+        "FoxgloveClient: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let c: Value = serde_json::from_slice(&o.stdout).expect("the FoxgloveClient's JSON");
+    assert_eq!(c["refused"]["status"], 400, "{}", c["refused"]);
+    let text = c["refused"]["text"].as_str().unwrap_or("");
+    assert!(
+        text.contains("mqtt") && text.contains("foxglove.sdk.v1") && !text.contains("Missing"),
+        "{text}"
+    );
+    assert_eq!(c["subprotocol"], "foxglove.websocket.v1");
+    assert!(!c["timed_out"].as_bool().unwrap_or(true), "{c}");
+    let caps = c["capabilities"].as_array().expect("capabilities");
+    assert!(caps.iter().any(|x| x == "time"), "{caps:?}");
+    let mut theirs: Vec<&str> = c["advertised"]
+        .as_array()
+        .expect("advertised")
+        .iter()
+        .filter_map(|a| a["topic"].as_str())
+        .collect();
+    let mut ours = advertised.to_vec();
+    theirs.sort_unstable();
+    ours.sort_unstable();
+    assert_eq!(theirs, ours);
+    assert_eq!(c["undecodable"], serde_json::json!([]), "{c}");
+    let decoded = |t: &str| c["decoded"][t].as_u64().unwrap_or(0);
+    assert!(decoded("/atitude/estimate") >= 100, "{}", c["decoded"]);
+    for t in ["/atitude/truth", "/atitude/gyro", "/atitude/tf"] {
+        assert!(decoded(t) > 0, "{t}: {}", c["decoded"]);
+    }
+    let ns = |key: &str| -> Vec<u64> {
+        c[key]
+            .as_array()
+            .expect(key)
+            .iter()
+            .filter_map(|x| x.as_str()?.parse().ok())
+            .collect()
+    };
+    let (times, truth) = (ns("times_ns"), ns("truth_t_ns"));
+    let step_ns = common::scenario("launch/realtime.toml")
+        .params()
+        .base_step_ns();
+    assert!(times.len() >= 10, "{times:?}");
+    assert!(times.windows(2).all(|w| w[1] >= w[0]), "{times:?}");
+    assert!(times.last() > times.first(), "{times:?}");
+    assert!(
+        times
+            .iter()
+            .all(|t| t % step_ns == 0 && *t <= 300_000_000_000),
+        "{times:?}"
+    );
+    let (newest_time, newest_truth) = (times[times.len() - 1], *truth.iter().max().expect("truth"));
+    assert!(
+        newest_time.abs_diff(newest_truth) <= 20_000_000_000,
+        "time {newest_time} ns, truth {newest_truth} ns"
+    );
+    assert_eq!(c["close_code"], 1000, "{c}");
+}
+
 /// `atitude run --live` answers a real client: a Python program that knows
 /// only the Foxglove WebSocket protocol (the `websockets` package) and the
 /// ROS 2 decoder connects during a realtime run (paced 20×, 15 s of wall
 /// time), subscribes to the estimate and the frames, decodes at least 100
-/// messages of each and disconnects while the run goes on. The run ends
-/// well, and the viewer counts what it sent that client. In lockstep the
+/// messages of each and disconnects while the run goes on; beside it the
+/// `FoxgloveClient` of `@foxglove/ws-protocol` does all of
+/// [`foxglove_client_was_served`]. The run ends well, and the viewer
+/// counts what it sent the clients. In lockstep the
 /// viewer changes nothing: the trajectory is the same to the byte. (What
 /// the viewer costs the realtime loop's deadlines is the telemetry
 /// bench's, `cargo bench --workspace --bench telemetry`: a test cannot
@@ -554,6 +628,14 @@ fn the_live_view_answers_a_foxglove_client_and_holds_nobody() {
         "atitude run --live",
     );
     let pid = child.id();
+    // beside it, the client Foxglove and Lichtblick are built on
+    let js = common::spawn(
+        common::node()
+            .arg("foxglove_live.mjs")
+            .arg(format!("ws://{addr}"))
+            .arg("100"),
+        "tests/node/foxglove_live.mjs",
+    );
     let client = common::output(
         Command::new(python())
             .arg(root().join("tests/python/foxglove_client.py"))
@@ -562,6 +644,7 @@ fn the_live_view_answers_a_foxglove_client_and_holds_nobody() {
             .args(["/atitude/estimate", "/atitude/tf"]),
         "the Foxglove client",
     );
+    let js = wait_or_kill(js, common::DEADLINE, "the FoxgloveClient");
     let o = wait_or_kill(child, common::DEADLINE, "atitude run --live");
     let (stdout, stderr) = (
         String::from_utf8_lossy(&o.stdout),
@@ -619,11 +702,12 @@ fn the_live_view_answers_a_foxglove_client_and_holds_nobody() {
         steps.last()
     );
     // the viewer's account of it
+    foxglove_client_was_served(&js, &advertised);
     let v = common::json(&with.join("viewer.json"));
-    assert_eq!(v["clients_total"].as_u64(), Some(1));
+    assert_eq!(v["clients_total"].as_u64(), Some(2));
     let got = decoded("/atitude/estimate") + decoded("/atitude/tf");
     assert!(v["clients"][0]["sent"].as_u64() >= Some(got), "{v}");
-    assert!(stdout.contains("live view: 1 client(s)"), "{stdout}");
+    assert!(stdout.contains("live view: 2 client(s)"), "{stdout}");
 
     // lockstep: the same trajectory with and without the viewer
     let nominal = root().join("launch/nominal.toml");

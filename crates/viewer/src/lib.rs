@@ -7,6 +7,14 @@
 //!   `/atitude/latency` ([`atitude_runtime::derive`]), so the run folder's
 //!   `foxglove-layout.json` works on the live view as on the file. The log
 //!   time of a message is its simulated time.
+//! - The `time` capability: the newest truth's simulated time goes to the
+//!   clients as time messages (at most [`TIME_RATE_HZ`] a wall second, and
+//!   at the last step), so a viewer's plots run on simulated time live as
+//!   they do on the file.
+//! - The user's address is a relay's ([`front`]) before the server: it
+//!   takes clients that offer `foxglove.websocket.v1` only, refuses a wrong
+//!   handshake with a text that says why, and answers a client's close
+//!   frame, which the crate does not.
 //! - It never holds the loop: it reads every topic sampled (iceoryx2
 //!   overwrites its oldest samples if it falls behind, and it counts them),
 //!   and hands messages to the server without waiting; the server queues
@@ -28,11 +36,13 @@ use std::net::SocketAddr;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Instant;
 
+pub mod front;
+
 use atitude_msgs::graph::{Graph, RoleSpec};
 use atitude_msgs::{Header, Layout, TopicId, ros2};
 use atitude_runtime::derive::{Derive, Derived, Out};
 use atitude_runtime::log::channel_topic;
-use foxglove::websocket::{ChannelView, Client, ServerListener};
+use foxglove::websocket::{Capability, ChannelView, Client, ServerListener};
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
 use serde::Serialize;
 
@@ -41,6 +51,9 @@ pub const DEFAULT_ADDR: &str = atitude_msgs::graph::VIEWER_ADDR;
 
 /// Messages per second per channel at most, unless told.
 pub const DEFAULT_MAX_RATE_HZ: f64 = 200.0;
+
+/// Time messages (the loop's simulated time) per wall second at most.
+pub const TIME_RATE_HZ: f64 = 50.0;
 
 /// Messages the server queues per client before it drops that client's
 /// oldest.
@@ -62,6 +75,12 @@ pub enum ViewerError {
         topic: String,
         #[source]
         source: foxglove::FoxgloveError,
+    },
+    #[error("cannot serve the live view on {addr}")]
+    Listen {
+        addr: SocketAddr,
+        #[source]
+        source: std::io::Error,
     },
     #[error("cannot start the live view's runtime")]
     Runtime(#[source] std::io::Error),
@@ -252,6 +271,8 @@ pub struct Live {
     derived: Vec<Served>,
     derive: Derive,
     listener: Arc<Listener>,
+    /// How often the simulated time goes to the clients.
+    time_limit: Limit,
     /// The step after the newest truth served.
     next_truth: u64,
     buf: Vec<u8>,
@@ -324,16 +345,29 @@ impl Live {
             .map(|d| channel(&ctx, d.topic(), d.schema(graph), max_rate_hz))
             .collect::<Result<Vec<_>, _>>()?;
         let listener = Arc::new(Listener::default());
+        // the user's address is the front door's ([`front`]); the server
+        // listens on a loopback port of its own behind it
+        let listen = |source| ViewerError::Listen { addr: sa, source };
+        let front = std::net::TcpListener::bind(sa).map_err(listen)?;
+        front.set_nonblocking(true).map_err(listen)?;
+        let addr = front.local_addr().map_err(listen)?;
         let server = WebSocketServer::new()
             .name(name)
-            .bind(sa.ip().to_string(), sa.port())
+            .bind("127.0.0.1", 0)
             .context(&ctx)
             .listener(listener.clone())
             .message_backlog_size(BACKLOG)
+            // the loop's simulated time, so that a viewer's plots run on it
+            .capabilities([Capability::Time])
             .tokio_runtime(runtime.handle())
             .start_blocking()
             .map_err(|source| ViewerError::Bind { addr: sa, source })?;
-        let addr = SocketAddr::new(sa.ip(), server.port());
+        let behind = SocketAddr::from(([127, 0, 0, 1], server.port()));
+        let front = {
+            let _in = runtime.enter();
+            tokio::net::TcpListener::from_std(front).map_err(listen)?
+        };
+        runtime.spawn(front::serve(front, behind));
         Ok(Self {
             _runtime: runtime,
             _context: ctx,
@@ -343,6 +377,7 @@ impl Live {
             derived,
             derive: Derive::new(graph, period_steps),
             listener,
+            time_limit: Limit::new(TIME_RATE_HZ),
             next_truth: 0,
             buf: Vec::with_capacity(1024),
             out: Vec::new(),
@@ -361,8 +396,16 @@ impl Live {
         let Some(h) = Header::from_bytes(&bytes[..bytes.len().min(size_of::<Header>())]) else {
             return;
         };
-        if topic == TopicId::Truth {
-            self.next_truth = self.next_truth.max(h.step + 1);
+        if topic == TopicId::Truth && h.step + 1 > self.next_truth {
+            self.next_truth = h.step + 1;
+            // the loop's clock: the newest truth's simulated time, at most
+            // TIME_RATE_HZ times a (wall) second, and its last step
+            let last = h.flags & atitude_msgs::FLAG_LAST != 0;
+            if (self.time_limit.allow(now) || last)
+                && let Some(s) = &self.server
+            {
+                s.broadcast_time(h.t_sim_ns);
+            }
         }
         self.out.clear();
         self.derive.of(topic, bytes, &mut self.out);
