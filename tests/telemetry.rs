@@ -277,7 +277,9 @@ fn json_lines(o: &std::process::Output, what: &str) -> Vec<Value> {
 /// same messages. The launcher's repaired `flight.mcap` reads in the Python
 /// indexed reader (summary, chunk index, footer) with every one of them.
 /// The run names the recorder and says where the loop was and where the
-/// log ends (`summary.json` `flight_log`); in lockstep the log ends at most
+/// log ends (`summary.json` `flight_log`), beside the summary and the
+/// trajectory of what the log holds (`atitude report` works on the
+/// folder); in lockstep the log ends at most
 /// (recorder_lag_periods + 1) control periods before the loop, which the
 /// plant's wait for the recorder's on-disk progress bounds however loaded
 /// the machine is (docs/runtime.md §4). The realtime loss depends on the
@@ -416,6 +418,29 @@ fn a_recorder_killed_at_any_moment_leaves_a_log_every_reader_reads() {
                 loop_step - logged <= bound_steps,
                 "{what}: the log ends {} steps before the loop, more than (lag + 1) control periods ({bound_steps} steps): {end}",
                 loop_step - logged
+            );
+        }
+        // and what the log holds, summarised as after a run that went well
+        let v = common::json(&out.join("summary.json"));
+        assert_eq!(v["outcome"], "failed", "{what}");
+        assert_eq!(v["failed_role"], "recorder", "{what}");
+        assert!(v["pointing_p997_deg"].is_array(), "{what}: {v}");
+        let traj = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory.csv");
+        let last_t: f64 = traj
+            .lines()
+            .last()
+            .and_then(|l| l.split(',').next()?.parse().ok())
+            .expect("a row");
+        assert!(
+            last_t <= end["logged_t_s"].as_f64().unwrap_or(0.0),
+            "{what}: {last_t}"
+        );
+        if i == 0 {
+            let o = common::output(common::atitude().arg("report").arg(out), "atitude report");
+            assert!(
+                o.status.success(),
+                "{what}: report: {}",
+                String::from_utf8_lossy(&o.stderr)
             );
         }
         let lost = end["lost_s"].as_f64().expect("lost_s");

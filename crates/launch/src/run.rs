@@ -202,8 +202,22 @@ pub fn run_observed(
             Some((role, _)) => ("failed", Some(role.as_str())),
             None => ("timed out", None),
         };
-        // (a full disk may refuse it too: the run's own error comes first)
-        if let Err(e) = write_ended_summary(&rd, outcome, role, log_end.as_ref()) {
+        // what the log holds, as after a run that went well, so that
+        // `atitude report` works on the folder; then how the run ended (a
+        // full disk may refuse either: the run's own error comes first)
+        let logged = match log_end.as_ref().filter(|e| e.repaired.is_some()) {
+            Some(end) => match logged_outputs(sc, &rd, end) {
+                Ok(()) => true,
+                Err(e) => {
+                    say(&format!(
+                        "warning: no trajectory or summary of what was logged: {e:#}"
+                    ));
+                    false
+                }
+            },
+            None => false,
+        };
+        if let Err(e) = write_ended_summary(&rd, outcome, role, log_end.as_ref(), logged) {
             say(&format!("warning: {e:#}"));
         }
     }
@@ -350,20 +364,59 @@ fn repair(
     Some(end)
 }
 
+/// `trajectory.csv` and `summary.{txt,json}` of what a repaired log holds
+/// (the steps up to the cut), as [`outputs`] writes them after a run that
+/// went well.
+fn logged_outputs(sc: &Scenario, rd: &RunDir, log_end: &LogEnd) -> anyhow::Result<()> {
+    let contents = atitude_runtime::log::read(&rd.log())?;
+    // the run as far as the log goes: its last truth is its last step, and
+    // the streams' last steps differ by what was in flight (lenient: such
+    // steps are left out)
+    let mut cut = sc.clone();
+    cut.duration_s = log_end.logged_t_s.unwrap_or(0.0);
+    runlog::outputs(&cut, Some(&rd.dir), |obs| {
+        runlog::replay(&contents.records, cut.n_steps(), true, obs)?;
+        Ok(())
+    })?;
+    Ok(())
+}
+
 /// `summary.json` of a run that did not end well: how it ended, and where
-/// its flight log stops.
+/// its flight log stops; beside the summary of what was logged, if
+/// [`logged_outputs`] wrote one just now (`logged`).
 fn write_ended_summary(
     rd: &RunDir,
     outcome: &str,
     role: Option<&str>,
     log_end: Option<&LogEnd>,
+    logged: bool,
 ) -> anyhow::Result<()> {
-    let v = serde_json::json!({
-        "outcome": outcome,
-        "failed_role": role,
-        "flight_log": log_end,
-    });
     let path = rd.dir.join("summary.json");
+    let mut v = logged
+        .then(|| fs::read_to_string(&path).ok())
+        .flatten()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .filter(serde_json::Value::is_object)
+        .unwrap_or_else(|| serde_json::json!({}));
+    v["outcome"] = outcome.into();
+    v["failed_role"] = role.into();
+    v["flight_log"] = serde_json::to_value(log_end)?;
+    if logged && let Some(e) = log_end {
+        use std::io::Write as _;
+        let txt = rd.dir.join("summary.txt");
+        let mut f = fs::OpenOptions::new()
+            .append(true)
+            .open(&txt)
+            .with_context(|| format!("writing {}", txt.display()))?;
+        writeln!(
+            f,
+            "the run {outcome}{}: this summary covers what its flight log holds, to t = {:.1} s; the loop was at t = {:.1} s",
+            role.map(|r| format!(" (`{r}`)")).unwrap_or_default(),
+            e.logged_t_s.unwrap_or(0.0),
+            e.loop_t_s
+        )
+        .with_context(|| format!("writing {}", txt.display()))?;
+    }
     fs::write(&path, serde_json::to_string_pretty(&v)? + "\n")
         .with_context(|| format!("writing {}", path.display()))
 }
