@@ -458,6 +458,108 @@ fn a_recorder_killed_at_any_moment_leaves_a_log_every_reader_reads() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Every process of a run SIGKILLed at once, the launcher with them (as
+/// `kill -9 -PGID` or a crash of the machine's session would), at 4 moments
+/// of realtime ×50 runs drawn with a seeded RNG: no one is left to repair
+/// the log, and the file the recorder left reads to its last whole record
+/// in the Python `mcap` and `@mcap/core` stream readers and in `atitude
+/// export`, the same messages in each. The moment is the launcher's: when
+/// it says it sent a SIGSTOP (a hang of the Sun, at the drawn time; the
+/// loop and the recorder go on without it), the test kills the process
+/// group. `atitude clean` then removes what iceoryx2 left of the dead
+/// processes, and nothing is left.
+#[test]
+fn every_process_killed_at_once_leaves_a_log_the_stream_readers_read() {
+    use rand::{RngExt, SeedableRng};
+    use std::io::BufRead as _;
+    let _one = serial();
+    let dir = scratch("telemetry-all");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(47);
+    let realtime = std::fs::read_to_string(root().join("launch/realtime.toml")).expect("scenario");
+    let mut logs = Vec::new();
+    for i in 0..4 {
+        let at_s: f64 = rng.random_range(1.0..30.0);
+        let scenario = dir.join(format!("all-{i}.toml"));
+        std::fs::write(
+            &scenario,
+            format!("{realtime}\n[[faults]]\nkind = \"hang\"\nrole = \"sun\"\nat_s = {at_s}\n"),
+        )
+        .expect("scenario");
+        let out = dir.join(format!("run-{i}"));
+        let mut child = common::spawn(
+            common::atitude()
+                .arg("run")
+                .arg(&scenario)
+                .arg("--out")
+                .arg(&out)
+                .args(["--duration", "40"]),
+            "atitude run",
+        );
+        let pid = child.id();
+        // the launcher's event lines, until the one of the hang (or its end)
+        let stdout = child.stdout.take().expect("piped");
+        let said = std::io::BufReader::new(stdout)
+            .lines()
+            .map_while(Result::ok)
+            .any(|l| l.contains("injected fault: SIGSTOP"));
+        // SAFETY: the group is the launcher's own (common::spawn), with every
+        // process it started
+        unsafe { libc::kill(-(pid as i32), libc::SIGKILL) };
+        let o = wait_or_kill(child, common::DEADLINE, "the killed run");
+        assert!(
+            said,
+            "run {i}: no hang was injected: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let c = common::output(common::atitude().arg("clean"), "atitude clean");
+        assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
+        nothing_left(pid, &out);
+        logs.push(out.join("flight.mcap").to_string_lossy().into_owned());
+    }
+    let py = json_lines(
+        &common::output(
+            Command::new(python())
+                .arg(root().join("tests/python/mcap_cut.py"))
+                .arg("stream")
+                .args(&logs),
+            "tests/python/mcap_cut.py",
+        ),
+        "mcap_cut.py",
+    );
+    let js = json_lines(
+        &common::output(
+            common::node().arg("mcap_stream.mjs").args(&logs),
+            "tests/node/mcap_stream.mjs",
+        ),
+        "mcap_stream.mjs",
+    );
+    for (i, log) in logs.iter().enumerate() {
+        let (p, j) = (&py[i], &js[i]);
+        assert_eq!(p["end"], "end of file", "{log}: Python {p}");
+        assert!(j["error"].is_null(), "{log}: @mcap/core {j}");
+        let n = j["messages"].as_u64().expect("messages");
+        assert!(n > 0, "{log}: {j}");
+        assert_eq!(
+            p["messages"].as_u64(),
+            Some(n),
+            "{log}: Python {p}, @mcap/core {j}"
+        );
+        assert_eq!(p["last_log_time_ns"], j["last_log_time_ns"], "{log}");
+        let o = common::output(
+            common::atitude()
+                .arg("export")
+                .arg(log)
+                .arg("--out")
+                .arg(dir.join(format!("export-{i}"))),
+            "atitude export",
+        );
+        let said = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "{log}: {said}");
+        assert!(said.contains(&format!("({n} messages)")), "{log}: {said}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// `unshare -m` works here (root, or a user namespace): a private mount
 /// namespace for a small tmpfs.
 fn can_unshare() -> bool {
