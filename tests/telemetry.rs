@@ -467,7 +467,8 @@ fn a_recorder_killed_at_any_moment_leaves_a_log_every_reader_reads() {
 /// it says it sent a SIGSTOP (a hang of the Sun, at the drawn time; the
 /// loop and the recorder go on without it), the test kills the process
 /// group. `atitude clean` then removes what iceoryx2 left of the dead
-/// processes, and nothing is left.
+/// processes, and nothing is left; `atitude repair` then writes the log
+/// again with its index, which the Python indexed reader reads whole.
 #[test]
 fn every_process_killed_at_once_leaves_a_log_the_stream_readers_read() {
     use rand::{RngExt, SeedableRng};
@@ -556,6 +557,32 @@ fn every_process_killed_at_once_leaves_a_log_the_stream_readers_read() {
         let said = String::from_utf8_lossy(&o.stdout);
         assert!(o.status.success(), "{log}: {said}");
         assert!(said.contains(&format!("({n} messages)")), "{log}: {said}");
+        // `atitude repair` does what the launcher could not: the same
+        // messages, indexed; and a repaired log is left as it is
+        for whole in [false, true] {
+            let o = common::output(common::atitude().arg("repair").arg(log), "atitude repair");
+            let said = String::from_utf8_lossy(&o.stdout);
+            assert!(
+                o.status.success(),
+                "{log}: {said}{}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            assert_eq!(said.contains("nothing to repair"), whole, "{log}: {said}");
+        }
+        let r = &json_lines(
+            &common::output(
+                Command::new(python())
+                    .arg(root().join("tests/python/mcap_cut.py"))
+                    .arg("indexed")
+                    .arg(log),
+                "tests/python/mcap_cut.py",
+            ),
+            "mcap_cut.py",
+        )[0];
+        assert!(r["error"].is_null(), "{log}: indexed {r}");
+        assert_eq!(r["messages"].as_u64(), Some(n), "{log}: indexed {r}");
+        let cut = Path::new(log).with_file_name("flight.cut.mcap");
+        assert!(cut.exists(), "{}", cut.display());
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

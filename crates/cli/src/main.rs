@@ -32,6 +32,13 @@ enum Cmd {
     Run(RunArgs),
     /// Turn a recorder log into one CSV file per topic.
     Export(ExportArgs),
+    /// Repair a flight log its recorder did not finish: summary, index and footer, as `mcap recover` would.
+    #[command(
+        long_about = "Repair a flight log the recorder did not finish (it was killed, with the launcher or without it): the file is moved beside itself as <name>.cut.mcap, and LOG is written again from every whole record it holds, with zstd chunks, summary, chunk index, footer and the viewers' derived channels, so that indexed readers (Foxglove, Lichtblick, the Python make_reader) open it. `atitude run` does this itself after a run that ended badly; this is for a log whose launcher died too. A finished log is left as it is.
+
+Exit codes: 0 repaired or already whole, 1 not repaired (the reason is printed; LOG still reads to its last whole record), 2 not a flight log."
+    )]
+    Repair(RepairArgs),
     /// Remove iceoryx2 resources left by runs that were killed.
     Clean(CleanArgs),
     /// Per-hop and end-to-end latency, period jitter and deadline misses of a run.
@@ -114,6 +121,12 @@ struct RunArgs {
     /// import the run folder's foxglove-layout.json.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = atitude_msgs::graph::VIEWER_ADDR)]
     live: Option<String>,
+}
+
+#[derive(clap::Args)]
+struct RepairArgs {
+    /// A recorder log (flight.mcap in a run folder).
+    log: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -476,6 +489,51 @@ fn export(a: ExportArgs) -> anyhow::Result<End> {
         );
     }
     Ok(End::Ok)
+}
+
+fn repair(a: RepairArgs) -> anyhow::Result<End> {
+    let contents = match atitude_runtime::log::read(&a.log) {
+        Ok(c) => c,
+        Err(e) => return Ok(End::Config(e.to_string())),
+    };
+    let Some(tail) = &contents.tail else {
+        println!(
+            "{}: finished by its recorder; nothing to repair",
+            a.log.display()
+        );
+        return Ok(End::Ok);
+    };
+    println!("{}: not finished: {tail}", a.log.display());
+    // the control period of the latency channel: the run's scenario, as the
+    // recorder wrote it into the log
+    let scenario = contents.metadata.get("scenario").map(String::as_str);
+    let sc = match scenario.map(|t| Scenario::parse(t, &a.log)) {
+        Some(Ok(sc)) => sc,
+        Some(Err(e)) => {
+            eprintln!("error: the log's scenario does not parse: {e}");
+            return Ok(End::Failed);
+        }
+        None => {
+            eprintln!("error: the log holds no scenario (metadata `atitude`): not repaired");
+            return Ok(End::Failed);
+        }
+    };
+    let cut = atitude_runtime::log::cut_path(&a.log);
+    match atitude_runtime::log::repair(&a.log, &cut, &LOOP, sc.ctl_steps(), &contents) {
+        Ok(()) => {
+            println!(
+                "repaired: {} ({} messages; summary, index, footer); the cut original: {}",
+                a.log.display(),
+                contents.records.len(),
+                cut.display()
+            );
+            Ok(End::Ok)
+        }
+        Err(e) => {
+            eprintln!("error: {}", atitude_runtime::exit::chain(&e));
+            Ok(End::Failed)
+        }
+    }
 }
 
 fn latency(a: LatencyArgs) -> anyhow::Result<End> {
@@ -865,6 +923,7 @@ fn main() -> ExitCode {
         Cmd::Sim(a) => sim(a),
         Cmd::Run(a) => run(a),
         Cmd::Export(a) => export(a),
+        Cmd::Repair(a) => repair(a),
         Cmd::Clean(a) => clean(a),
         Cmd::Latency(a) => latency(a),
         Cmd::Report(a) => report(a),

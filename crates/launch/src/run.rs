@@ -330,14 +330,7 @@ fn repair(
         cut: None,
     };
     let (log, cut) = (rd.log(), rd.cut_log());
-    if let Err(e) = fs::rename(&log, &cut) {
-        say(&format!(
-            "warning: the log was not repaired: cannot move it to {}: {e}",
-            cut.display()
-        ));
-        return Some(end);
-    }
-    match atitude_runtime::log::compact(&log, graph, sc.ctl_steps(), &contents) {
+    match atitude_runtime::log::repair(&log, &cut, graph, sc.ctl_steps(), &contents) {
         Ok(()) => {
             say(&format!(
                 "flight log repaired: {} (summary, index, footer; every whole record); the cut original: {}",
@@ -347,19 +340,10 @@ fn repair(
             end.repaired = Some(log);
             end.cut = Some(cut);
         }
-        Err(e) => {
-            // the cut file is the log again: readable to its last record
-            let back = fs::rename(&cut, &log);
-            say(&format!(
-                "warning: the log was not repaired ({}); {} is as the recorder left it{}",
-                atitude_runtime::exit::chain(&e),
-                log.display(),
-                match back {
-                    Ok(()) => String::new(),
-                    Err(e) => format!(" (at {}: {e})", cut.display()),
-                }
-            ));
-        }
+        Err(e) => say(&format!(
+            "warning: the log was not repaired: {}",
+            atitude_runtime::exit::chain(&e)
+        )),
     }
     Some(end)
 }

@@ -21,7 +21,7 @@ impl RunDir {
     /// The recorder's log as it was cut (a crash), kept beside the
     /// repaired `flight.mcap`.
     pub fn cut_log(&self) -> PathBuf {
-        self.dir.join("flight.cut.mcap")
+        atitude_runtime::log::cut_path(&self.log())
     }
     /// The scenario as every process reads it.
     pub fn scenario(&self) -> PathBuf {

@@ -498,6 +498,71 @@ pub fn compact(
     renamed
 }
 
+/// Where [`repair`] keeps the cut original of `log`: `flight.mcap` →
+/// `flight.cut.mcap` beside it.
+pub fn cut_path(log: &Path) -> PathBuf {
+    let stem = log.file_stem().unwrap_or_default().to_string_lossy();
+    log.with_file_name(format!("{stem}.cut.mcap"))
+}
+
+/// Why a log was not repaired. In every case a file that reads to its last
+/// whole record is left at the log's path (or, if it could not be moved
+/// back, at the cut path, which the error names).
+#[derive(Debug, thiserror::Error)]
+pub enum RepairError {
+    #[error("cannot move {from} to {to}")]
+    Move {
+        from: PathBuf,
+        to: PathBuf,
+        #[source]
+        source: io::Error,
+    },
+    #[error("the repaired log was not written; {log} is as the recorder left it")]
+    Write {
+        log: PathBuf,
+        #[source]
+        source: WriteError,
+    },
+    #[error("the repaired log was not written, and the cut one stays at {cut} ({back})")]
+    Back {
+        cut: PathBuf,
+        back: io::Error,
+        #[source]
+        source: WriteError,
+    },
+}
+
+/// Repair the unfinished log at `log` (no footer: the recorder died), as
+/// `mcap recover` would: the file is moved to `cut`, and `log` is written
+/// again ([`compact`]) from what it holds (`contents`, as [`read`] gave
+/// them: every whole record), with summary, chunk index and footer, so
+/// that indexed readers open it. If that cannot be written (a full disk),
+/// the cut file is moved back.
+pub fn repair(
+    log: &Path,
+    cut: &Path,
+    graph: &Graph,
+    period_steps: u64,
+    contents: &LogContents,
+) -> Result<(), RepairError> {
+    std::fs::rename(log, cut).map_err(|source| RepairError::Move {
+        from: log.to_owned(),
+        to: cut.to_owned(),
+        source,
+    })?;
+    compact(log, graph, period_steps, contents).map_err(|source| match std::fs::rename(cut, log) {
+        Ok(()) => RepairError::Write {
+            log: log.to_owned(),
+            source,
+        },
+        Err(back) => RepairError::Back {
+            cut: cut.to_owned(),
+            back,
+            source,
+        },
+    })
+}
+
 /// Why a log could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
