@@ -496,6 +496,45 @@ fn a_hang_is_found_while_another_role_restarts() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Issue 33: the estimator killed at 68 s and its new process hung at once
+/// (`launch/faults/kill-and-hang-at-once.toml`, realtime ×50,
+/// `timeout_s = 2`). The hang waits for the restart, then strikes the new
+/// process before its first estimate. The watchdog names it ("started
+/// again … it has published nothing"), kills it and starts it again, and
+/// the controller, which waits for the estimates with a 2 s time-out, never
+/// times out: the run ends with exit code 0 and the estimates reach the
+/// last step. The order is asserted, not the times.
+#[test]
+fn a_new_process_hung_at_once_is_restarted_before_its_readers_time_out() {
+    let _one = serial();
+    let dir = scratch("kill-and-hang");
+    let sc = common::root().join("launch/faults/kill-and-hang-at-once.toml");
+    let out = dir.join("run");
+    let (_, pid) = run_ok(&sc, &out);
+    let events = std::fs::read_to_string(out.join("events.log")).expect("events.log");
+    let at = |needle: &str| {
+        events
+            .lines()
+            .position(|l| l.contains(needle))
+            .unwrap_or_else(|| panic!("no `{needle}` in events.log:\n{events}"))
+    };
+    let restart1 = at("restarting `estimator` (restart 1 of");
+    let hang = at("injected fault: SIGSTOP to `estimator`");
+    let named = at("`estimator` stopped answering: started again");
+    let restart2 = at("restarting `estimator` (restart 2 of");
+    assert!(
+        restart1 < hang && hang < named && named < restart2,
+        "{events}"
+    );
+    assert!(!events.contains("controller: exit code"), "{events}");
+    export(&out);
+    let est = column(&out.join("export/estimate.csv"), "header_step");
+    let last = est.iter().map(|(k, _)| *k).max().expect("estimates");
+    assert_eq!(last, 2000, "the estimates did not reach the end");
+    nothing_left(pid, &out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn a_hung_role_in_realtime_is_found_killed_and_restarted() {
     let _one = serial();

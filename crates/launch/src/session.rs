@@ -157,6 +157,8 @@ pub struct Session<'s> {
     pub hung_notes: Vec<(String, String)>,
     pub bar: Bar,
     injections: Vec<Injection>,
+    /// Roles killed by an injected fault and not started again yet.
+    killed: Vec<String>,
     logged_step: u64,
     /// The newest step of the loop's clock seen on its stream.
     pub loop_step: u64,
@@ -259,6 +261,7 @@ impl<'s> Session<'s> {
             hung_notes: Vec::new(),
             bar,
             injections,
+            killed: Vec::new(),
             logged_step: 0,
             loop_step: 0,
             recorder_died: None,
@@ -392,10 +395,13 @@ impl<'s> Session<'s> {
         } else {
             self.logged_step
         };
-        let i = self
-            .injections
-            .iter()
-            .position(|f| now_step as f64 * self.step_s >= f.at_s)?;
+        // a hang of a role the launcher has just killed is for its next
+        // process: it waits for the restart (`kill` and `hang` at the same
+        // time mean "its new process hangs at once")
+        let killed = &self.killed;
+        let i = self.injections.iter().position(|f| {
+            now_step as f64 * self.step_s >= f.at_s && !(f.hang && killed.contains(&f.role))
+        })?;
         let f = self.injections.remove(i);
         let sig = if f.hang { "SIGSTOP" } else { "SIGKILL" };
         let logged_s = self.logged_step as f64 * self.step_s;
@@ -414,6 +420,7 @@ impl<'s> Session<'s> {
         Some(if f.hang {
             Poll::Hang(f.role)
         } else {
+            self.killed.push(f.role.clone());
             Poll::Kill(f.role)
         })
     }
@@ -516,6 +523,7 @@ impl Watch for Session<'_> {
             }
             Event::Exited { .. } => {}
             Event::Restarted { role, pid, n, max } => {
+                self.killed.retain(|r| r != role);
                 if let Some(r) = self.restarts.iter_mut().rev().find(|r| r.role == role) {
                     r.restarted = true;
                 }

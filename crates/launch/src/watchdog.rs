@@ -91,8 +91,13 @@ struct Slot {
 }
 
 /// A restarted process has this many times `after` to publish its first
-/// message: it starts, opens its services and joins the running loop first.
-pub const JOIN_AFTERS: u32 = 4;
+/// message (it starts, opens its services and joins the running loop
+/// first; about 15 ms, docs/reliability.md). No more than one: the readers
+/// of its topic have waited since its predecessor's last message, and time
+/// out `timeout_s` = 2 × `after` after it, so a new process that hangs at
+/// once must be named, killed and started again within the other `after`
+/// (with 4, the controller's time-out struck first: issue 33).
+pub const JOIN_AFTERS: u32 = 1;
 
 /// Per-topic last steps, who owes a message since when, and who has been
 /// reported.
@@ -411,13 +416,13 @@ mod tests {
         }
         // messages of the dead process still queued after its restart do not
         // count, and the new one is judged only from its first message: back
-        // 1.5 s after the restart, it is not named
+        // 0.4 s after the restart, within `after`, it is not named
         let mut s = Sim::new(500, 5);
         s.run(0..120, |t, k| gyro_stuck(t, k, 41, 1000));
         s.w.restarted("gyro", ns(120), s.t0 + 1200 * MS);
         s.w.saw(T::Gyro, 41, false, ns(41), s.t0 + 1200 * MS);
         s.reports.clear();
-        s.run(120..400, |t, k| gyro_stuck(t, k, 41, 270));
+        s.run(120..400, |t, k| gyro_stuck(t, k, 41, 160));
         assert!(s.reports.is_empty(), "{:?}", s.reports);
         // the restarted gyro stuck again: named again
         sim.w.restarted("gyro", ns(120), sim.t0 + 1200 * MS);
@@ -483,10 +488,11 @@ mod tests {
         sim.reports.clear();
         sim.run(120..500, |t, k| gyro_stuck(t, k, 41, 1000));
         let found: Vec<_> = sim.reports.iter().map(|r| (r.0, r.1)).collect();
-        // 4 × 500 ms after step 120, at the next poll
-        assert_eq!(found, [(325, "gyro")], "{:?}", sim.reports);
+        // 500 ms after step 120, at the next poll: before the readers'
+        // time-out, 2 × `after` after the gyro's last message
+        assert_eq!(found, [(175, "gyro")], "{:?}", sim.reports);
         assert!(
-            sim.reports[0].2.contains("started again 2.0 s ago, it has published nothing on `atitude/gyro`, while `atitude/truth` went on to step 325"),
+            sim.reports[0].2.contains("started again 0.6 s ago, it has published nothing on `atitude/gyro`, while `atitude/truth` went on to step 175"),
             "{}",
             sim.reports[0].2
         );

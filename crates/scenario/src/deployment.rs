@@ -14,6 +14,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::{Scenario, bad};
 
+/// The shortest `runtime.timeout_s` of a realtime run: the launcher's hang
+/// watchdog names a role silent for max(timeout_s / 2, 0.5 s) and restarts
+/// it, which must come before the readers' own time-out.
+pub const MIN_REALTIME_TIMEOUT_S: f64 = 1.0;
+
 /// Which clock drives the loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -323,6 +328,16 @@ impl Scenario {
             if !(v.is_finite() && (0.01..=3600.0).contains(&v)) {
                 return Err(bad(key, format!("{v}"), "must be between 0.01 and 3600 s"));
             }
+        }
+        // realtime: the hang watchdog names a silent role after
+        // max(timeout_s / 2, 0.5 s) and restarts it; its readers must not
+        // time out first
+        if self.clock == Clock::Realtime && rt.timeout_s < MIN_REALTIME_TIMEOUT_S {
+            return Err(bad(
+                "runtime.timeout_s",
+                format!("{}", rt.timeout_s),
+                "is too short for the hang watchdog of a realtime run: it names a silent role after max(timeout_s / 2, 0.5 s) of silence and restarts it, and the roles that read it must not time out before; raise runtime.timeout_s to at least 1 s",
+            ));
         }
         if let Some(s) = rt.spin_us.filter(|&s| s > 100_000) {
             return Err(bad(
@@ -661,6 +676,23 @@ mod tests {
             s.crossing(&LOOP, "sim").inbound,
             [T::Gyro, T::GyroTruth, T::Estimate, T::Command, T::Ready]
         );
+    }
+
+    /// A realtime time-out the hang watchdog cannot act within is refused,
+    /// naming the key and what to raise it to; lockstep (no watchdog) and
+    /// 1 s are taken.
+    #[test]
+    fn a_realtime_timeout_too_short_for_the_watchdog_is_refused() {
+        let e = parse("clock = \"realtime\"\n[runtime]\ntimeout_s = 0.8\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("runtime.timeout_s = 0.8")
+                && e.contains("raise runtime.timeout_s to at least 1 s"),
+            "{e}"
+        );
+        assert!(parse("clock = \"realtime\"\n[runtime]\ntimeout_s = 1.0\n").is_ok());
+        assert!(parse("[runtime]\ntimeout_s = 0.8\n").is_ok());
     }
 
     #[test]
