@@ -253,19 +253,6 @@ fn a_recorder_killed_at_300_s_leaves_a_log_read_to_299_s() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// One JSON object per line of a reader's output.
-fn json_lines(o: &std::process::Output, what: &str) -> Vec<Value> {
-    assert!(
-        o.status.success(),
-        "{what}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout)
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{what}: {e}: {l}")))
-        .collect()
-}
-
 /// The recorder SIGKILLed at 22 moments drawn with a seeded RNG, half in
 /// lockstep runs (at 0.5–1500 s of 2000 s) and half in realtime ×50 runs
 /// (at 0.5–30 s of 40 s): wherever the kill lands in the recorder's
@@ -332,26 +319,11 @@ fn a_recorder_killed_at_any_moment_leaves_a_log_every_reader_reads() {
             .collect()
     };
     let (cut, repaired) = (files("flight.cut.mcap"), files("flight.mcap"));
-    let py = |how: &str, f: &[String]| {
-        json_lines(
-            &common::output(
-                Command::new(python())
-                    .arg(root().join("tests/python/mcap_cut.py"))
-                    .arg(how)
-                    .args(f),
-                "tests/python/mcap_cut.py",
-            ),
-            "mcap_cut.py",
-        )
-    };
-    let (py_cut, py_repaired) = (py("stream", &cut), py("indexed", &repaired));
-    let js = json_lines(
-        &common::output(
-            common::node().arg("mcap_stream.mjs").args(&cut),
-            "tests/node/mcap_stream.mjs",
-        ),
-        "mcap_stream.mjs",
+    let (py_cut, py_repaired) = (
+        common::mcap_cut("stream", &cut),
+        common::mcap_cut("indexed", &repaired),
     );
+    let js = common::mcap_stream(&cut);
     println!(
         "run                                  messages  log ends (s)  loop at (s)  not logged (s)"
     );
@@ -517,22 +489,9 @@ fn every_process_killed_at_once_leaves_a_log_the_stream_readers_read() {
         nothing_left(pid, &out);
         logs.push(out.join("flight.mcap").to_string_lossy().into_owned());
     }
-    let py = json_lines(
-        &common::output(
-            Command::new(python())
-                .arg(root().join("tests/python/mcap_cut.py"))
-                .arg("stream")
-                .args(&logs),
-            "tests/python/mcap_cut.py",
-        ),
-        "mcap_cut.py",
-    );
-    let js = json_lines(
-        &common::output(
-            common::node().arg("mcap_stream.mjs").args(&logs),
-            "tests/node/mcap_stream.mjs",
-        ),
-        "mcap_stream.mjs",
+    let (py, js) = (
+        common::mcap_cut("stream", &logs),
+        common::mcap_stream(&logs),
     );
     for (i, log) in logs.iter().enumerate() {
         let (p, j) = (&py[i], &js[i]);
@@ -569,16 +528,7 @@ fn every_process_killed_at_once_leaves_a_log_the_stream_readers_read() {
             );
             assert_eq!(said.contains("nothing to repair"), whole, "{log}: {said}");
         }
-        let r = &json_lines(
-            &common::output(
-                Command::new(python())
-                    .arg(root().join("tests/python/mcap_cut.py"))
-                    .arg("indexed")
-                    .arg(log),
-                "tests/python/mcap_cut.py",
-            ),
-            "mcap_cut.py",
-        )[0];
+        let r = &common::mcap_cut("indexed", &[log])[0];
         assert!(r["error"].is_null(), "{log}: indexed {r}");
         assert_eq!(r["messages"].as_u64(), Some(n), "{log}: indexed {r}");
         let cut = Path::new(log).with_file_name("flight.cut.mcap");

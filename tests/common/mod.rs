@@ -220,6 +220,43 @@ pub fn node() -> std::process::Command {
     cmd
 }
 
+/// One JSON object per line of a reader's output (it must have succeeded).
+pub fn json_lines(o: &std::process::Output, what: &str) -> Vec<serde_json::Value> {
+    assert!(
+        o.status.success(),
+        "{what}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{what}: {e}: {l}")))
+        .collect()
+}
+
+/// What tests/python/mcap_cut.py reads in each of `files` (`how`:
+/// `stream`, the Python `mcap` stream reader, or `indexed`, its indexed
+/// reader), one object per file, in order.
+pub fn mcap_cut<P: AsRef<std::ffi::OsStr>>(how: &str, files: &[P]) -> Vec<serde_json::Value> {
+    let o = output(
+        std::process::Command::new(python())
+            .arg(root().join("tests/python/mcap_cut.py"))
+            .arg(how)
+            .args(files),
+        "tests/python/mcap_cut.py",
+    );
+    json_lines(&o, "tests/python/mcap_cut.py")
+}
+
+/// What tests/node/mcap_stream.mjs (`@mcap/core`'s `McapStreamReader`)
+/// reads in each of `files`, one object per file, in order.
+pub fn mcap_stream<P: AsRef<std::ffi::OsStr>>(files: &[P]) -> Vec<serde_json::Value> {
+    let o = output(
+        node().arg("mcap_stream.mjs").args(files),
+        "tests/node/mcap_stream.mjs",
+    );
+    json_lines(&o, "tests/node/mcap_stream.mjs")
+}
+
 /// [`python`] for `test`, or `None` after [`prerequisite`] has said why it
 /// is missing (a failure in CI).
 pub fn python_for(test: &str) -> Option<PathBuf> {

@@ -18,13 +18,6 @@ use serde_json::Value;
 #[path = "../../../tests/common/mod.rs"]
 mod common;
 
-fn lines(o: &std::process::Output) -> Vec<Value> {
-    String::from_utf8_lossy(&o.stdout)
-        .lines()
-        .filter_map(|l| serde_json::from_str(l).ok())
-        .collect()
-}
-
 fn percentile(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     if v.is_empty() {
@@ -81,21 +74,9 @@ fn main() {
         };
         lost[k].push(l);
         let (cut, repaired) = (out.join("flight.cut.mcap"), out.join("flight.mcap"));
-        let py = |how: &str, f: &std::path::Path| {
-            lines(&common::output(
-                std::process::Command::new(common::python())
-                    .arg(common::root().join("tests/python/mcap_cut.py"))
-                    .arg(how)
-                    .arg(f),
-                "mcap_cut.py",
-            ))
-        };
-        let p = py("stream", &cut);
-        let r = py("indexed", &repaired);
-        let j = lines(&common::output(
-            common::node().arg("mcap_stream.mjs").arg(&cut),
-            "mcap_stream.mjs",
-        ));
+        let p = common::mcap_cut("stream", &[&cut]);
+        let r = common::mcap_cut("indexed", &[&repaired]);
+        let j = common::mcap_stream(&[&cut]);
         let whole = |v: &[Value], ok: &dyn Fn(&Value) -> bool| {
             v.first()
                 .is_some_and(|x| ok(x) && x["messages"].as_u64() == Some(n))

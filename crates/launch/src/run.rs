@@ -165,10 +165,7 @@ pub fn run_observed(
             .filter(|r| r.restarted())
             .map(|r| r.note())
             .collect();
-        let loop_at = session
-            .recorder_died
-            .map(|(k, _)| k)
-            .unwrap_or(session.loop_step);
+        let loop_at = session.recorder_died.unwrap_or(session.loop_step);
         (
             report,
             std::mem::take(&mut session.hung_notes),
@@ -189,10 +186,9 @@ pub fn run_observed(
     }
     // a log the recorder did not finish (it died, or the run was stopped):
     // repaired, and where it ends said
-    let log_end = if primary {
-        repair(graph, sc, &rd, loop_at, &mut say)
-    } else {
-        None
+    let (log_end, logged_records) = match primary {
+        true => repair(graph, sc, &rd, loop_at, &mut say).unzip(),
+        false => (None, None),
     };
     // a run that went well has a finished log, compacted with the rest
     let ended_badly = report.interrupted || report.first_failure.is_some() || report.timed_out;
@@ -205,8 +201,9 @@ pub fn run_observed(
         // what the log holds, as after a run that went well, so that
         // `atitude report` works on the folder; then how the run ended (a
         // full disk may refuse either: the run's own error comes first)
-        let logged = match log_end.as_ref().filter(|e| e.repaired.is_some()) {
-            Some(end) => match logged_outputs(sc, &rd, end) {
+        let repaired = log_end.as_ref().filter(|e| e.repaired.is_some());
+        let logged = match repaired.zip(logged_records.as_ref()) {
+            Some((end, records)) => match logged_outputs(sc, &rd, end, records) {
                 Ok(()) => true,
                 Err(e) => {
                     say(&format!(
@@ -289,15 +286,15 @@ pub struct LogEnd {
 /// A log the recorder did not finish (it lacks its footer): the cut file
 /// moved to `flight.cut.mcap`, and `flight.mcap` written again from what it
 /// holds with summary, index and footer (and the viewers' channels), as
-/// `mcap recover` would. Says where the loop was and where the log ends.
-/// None if the log is whole or absent.
+/// `mcap recover` would. Says where the loop was and where the log ends;
+/// the records it holds beside. None if the log is whole or absent.
 fn repair(
     graph: &Graph,
     sc: &Scenario,
     rd: &RunDir,
     loop_step: u64,
     say: &mut dyn FnMut(&str),
-) -> Option<LogEnd> {
+) -> Option<(LogEnd, Vec<Record>)> {
     let contents = atitude_runtime::log::read(&rd.log()).ok()?;
     let tail = contents.tail.clone()?;
     let step_s = atitude_model::ns_to_s(sc.params().base_step_ns());
@@ -345,21 +342,25 @@ fn repair(
             atitude_runtime::exit::chain(&e)
         )),
     }
-    Some(end)
+    Some((end, contents.records))
 }
 
 /// `trajectory.csv` and `summary.{txt,json}` of what a repaired log holds
-/// (the steps up to the cut), as [`outputs`] writes them after a run that
-/// went well.
-fn logged_outputs(sc: &Scenario, rd: &RunDir, log_end: &LogEnd) -> anyhow::Result<()> {
-    let contents = atitude_runtime::log::read(&rd.log())?;
+/// (`records`, the steps up to the cut), as [`outputs`] writes them after
+/// a run that went well.
+fn logged_outputs(
+    sc: &Scenario,
+    rd: &RunDir,
+    log_end: &LogEnd,
+    records: &[Record],
+) -> anyhow::Result<()> {
     // the run as far as the log goes: its last truth is its last step, and
     // the streams' last steps differ by what was in flight (lenient: such
     // steps are left out)
     let mut cut = sc.clone();
     cut.duration_s = log_end.logged_t_s.unwrap_or(0.0);
     runlog::outputs(&cut, Some(&rd.dir), |obs| {
-        runlog::replay(&contents.records, cut.n_steps(), true, obs)?;
+        runlog::replay(records, cut.n_steps(), true, obs)?;
         Ok(())
     })?;
     Ok(())

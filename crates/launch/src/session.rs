@@ -163,9 +163,8 @@ pub struct Session<'s> {
     /// The newest step of the loop's clock seen on its stream.
     pub loop_step: u64,
     /// Where the loop's clock was when the recorder first ended other than
-    /// well (killed, failed, or stopped with the run), and what it had said
-    /// it had logged.
-    pub recorder_died: Option<(u64, u64)>,
+    /// well (killed, failed, or stopped with the run).
+    pub recorder_died: Option<u64>,
     step_s: f64,
     polls: u64,
     /// The roles that died, in order, and their recovery.
@@ -504,7 +503,7 @@ impl Watch for Session<'_> {
                 self.follow_progress();
                 if Some(role) == self.recorder && self.recorder_died.is_none() {
                     self.drain_taps(died);
-                    self.recorder_died = Some((self.loop_step, self.logged_step));
+                    self.recorder_died = Some(self.loop_step);
                 }
                 self.restarts.push(Recovery {
                     role: role.to_string(),

@@ -99,9 +99,12 @@ impl Sink {
             return Ok(());
         }
         let r = self.file.write_all(&self.pending);
-        // on an error (a full disk) the file may end in part of a record;
-        // the readers stop before it
-        self.pos = self.file.stream_position()?;
+        self.pos = match r {
+            Ok(()) => self.pos + self.pending.len() as u64,
+            // a full disk: the file may end in part of a record (the
+            // readers stop before it), and only the file knows where
+            Err(_) => self.file.stream_position()?,
+        };
         self.pending.clear();
         r
     }

@@ -185,36 +185,18 @@ async fn relay(mut client: TcpStream, server: SocketAddr) -> std::io::Result<()>
     let noted = client_close.clone();
     let to_server = tokio::spawn(async move {
         let mut frames = Frames::default();
-        let mut buf = vec![0u8; 16 << 10];
-        loop {
-            let n = match cr.read(&mut buf).await {
-                Ok(0) | Err(_) => break,
-                Ok(n) => n,
-            };
-            frames.feed(&buf[..n]);
-            if let Some(code) = frames.close {
-                *noted.lock().unwrap_or_else(|e| e.into_inner()) = Some(code);
-            }
-            if uw.write_all(&buf[..n]).await.is_err() {
-                break;
-            }
-        }
+        pump(&mut cr, &mut uw, &mut frames, 16 << 10, |code| {
+            *noted.lock().unwrap_or_else(|e| e.into_inner()) = Some(code);
+        })
+        .await;
         let _ = uw.shutdown().await;
     });
     // server → client, frame boundaries followed
     let mut frames = Frames::default();
     frames.feed(&after);
     cw.write_all(&after).await?;
-    let mut buf = vec![0u8; 64 << 10];
-    loop {
-        let n = match ur.read(&mut buf).await {
-            Ok(0) | Err(_) => break,
-            Ok(n) => n,
-        };
-        frames.feed(&buf[..n]);
-        if cw.write_all(&buf[..n]).await.is_err() {
-            return Ok(());
-        }
+    if !pump(&mut ur, &mut cw, &mut frames, 64 << 10, |_| {}).await {
+        return Ok(());
     }
     // the server ended the connection: if the client had closed and the
     // server did not answer with a close frame, answer for it (the client
@@ -231,6 +213,32 @@ async fn relay(mut client: TcpStream, server: SocketAddr) -> std::io::Result<()>
     let r = cw.shutdown().await;
     to_server.abort();
     r
+}
+
+/// Copy `from` to `to` until `from` ends, following the frames in
+/// `frames`; `on_close` gets the status code of a close frame before it is
+/// passed on. False if `to` refused a write.
+async fn pump(
+    from: &mut tokio::net::tcp::OwnedReadHalf,
+    to: &mut tokio::net::tcp::OwnedWriteHalf,
+    frames: &mut Frames,
+    buf_len: usize,
+    mut on_close: impl FnMut(u16),
+) -> bool {
+    let mut buf = vec![0u8; buf_len];
+    loop {
+        let n = match from.read(&mut buf).await {
+            Ok(0) | Err(_) => return true,
+            Ok(n) => n,
+        };
+        frames.feed(&buf[..n]);
+        if let Some(code) = frames.close {
+            on_close(code);
+        }
+        if to.write_all(&buf[..n]).await.is_err() {
+            return false;
+        }
+    }
 }
 
 /// Follows WebSocket frames (RFC 6455 §5.2) in a byte stream: where each
