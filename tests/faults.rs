@@ -4,6 +4,7 @@
 
 mod common;
 
+use atitude_model::estimator::IntegrityAlarm;
 use atitude_model::types::{Estimate, status};
 use atitude_model::{DEG, DEG_PER_H};
 use atitude_sim::harness::{Observer, StepRecord};
@@ -64,13 +65,31 @@ impl Trace {
 }
 
 fn run(sc: &Scenario) -> (Trace, Summary, atitude_model::estimator::Rejections) {
+    let (tr, s, rej, _) = run_with_alarm(sc);
+    (tr, s, rej)
+}
+
+/// [`run`], with the integrity monitor's last alarm.
+fn run_with_alarm(
+    sc: &Scenario,
+) -> (
+    Trace,
+    Summary,
+    atitude_model::estimator::Rejections,
+    Option<(u64, IntegrityAlarm)>,
+) {
     let mut c = Components::new(sc).expect("components");
     let mut obs = (
         Accumulator::new(&sc.summary, sc.n_steps() as usize + 1),
         Trace::default(),
     );
     atitude_sim::run(&mut c, sc.n_steps(), &mut obs);
-    (obs.1, obs.0.summary(), c.estimator.rejected)
+    (
+        obs.1,
+        obs.0.summary(),
+        c.estimator.rejected,
+        c.estimator.last_alarm,
+    )
 }
 
 fn window(tr: &Trace, from_s: f64, to_s: f64) -> std::ops::Range<usize> {
@@ -188,23 +207,31 @@ fn nan_in_a_message_is_rejected_and_counted() {
     common::assert_requirements(&s);
 }
 
-/// Issue 22, point 4: a 5 °/h bias step on the x gyro at 600 s. The
-/// integrity monitor (a windowed NIS test and a test of the innovations'
-/// mean, docs/components/estimator.md) finds it, the filter inflates its covariance and learns the new drift:
-/// x drift error at most 0.3 °/h by 1200 s, the roll error inside ±3√P at
-/// 99 % of the steps from the alarm to the end, pointing inside 1°. The
-/// detection time is measured against DETECT_WITHIN_S (method: the bias
-/// shows in the innovations only as its roll error grows past the horizon's
-/// noise; the 60 s of issue 22 is not reached: docs/reliability.md).
+/// Issues 22 (point 4) and 33 (points 1 and 2): a 5 °/h bias step on the
+/// x gyro at 600 s. The integrity monitor's step test (a GLR for a step of
+/// one drift, docs/components/estimator.md) finds it and corrects the
+/// state by the step it estimates; the controller's bounded correction
+/// (docs/components/controller.md) keeps the body's rate within the limit
+/// while the attitude comes back. So: the alarm within DETECT_WITHIN_S of
+/// the step, x drift error at most 0.3 °/h by 1200 s, the roll error inside
+/// ±3√P at 99 % of the steps from the alarm to the end, and the
+/// requirements (pointing and rate, 3σ) met over the steady-state window
+/// (500–1500 s, the step included). The detection bound: even the test
+/// that knows the onset and the axis has its expected statistic `b √C`
+/// at 4.8 (no false alarm in 1.2 million tests) only 80 s after the step;
+/// this one, over 30 candidate onsets and 3 axes, needs 5.5, which `b √C`
+/// reaches at 90 s (issue 33's 77 s is below both: docs/reliability.md).
 /// Without the monitor (the negative control), the filter stays
 /// overconfident: the drift error is still above 1.5 °/h at 1500 s and the
-/// roll error outside ±3√P most of the time.
+/// roll error outside ±3√P most of the time. Without the bounded correction
+/// the rate requirement fails.
 #[test]
 fn gyro_bias_step_is_detected_and_the_drift_relearnt() {
-    // measured: 93 s (146 s with the NIS test alone)
+    // measured: 90 s (93 s with the NIS and mean tests alone, 146 s with
+    // the NIS test alone); the expected time is 90 s (above)
     const DETECT_WITHIN_S: f64 = 100.0;
     let sc = scenario("launch/faults/gyro-bias-step.toml");
-    let (tr, s, rej) = run(&sc);
+    let (tr, s, rej, rej_alarm) = run_with_alarm(&sc);
     let first = tr
         .status
         .iter()
@@ -240,15 +267,33 @@ fn gyro_bias_step_is_detected_and_the_drift_relearnt() {
     );
     assert_eq!(s.integrity_alarms, rej.integrity_alarms);
     assert_eq!(s.first_integrity_alarm_s, Some(t_alarm));
-    // pointing inside 1° (the rate is not: the filter corrects the 0.13°
-    // roll error it had let grow within seconds once it knows, and the
-    // controller follows; docs/reliability.md)
-    let (pointing_ok, _) = common::within_limits(s.pointing_p997_deg, s.rate_p997_deg_s);
-    assert!(pointing_ok.iter().all(|&b| b), "{:?}", s.pointing_p997_deg);
+    // pointing and rate within the requirements over 500–1500 s
+    common::assert_requirements(&s);
+    // the step test found it, and said what it found: x, about +5 °/h
+    let Some((_, IntegrityAlarm::Step(a))) = rej_alarm else {
+        panic!("not the step test: {rej_alarm:?}");
+    };
+    let b_deg_h = a.step_rps / atitude_model::DEG_PER_H;
+    let sd = a.step_var_rps2.sqrt() / atitude_model::DEG_PER_H;
+    println!("step test: {b_deg_h:.2} ± {sd:.2} deg/h on axis {}", a.axis);
+    assert_eq!(a.axis, 0);
+    assert!((b_deg_h - 5.0).abs() <= 3.0 * sd, "{b_deg_h} ± {sd} deg/h");
+
+    // without the bounded correction the roll rate is not within its limit
+    let mut raw = sc.clone();
+    raw.controller.recovery = false;
+    let (_, s1, _) = run(&raw);
+    println!(
+        "bounded correction off: rate p99.7 {:?} deg/s",
+        s1.rate_p997_deg_s
+    );
+    let (_, rate_ok) = common::within_limits(s1.pointing_p997_deg, s1.rate_p997_deg_s);
+    assert!(!rate_ok[0], "{:?}", s1.rate_p997_deg_s);
 
     // the negative control: the same run with the monitor off
     let mut off = sc.clone();
     off.estimator.integrity_window = 0;
+    off.estimator.integrity_step_window = 0;
     let (tr0, s0, _) = run(&off);
     let e1500 = tr0.drift_err_deg_h[tr0.at(1500.0)][0].abs();
     let frac0 = inside(first, &tr0);
@@ -260,17 +305,38 @@ fn gyro_bias_step_is_detected_and_the_drift_relearnt() {
     assert!(e1500 > 1.5 && frac0 < 0.5, "{e1500} {frac0}");
 }
 
-/// The y gyro frozen 600–660 s: the pitch estimate drifts off, the gate
-/// rejects it, and after 5 rejections in a row the filter re-acquires the
-/// horizon instead of locking out (as it did before re-acquisition: a
-/// permanent 0.9° pitch error). 100 s after the gyro recovers the pitch
-/// error is below 0.05° and the requirements hold from then on.
+/// The y gyro frozen 600–660 s: the pitch estimate drifts off. The step
+/// test sees a "drift step" of some −180 °/h, too large for a drift
+/// (`estimator.integrity_step_max_deg_h`, 30), so it does not correct the
+/// state by it but inflates the covariance, and the horizon pulls the pitch
+/// estimate back. Without the step test, the gate rejects the horizon and
+/// after 5 rejections in a row the filter re-acquires it instead of locking
+/// out (as it did before re-acquisition: a permanent 0.9° pitch error).
+/// Either way, 100 s after the gyro recovers the pitch error is below 0.05°
+/// and the requirements hold from then on.
 #[test]
 fn gyro_freeze_is_survived_by_reacquisition() {
     let sc = scenario("launch/faults/gyro-freeze.toml");
-    let (tr, _, rej) = run(&sc);
-    println!("{rej:?}");
+    let mut no_step_test = sc.clone();
+    no_step_test.estimator.integrity_step_window = 0;
+    let (_, _, rej) = run(&no_step_test);
+    println!("without the step test: {rej:?}");
     assert!(rej.reacquired >= 1, "{rej:?}");
+    for sc in [no_step_test, sc] {
+        gyro_freeze_is_survived(&sc);
+    }
+}
+
+fn gyro_freeze_is_survived(sc: &Scenario) {
+    let (tr, _, rej, alarm) = run_with_alarm(sc);
+    println!("{rej:?} {alarm:?}");
+    if sc.estimator.integrity_step_window > 0 {
+        let Some((_, IntegrityAlarm::Step(a))) = alarm else {
+            panic!("not the step test: {alarm:?}");
+        };
+        assert_eq!(a.axis, 1);
+        assert!(!a.corrected && a.step_rps.abs() > 30.0 * DEG_PER_H, "{a:?}");
+    }
     for i in window(&tr, 760.0, 1500.0) {
         assert!(
             tr.err_deg[i][1].abs() < 0.05,
@@ -279,7 +345,7 @@ fn gyro_freeze_is_survived_by_reacquisition() {
             tr.err_deg[i][1]
         );
     }
-    let after = summary_from(&sc, 760.0);
+    let after = summary_from(sc, 760.0);
     common::assert_requirements(&after);
 }
 

@@ -142,8 +142,8 @@ fn killed_roles_are_restarted_and_rejoin_the_realtime_loop() {
 
 /// A controller that takes 0.4 s of wall time to come up (a slow-booting
 /// flight computer: a wrapper script) is killed and restarted in a realtime
-/// run ×25: while no command comes for more than 3 control periods, the
-/// plant's command watchdog applies zero torque, says so when it starts and
+/// run ×25: while no command comes for more than a control period and one
+/// base step, the plant's command watchdog applies zero torque, says so when it starts and
 /// ends, and the commands of the restarted controller take over again.
 #[test]
 fn the_plant_watchdog_zeroes_the_torque_while_no_command_comes() {
@@ -173,32 +173,40 @@ fn the_plant_watchdog_zeroes_the_torque_while_no_command_comes() {
     let out = dir.join("run");
     let (_, pid) = run_ok(&sc, &out);
     let plant = std::fs::read_to_string(out.join("logs/plant.log")).expect("log");
-    let field_of = |needle: &str, field: &str| -> u64 {
-        let line = plant
+    let fields_of = |needle: &str, field: &str| -> Vec<u64> {
+        let v: Vec<u64> = plant
             .lines()
-            .find(|l| l.contains(needle))
-            .unwrap_or_else(|| panic!("no `{needle}` in the plant log:\n{plant}"));
-        line.split(&format!(" {field}="))
-            .nth(1)
-            .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
-            .and_then(|n| n.parse().ok())
-            .unwrap_or_else(|| panic!("no {field} in: {line}"))
+            .filter(|l| l.contains(needle))
+            .map(|line| {
+                line.split(&format!(" {field}="))
+                    .nth(1)
+                    .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+                    .and_then(|n| n.parse().ok())
+                    .unwrap_or_else(|| panic!("no {field} in: {line}"))
+            })
+            .collect();
+        assert!(!v.is_empty(), "no `{needle}` in the plant log:\n{plant}");
+        v
     };
-    let (from, last, to) = (
-        field_of("command watchdog: no command", "step"),
-        field_of("command watchdog: no command", "last_command_step"),
-        field_of("command watchdog: commands again", "step"),
-    );
+    // the episode of the kill is the longest: on a busy machine a command
+    // more than a base step late starts a short one of its own
+    let starts = fields_of("command watchdog: no command", "step");
+    let lasts = fields_of("command watchdog: no command", "last_command_step");
+    let ends = fields_of("command watchdog: commands again", "step");
+    let i = (0..starts.len().min(ends.len()))
+        .max_by_key(|&i| ends[i].saturating_sub(starts[i]))
+        .expect("an episode");
+    let (from, last, to) = (starts[i], lasts[i], ends[i]);
     // the last command the plant held came before the kill at 150 s (the
     // fault strikes at t ≥ 150 s of the loop's clock); the watchdog started
-    // at the first step more than 3 control periods (30 steps) after it,
-    // and ended when a command came again, after the restarted
-    // controller's 0.4 s of start-up
+    // at the first step more than a control period and one base step (11
+    // steps) after it, and ended when a command came again, after the
+    // restarted controller's 0.4 s of start-up
     export(&out);
     let cmds = column(&out.join("export/command.csv"), "header_step");
     assert!(cmds.iter().any(|(k, _)| *k == last), "no command at {last}");
     assert!(last <= 1500, "last command before the kill: step {last}");
-    assert_eq!(from, last + 31, "watchdog from step {from}");
+    assert_eq!(from, last + 12, "watchdog from step {from}");
     assert!(to > from, "watchdog until step {to}");
     // no command came from the last one to the watchdog's start; the first
     // that came after it is the restarted controller's, of a step after
@@ -759,4 +767,71 @@ fn a_role_killed_late_in_a_long_lockstep_run_is_rebuilt_bit_for_bit() {
     assert_eq!(r.len(), 1, "{r:?}");
     assert!(r[0].1 > 0.0, "{r:?}");
     nothing_left(pid, &out);
+}
+
+/// Issue 33: a fault inside the steady-state window, and the loop comes
+/// back within its requirements. The controller is hung (SIGSTOP) at 550 s
+/// of an 800 s realtime run ×50, found by the watchdog, killed and
+/// restarted. Meanwhile the plant applies zero torque (its command
+/// watchdog), so the body keeps the rate it had. The restarted controller
+/// starts mid-run, which engages the bounded correction: its commands carry
+/// RECOVERY from its first one on, it turns the body back at no more than
+/// half the rate limit, and it ends before the run does (the filter was
+/// not reset, so its √P is already below the correction's bound; the error
+/// left by the outage is what closes, at most at v, then with τ = 20 s).
+/// The requirements hold over 500–800 s, the outage included (the rate is
+/// not judged if the machine was too busy to keep the loop's pace, which
+/// the estimator's log says).
+#[test]
+fn a_controller_hung_in_the_window_comes_back_within_the_requirements() {
+    let _one = serial();
+    let dir = scratch("recovery-window");
+    let sc = dir.join("hang-in-window.toml");
+    std::fs::write(
+        &sc,
+        "name = \"hang-in-window\"\nseed = 1001\nduration_s = 800.0\nclock = \"realtime\"\n\
+         [runtime]\npace = 50.0\ntimeout_s = 2.0\n[summary]\nsteady_state_start_s = 500.0\n\
+         [roles.controller]\non_failure = \"restart\"\n\
+         [[faults]]\nkind = \"hang\"\nrole = \"controller\"\nat_s = 550.0\n",
+    )
+    .expect("scenario");
+    let out = dir.join("run");
+    let (_text, pid) = run_ok(&sc, &out);
+    let s = json(&out.join("summary.json"));
+    common::assert_requirements_realtime(&s, &out.join("logs/estimator.log"));
+    export(&out);
+    let status = column(&out.join("export/command.csv"), "status");
+    const RECOVERY: u32 = atitude_model::types::cmd_status::RECOVERY;
+    let flagged: Vec<u64> = status
+        .iter()
+        .filter(|(_, v)| (*v as u32) & RECOVERY != 0)
+        .map(|(k, _)| *k)
+        .collect();
+    let (first, last) = (
+        *flagged.first().expect("commands with RECOVERY"),
+        *flagged.last().expect("commands with RECOVERY"),
+    );
+    // the hang struck at 550 s (step 5500): every command before it is the
+    // nominal law's; the restarted controller's first, after the gap the
+    // hang left in the commands (one every 10 steps otherwise), is flagged
+    assert!(first > 5500, "RECOVERY from step {first}");
+    let steps: Vec<u64> = status.iter().map(|(k, _)| *k).collect();
+    let resumed = steps
+        .windows(2)
+        .find(|w| w[0] >= 5490 && w[1] > w[0] + 10)
+        .map(|w| w[1])
+        .expect("a gap in the commands: the hang");
+    assert_eq!(first, resumed, "the restarted controller's first command");
+    // and the correction is over before the run ends
+    let end = status.last().expect("commands").0;
+    assert!(
+        last < end,
+        "still recovering at the end (step {last} of {end})"
+    );
+    println!(
+        "RECOVERY on steps {first}–{last} ({} commands), run to {end}",
+        flagged.len()
+    );
+    nothing_left(pid, &out);
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -12,7 +12,7 @@ use common::soak;
 #[test]
 fn ten_runs_with_random_kills_and_hangs_end_normally_or_name_their_cause() {
     let dir = common::scratch("soak");
-    let outcomes: Vec<soak::Outcome> = soak::plans(22, 10)
+    let outcomes: Vec<soak::Outcome> = soak::plans(soak::SOAK, 22, 10)
         .iter()
         .map(|p| soak::run(p, &dir, std::time::Duration::from_secs(120)))
         .collect();

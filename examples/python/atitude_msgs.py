@@ -20,10 +20,12 @@ STATUS_SUN_REJECTED = 32  # A Sun observation was rejected.
 STATUS_HORIZON_STALE = 64  # No horizon observation used for longer than `estimator.stale_after_s`: roll and pitch run on the gyro alone.
 STATUS_SUN_STALE = 128  # No Sun observation used for that long (a dropout or an eclipse): yaw runs on the gyro alone.
 STATUS_GYRO_MISSING = 256  # Gyro samples were missing before this one (realtime, the gyro was down): the filter coasted on the last good rate over the gap.
-STATUS_INTEGRITY_ALARM = 512  # The integrity monitor tripped at this step: the innovations of the last `estimator.integrity_window` updates were too large for their covariance (the NIS test) or of one sign (the mean test), and the filter inflated its angle and drift covariance (docs/components/estimator.md).
+STATUS_INTEGRITY_ALARM = 512  # The integrity monitor tripped at this step: its step test found a gyro drift step and the state was corrected by it, or the innovations of the last `estimator.integrity_window` updates were too large for their covariance (the NIS test) or of one sign (the mean test) and the filter inflated its angle and drift covariance (docs/components/estimator.md).
+STATUS_REACQUIRED = 1024  # An observation was used again after its sensor had sent nothing (not even an invalid sample, as in eclipse) for longer than `estimator.stale_after_s` (realtime, the sensor was down): the estimate may jump here.
 
 # Command.status
 CMD_SAFE = 1  # Safe mode: the estimate was not usable (not initialised, or not finite), so the command is zero torque.
+CMD_RECOVERY = 2  # The bounded correction: after an estimate jump (an integrity alarm, a sensor back after an outage, the filter started again, missed estimates or gyro samples) the body is turned back to `Z_ref` at a bounded rate (docs/components/controller.md).
 
 # Command.saturated
 SATURATED_X = 1  # Body x clamped.

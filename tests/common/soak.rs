@@ -26,17 +26,67 @@ const ROLES: [&str; 7] = [
 /// The roles that may be restarted in realtime.
 const RESTARTABLE: [&str; 5] = ["gyro", "horizon", "sun", "estimator", "controller"];
 
-/// Simulated length of a run, s, and its pace.
-pub const DURATION_S: f64 = 120.0;
+/// The pace of every run.
 pub const PACE: f64 = 50.0;
+
+/// A kind of soak: how long its runs are, where their steady-state window
+/// starts, when the faults strike, and which roles they strike.
+#[derive(Debug, Clone, Copy)]
+pub struct Kind {
+    pub name: &'static str,
+    pub duration_s: f64,
+    pub window_start_s: f64,
+    /// Faults strike uniformly in this interval, s.
+    pub faults_s: (f64, f64),
+    pub roles: &'static [&'static str],
+}
+
+/// Issue 22's soak: 120 s runs, faults in 20–100 s on any of the seven
+/// roles, the window from 60 s. It asks that every run ends normally or
+/// names its cause.
+pub const SOAK: Kind = Kind {
+    name: "soak",
+    duration_s: 120.0,
+    window_start_s: 60.0,
+    faults_s: (20.0, 100.0),
+    roles: &ROLES,
+};
+
+/// Issue 33's campaign: does the loop come back within the requirements?
+/// The five roles that restart in realtime (a killed plant or recorder
+/// ends the run by design, as the soak shows), 800 s runs with the
+/// window from 500 s, where the nominal loop meets the requirements in
+/// every seed (over a window from 60 s it does so in only 37 of 100: the
+/// filter is still converging), and both faults inside the window, in
+/// 500–700 s.
+pub const RECOVERY: Kind = Kind {
+    name: "recovery",
+    duration_s: 800.0,
+    window_start_s: 500.0,
+    faults_s: (500.0, 700.0),
+    roles: &RESTARTABLE,
+};
 
 /// One planned run.
 #[derive(Debug, Clone)]
 pub struct Plan {
+    pub kind: Kind,
     pub index: usize,
     pub seed: u64,
     pub kill: (&'static str, f64),
     pub hang: (&'static str, f64),
+    /// `controller.recovery` (off only to measure what it does).
+    pub bounded_correction: bool,
+}
+
+impl Plan {
+    /// `kill R at T s` and `hang R at T s`, joined by `sep`.
+    pub fn faults(&self, sep: &str) -> String {
+        format!(
+            "kill {} at {} s{sep}hang {} at {} s",
+            self.kill.0, self.kill.1, self.hang.0, self.hang.1
+        )
+    }
 }
 
 /// How a run ended.
@@ -62,24 +112,30 @@ pub struct Outcome {
     pub leaked_files: Vec<String>,
     pub leftover_processes: Vec<(u32, String)>,
     pub wall_s: f64,
+    /// The summary's rate and pointing p99.7 (deg/s, deg), when it has one.
+    pub rate_p997_deg_s: Option<[f64; 3]>,
+    pub pointing_p997_deg: Option<[f64; 3]>,
 }
 
-/// `n` runs drawn from `seed`: the faults' roles uniformly among the seven,
-/// their times uniformly in [20, 100] s of the 120 s run.
-pub fn plans(seed: u64, n: usize) -> Vec<Plan> {
+/// `n` runs of `kind` drawn from `seed`: the faults' roles uniformly among
+/// the kind's, their times uniformly in its interval.
+pub fn plans(kind: Kind, seed: u64, n: usize) -> Vec<Plan> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let (a, b) = kind.faults_s;
     (0..n)
         .map(|index| Plan {
+            kind,
             index,
             seed: 1000 + index as u64,
             kill: (
-                ROLES[rng.random_range(0..ROLES.len())],
-                rng.random_range(20.0..100.0_f64).round(),
+                kind.roles[rng.random_range(0..kind.roles.len())],
+                rng.random_range(a..b).round(),
             ),
             hang: (
-                ROLES[rng.random_range(0..ROLES.len())],
-                rng.random_range(20.0..100.0_f64).round(),
+                kind.roles[rng.random_range(0..kind.roles.len())],
+                rng.random_range(a..b).round(),
             ),
+            bounded_correction: true,
         })
         .collect()
 }
@@ -87,10 +143,13 @@ pub fn plans(seed: u64, n: usize) -> Vec<Plan> {
 /// The scenario of a planned run.
 pub fn scenario(p: &Plan) -> String {
     let mut s = format!(
-        "name = \"soak-{}\"\nseed = {}\nduration_s = {DURATION_S}\nclock = \"realtime\"\n\n\
-         [runtime]\npace = {PACE}\ntimeout_s = 2.0\n\n[summary]\nsteady_state_start_s = 60.0\n",
-        p.index, p.seed
+        "name = \"{}-{}\"\nseed = {}\nduration_s = {}\nclock = \"realtime\"\n\n\
+         [runtime]\npace = {PACE}\ntimeout_s = 2.0\n\n[summary]\nsteady_state_start_s = {}\n",
+        p.kind.name, p.index, p.seed, p.kind.duration_s, p.kind.window_start_s
     );
+    if !p.bounded_correction {
+        s += "\n[controller]\nrecovery = false\n";
+    }
     for r in RESTARTABLE {
         let _ = write!(s, "\n[roles.{r}]\non_failure = \"restart\"\n");
     }
@@ -106,7 +165,7 @@ pub fn scenario(p: &Plan) -> String {
 /// with a deadline: a run still going after `deadline` is killed and
 /// counted as unexplained.
 pub fn run(p: &Plan, dir: &Path, deadline: Duration) -> Outcome {
-    let sc = dir.join(format!("soak-{}.toml", p.index));
+    let sc = dir.join(format!("{}-{}.toml", p.kind.name, p.index));
     std::fs::write(&sc, scenario(p)).expect("scenario written");
     let out = dir.join(format!("run-{}", p.index));
     let t0 = Instant::now();
@@ -123,7 +182,20 @@ pub fn run(p: &Plan, dir: &Path, deadline: Duration) -> Outcome {
             None,
         ),
     };
+    let summary = std::fs::read_to_string(out.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+    let triple = |key: &str| -> Option<[f64; 3]> {
+        let v = summary.as_ref()?.get(key)?.as_array()?;
+        Some([
+            v.first()?.as_f64()?,
+            v.get(1)?.as_f64()?,
+            v.get(2)?.as_f64()?,
+        ])
+    };
     Outcome {
+        rate_p997_deg_s: triple("rate_p997_deg_s"),
+        pointing_p997_deg: triple("pointing_p997_deg"),
         plan: p.clone(),
         ending,
         exit_code,
@@ -219,11 +291,19 @@ fn cause(e: &str) -> String {
 /// unexplained ending, and what was left behind.
 pub fn table(outcomes: &[Outcome]) -> String {
     let n = outcomes.len();
+    let Some(kind) = outcomes.first().map(|o| o.plan.kind) else {
+        return "no runs\n".into();
+    };
     let count = |f: &dyn Fn(&Ending) -> bool| outcomes.iter().filter(|o| f(&o.ending)).count();
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{n} realtime runs of {DURATION_S} s at pace {PACE}, each with one role killed and one hung at random (roles, times in docs/reliability.md)\n"
+        "{n} realtime runs of {} s at pace {PACE} (window from {} s), each with one role killed and one hung at random among {}, at times in {}–{} s\n",
+        kind.duration_s,
+        kind.window_start_s,
+        kind.roles.join(", "),
+        kind.faults_s.0,
+        kind.faults_s.1
     );
     let _ = writeln!(s, "| ending | runs |\n|---|---|");
     let _ = writeln!(
@@ -258,17 +338,38 @@ pub fn table(outcomes: &[Outcome]) -> String {
             let _ = writeln!(s, "| {} | {k} |", c.replace('|', "\\|"));
         }
     }
+    let not_met: Vec<&Outcome> = outcomes
+        .iter()
+        .filter(|o| o.ending == Ending::NotMet)
+        .collect();
+    if !not_met.is_empty() {
+        let _ = writeln!(
+            s,
+            "\n| not met: run (seed) | kill | hang | rate p99.7 (deg/s) | pointing p99.7 (deg) |\n|---|---|---|---|---|"
+        );
+        let f = |v: Option<[f64; 3]>, p: usize| {
+            v.map_or("?".into(), |v| v.map(|x| format!("{x:.p$e}")).join(" / "))
+        };
+        for o in not_met {
+            let _ = writeln!(
+                s,
+                "| {} ({}) | {} | {} | {} |",
+                o.plan.index,
+                o.plan.seed,
+                o.plan.faults(" | "),
+                f(o.rate_p997_deg_s, 2),
+                f(o.pointing_p997_deg, 2)
+            );
+        }
+    }
     for o in outcomes {
         if let Ending::Unexplained(e) = &o.ending {
             let _ = writeln!(
                 s,
-                "\nunexplained: run {} (seed {}, kill {} at {} s, hang {} at {} s): {e}",
+                "\nunexplained: run {} (seed {}, {}): {e}",
                 o.plan.index,
                 o.plan.seed,
-                o.plan.kill.0,
-                o.plan.kill.1,
-                o.plan.hang.0,
-                o.plan.hang.1
+                o.plan.faults(", "),
             );
         }
     }

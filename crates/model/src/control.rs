@@ -25,6 +25,8 @@ pub struct ControlLaw {
     d: Vector3<f64>,
     z_ref: Vector3<f64>,
     omega_ref: Vector3<f64>,
+    /// `F1` of eq. (5): `Ż = ω − D + F1 Z`.
+    f1: Matrix3<f64>,
     /// A and B: `u = m_att (Z_ref − Z_free)`.
     m_att: Matrix3<f64>,
     /// C: `u = gain y`.
@@ -77,6 +79,7 @@ impl ControlLaw {
             d,
             z_ref,
             omega_ref,
+            f1,
             m_att,
             gain,
         }
@@ -85,18 +88,44 @@ impl ControlLaw {
     /// Unsaturated body torque, N m, for the estimated angles `z_hat` (rad)
     /// and the calibrated rate `omega_cal` (rad/s).
     pub fn torque(&self, z_hat: &Vector3<f64>, omega_cal: &Vector3<f64>) -> Vector3<f64> {
+        self.torque_to(&self.z_ref, &self.omega_ref, z_hat, omega_cal)
+    }
+
+    /// The law with another target: `z_next` (rad) for the angles at the
+    /// next control instant and `omega_next` (rad/s) for the rate (A and B
+    /// use only `z_next`). [`Self::torque`] is this with `Z_ref` and
+    /// `ω_ref = D − F1 Z_ref`.
+    pub fn torque_to(
+        &self,
+        z_next: &Vector3<f64>,
+        omega_next: &Vector3<f64>,
+        z_hat: &Vector3<f64>,
+        omega_cal: &Vector3<f64>,
+    ) -> Vector3<f64> {
         let z_free = self.disc.phi * z_hat + self.disc.gamma * (omega_cal - self.d);
-        let e_att = self.z_ref - z_free;
+        let e_att = z_next - z_free;
         match self.law {
             Law::A | Law::B => self.m_att * e_att,
             Law::C => {
-                let e_rate = self.omega_ref - omega_cal;
+                let e_rate = omega_next - omega_cal;
                 let y = Vector6::new(
                     e_att[0], e_att[1], e_att[2], e_rate[0], e_rate[1], e_rate[2],
                 );
                 self.gain * y
             }
         }
+    }
+
+    /// The reference attitude `Z_ref`, rad.
+    pub fn z_ref(&self) -> &Vector3<f64> {
+        &self.z_ref
+    }
+
+    /// The body rate, in B, rad/s, that holds the angles at `z` (rad)
+    /// while they change at `z_dot` (rad/s): `D − F1 z + ż`, from the
+    /// kinematics `Ż = ω − D + F1 Z` (method.md eqs. 5–7).
+    pub fn rate_for(&self, z: &Vector3<f64>, z_dot: &Vector3<f64>) -> Vector3<f64> {
+        self.d - self.f1 * z + z_dot
     }
 
     /// The closed-loop transition of the kinematic model for a true control
@@ -129,6 +158,49 @@ impl ControlLaw {
     }
 }
 
+/// What the controller has seen of the estimate stream, to find a jump.
+#[derive(Debug, Clone, Copy, Default)]
+struct Seen {
+    /// Step of the last estimate.
+    k: Option<u64>,
+    /// Its status bits.
+    status: u32,
+    /// Some estimate was initialised.
+    initialised: bool,
+}
+
+impl Seen {
+    /// Why the estimate `est` may have jumped from the last one, if it may:
+    /// what never happens in a nominal run.
+    fn jump(&mut self, est: &Estimate) -> Option<&'static str> {
+        let st = est.status;
+        let why = if st & status::INTEGRITY_ALARM != 0 {
+            Some("integrity alarm")
+        } else if st & status::GYRO_MISSING != 0 {
+            Some("gyro samples missed")
+        } else if st & status::INITIALISED != 0
+            && self.status & status::INITIALISED == 0
+            && self.initialised
+        {
+            Some("filter started again")
+        } else if st & status::REACQUIRED != 0 {
+            Some("a sensor back after an outage")
+        } else if st & status::HORIZON_USED != 0 && self.status & status::HORIZON_STALE != 0 {
+            Some("horizon used again after it went stale")
+        } else {
+            match self.k {
+                Some(k0) if est.k > k0 + 1 => Some("estimates missed"),
+                None if est.k > 0 => Some("controller started mid-run"),
+                _ => None,
+            }
+        };
+        self.k = Some(est.k);
+        self.status = st;
+        self.initialised |= st & status::INITIALISED != 0;
+        why
+    }
+}
+
 /// The controller component: runs the law at its control instants, holds
 /// nothing else. Commands zero torque until the estimate is initialised.
 #[derive(Debug, Clone)]
@@ -142,6 +214,19 @@ pub struct ControllerModel {
     acc: Vector3<f64>,
     n_acc: u32,
     last_u: Vector3<f64>,
+    /// The bounded correction: on, its rate bound (rad/s), its time
+    /// constant (s), the √P below which it may end (rad), whether it is
+    /// engaged, and the stream seen.
+    recovery_on: bool,
+    recovery_rate_rps: Vector3<f64>,
+    recovery_time_s: f64,
+    recovery_sigma_rad: Vector3<f64>,
+    recovery_max_rad: f64,
+    recovering: bool,
+    seen: Seen,
+    /// Why the last correction began, and how many began.
+    last_jump: Option<(u64, &'static str)>,
+    jumps: u32,
 }
 
 impl ControllerModel {
@@ -157,7 +242,66 @@ impl ControllerModel {
             acc: Vector3::zeros(),
             n_acc: 0,
             last_u: Vector3::zeros(),
+            recovery_on: p.controller.recovery,
+            recovery_rate_rps: Vector3::from(p.controller.recovery_rate_deg_s) * DEG,
+            recovery_time_s: p.controller.recovery_time_s,
+            recovery_sigma_rad: Vector3::from(p.controller.recovery_sigma_deg) * DEG,
+            recovery_max_rad: p.controller.recovery_max_deg * DEG,
+            recovering: false,
+            seen: Seen::default(),
+            last_jump: None,
+            jumps: 0,
         }
+    }
+
+    /// Whether the bounded correction is engaged.
+    pub fn recovering(&self) -> bool {
+        self.recovering
+    }
+
+    /// The corrections begun so far, and the step and cause of the last.
+    pub fn jumps(&self) -> (u32, Option<(u64, &'static str)>) {
+        (self.jumps, self.last_jump)
+    }
+
+    /// The torque of the bounded correction at a control instant, or `None`
+    /// in the nominal loop (the law then steers to `Z_ref`, as it always
+    /// has: the nominal run does not change by a bit). Engaged, the law
+    /// steers to `Z_next = Ẑ + ż Δt` at the rate `D − F1 Z_next + ż`, with
+    /// `żᵢ = clamp((Z_refᵢ − Ẑᵢ)/τ, ±vᵢ)`: the attitude moves to `Z_ref` at
+    /// most at `v`, and a jump `δ` of the estimate moves the body at most at
+    /// `min(δ/τ, v)`. While an angle is farther than `recovery_max_deg` from
+    /// `Z_ref`, the nominal law acts instead. It ends when every angle's √P is back below its bound
+    /// and every angle is within one control period of `v` of `Z_ref`, so
+    /// that the law's own correction of what is left is no faster than `v`.
+    fn bounded(&mut self, est: &Estimate, omega: &Vector3<f64>) -> Option<Vector3<f64>> {
+        if !self.recovering {
+            return None;
+        }
+        let z_hat = Vector3::from(est.angles_rad);
+        let dt = ns_to_s(self.period_ns());
+        let to_go = self.law.z_ref() - z_hat;
+        if to_go.iter().any(|e| e.abs() > self.recovery_max_rad) {
+            // not a transient to smooth but an attitude to acquire (or a
+            // loop that does not converge): the nominal law takes it, since
+            // pointing comes first; the correction resumes inside the bound
+            return None;
+        }
+        let settled = (0..3).all(|i| {
+            est.p_row_major[i * 7].sqrt() <= self.recovery_sigma_rad[i]
+                && to_go[i].abs() <= self.recovery_rate_rps[i] * dt
+        });
+        if settled && self.last_jump.is_none_or(|(k, _)| k != est.k) {
+            self.recovering = false;
+            return None;
+        }
+        let z_dot = Vector3::from_fn(|i, _| {
+            let v = self.recovery_rate_rps[i];
+            (to_go[i] / self.recovery_time_s).clamp(-v, v)
+        });
+        let z_next = z_hat + z_dot * dt;
+        let rate = self.law.rate_for(&z_next, &z_dot);
+        Some(self.law.torque_to(&z_next, &rate, &z_hat, omega))
     }
 
     /// The law.
@@ -182,6 +326,13 @@ impl ControllerModel {
 
     /// Feed every estimate; returns the command at control instants.
     pub fn on_estimate(&mut self, est: &Estimate) -> Option<TorqueCmd> {
+        if let Some(why) = self.seen.jump(est)
+            && self.recovery_on
+        {
+            self.recovering = true;
+            self.last_jump = Some((est.k, why));
+            self.jumps += 1;
+        }
         let rate = Vector3::from(est.rate_cal_b_rps);
         self.acc += rate;
         self.n_acc += 1;
@@ -202,10 +353,16 @@ impl ControllerModel {
         let usable =
             est.angles_rad.iter().all(|x| x.is_finite()) && omega.iter().all(|x| x.is_finite());
         let ready = est.status & status::INITIALISED != 0 && usable;
-        let unsat = if ready {
-            self.law.torque(&Vector3::from(est.angles_rad), &omega)
+        let (unsat, recovering) = if ready {
+            match self.bounded(est, &omega) {
+                Some(u) => (u, true),
+                None => (
+                    self.law.torque(&Vector3::from(est.angles_rad), &omega),
+                    false,
+                ),
+            }
         } else {
-            Vector3::zeros()
+            (Vector3::zeros(), false)
         };
         let mut u = [0.0; 3];
         let mut sat = 0;
@@ -227,10 +384,12 @@ impl ControllerModel {
             torque_b_nm: u,
             torque_unsat_b_nm: unsat.into(),
             saturated: sat,
-            status: if ready {
-                0
-            } else {
+            status: if !ready {
                 crate::types::cmd_status::SAFE
+            } else if recovering {
+                crate::types::cmd_status::RECOVERY
+            } else {
+                0
             },
         })
     }
@@ -329,5 +488,189 @@ mod tests {
             "{} vs {expect}",
             u[1]
         );
+    }
+
+    /// An estimate for the kinematic runs below: the angles, the rate, the
+    /// angles' variance and the status bits at step `k` (one per second).
+    fn estimate(k: u64, z: Vector3<f64>, w: Vector3<f64>, var_rad2: f64, st: u32) -> Estimate {
+        let mut p = [0.0; 36];
+        for i in 0..6 {
+            p[i * 7] = var_rad2;
+        }
+        Estimate {
+            k,
+            t_ns: k * 1_000_000_000,
+            angles_rad: z.into(),
+            rate_cal_b_rps: w.into(),
+            p_row_major: p,
+            status: st,
+            ..Estimate::default()
+        }
+    }
+
+    /// The kinematic loop of method.md eqs. (5)–(7), perfect rate knowledge:
+    /// the body starts `delta` (rad) off Z_ref, the estimate says it is at
+    /// Z_ref (the filter does not know) until step 100, where it learns the
+    /// truth at once, with an integrity alarm and √P from 0.05° back to
+    /// 0.005° over 30 s. Returns the largest |Ż| per axis (rad/s) from step
+    /// 100 on, the angles at the end, whether the correction was still
+    /// engaged at the end and the steps that carried RECOVERY.
+    fn jump_run(recovery: bool, delta: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>, bool, u32) {
+        let mut p = Params::default();
+        p.controller.recovery = recovery;
+        let mut c = ControllerModel::new(&p);
+        let law = c.law().clone();
+        let (phi, gamma, lambda, dt) =
+            (law.disc.phi, law.disc.gamma, law.disc.lambda, law.disc.dt_s);
+        let k_nom = *c.k_nom();
+        let (mut z, mut w) = (delta, law.d);
+        let mut fastest = Vector3::zeros();
+        let mut flagged = 0;
+        for k in 0..800u64 {
+            let (seen, var, st) = if k < 100 {
+                (z - delta, (0.005 * DEG).powi(2), status::INITIALISED)
+            } else {
+                let s = (0.05 - 0.045 * ((k - 100) as f64 / 30.0).min(1.0)) * DEG;
+                let alarm = if k == 100 { status::INTEGRITY_ALARM } else { 0 };
+                (z, s * s, status::INITIALISED | alarm)
+            };
+            let cmd = c
+                .on_estimate(&estimate(k, seen, w, var, st))
+                .expect("every step is a control instant");
+            if cmd.status & crate::types::cmd_status::RECOVERY != 0 {
+                flagged += 1;
+            }
+            let u = Vector3::from(cmd.torque_b_nm);
+            let z1 = phi * z + gamma * (w - law.d) + lambda * k_nom * u;
+            w += k_nom * u * dt;
+            if k >= 100 {
+                fastest = fastest.zip_map(&((z1 - z) / dt), |a: f64, b: f64| a.max(b.abs()));
+            }
+            z = z1;
+        }
+        (fastest, z, c.recovering(), flagged)
+    }
+
+    /// Issue 33, point 1: the estimate jumps by 0.13° on roll (the bias
+    /// step's correction) and 0.05° on yaw. With the bounded correction the
+    /// body never turns faster than its rate bound v (+10 % for the law's
+    /// transient as ż starts and stops), and is back at Z_ref within
+    /// 0.002° by the end, the correction over; without it, the nominal law
+    /// turns the jump into a rate of about δ/Δt, more than 10 v on roll.
+    #[test]
+    fn an_estimate_jump_turns_the_body_no_faster_than_the_bound() {
+        let delta = Vector3::new(0.13, -0.02, 0.05) * DEG;
+        let v = Vector3::from(Params::default().controller.recovery_rate_deg_s) * DEG;
+        let (fast, end, engaged, flagged) = jump_run(true, delta);
+        let (fast0, _, _, flagged0) = jump_run(false, delta);
+        let deg =
+            |x: Vector3<f64>| format!("{:.2e}/{:.2e}/{:.2e}", x[0] / DEG, x[1] / DEG, x[2] / DEG);
+        println!(
+            "largest |Ż| {} deg/s (v {}), {flagged} steps with RECOVERY, end {} deg; without: {} deg/s",
+            deg(fast),
+            deg(v),
+            deg(end),
+            deg(fast0)
+        );
+        for i in 0..3 {
+            assert!(
+                fast[i] <= 1.1 * v[i],
+                "axis {i}: {} deg/s against v {} deg/s",
+                fast[i] / DEG,
+                v[i] / DEG
+            );
+            assert!(
+                end[i].abs() <= 0.002 * DEG,
+                "axis {i}: {} deg at the end",
+                end[i] / DEG
+            );
+        }
+        assert!(!engaged, "still engaged at the end");
+        // the roll error closes at v, then with τ: about 127 s (controller.md)
+        assert!(
+            (100..=250).contains(&flagged),
+            "{flagged} steps with RECOVERY"
+        );
+        assert!(
+            fast0[0] >= 10.0 * v[0],
+            "without it: {} deg/s",
+            fast0[0] / DEG
+        );
+        assert_eq!(flagged0, 0);
+    }
+
+    /// Without an event, the controller's command is the law's, bit for
+    /// bit, and carries no RECOVERY: an eclipse exit (SUN_STALE, then
+    /// SUN_USED) is not an event. Each event, fed alone into that stream,
+    /// engages the correction at the next control instant.
+    #[test]
+    fn only_an_event_engages_the_correction_and_each_does() {
+        let law = ControllerModel::new(&Params::default()).law().clone();
+        let z = |k: u64| {
+            Vector3::new(
+                1e-4 * (k as f64 * 0.7).sin(),
+                -2e-4,
+                3e-4 * (k as f64 * 0.3).cos(),
+            )
+        };
+        let w = |k: u64| law.d + Vector3::new(1e-6 * (k as f64).cos(), 0.0, -1e-6);
+        let stream = |k: u64| {
+            let eclipse = (40..60).contains(&k);
+            let st = status::INITIALISED
+                | status::HORIZON_USED
+                | if eclipse {
+                    status::SUN_STALE
+                } else {
+                    status::SUN_USED
+                };
+            estimate(k, z(k), w(k), 1e-10, st)
+        };
+        let mut c = ControllerModel::new(&Params::default());
+        for k in 0..100 {
+            let cmd = c.on_estimate(&stream(k)).expect("control instant");
+            assert_eq!(cmd.status, 0, "step {k}");
+            let want = law.torque(&z(k), &w(k)).map(|u| u.clamp(-0.05, 0.05));
+            assert_eq!(Vector3::from(cmd.torque_b_nm), want, "step {k}");
+        }
+        type Change = fn(&mut Estimate);
+        let events: [(&str, u64, Change); 6] = [
+            ("integrity alarm", 50, |e| {
+                e.status |= status::INTEGRITY_ALARM
+            }),
+            ("gyro missed", 50, |e| e.status |= status::GYRO_MISSING),
+            ("sensor back", 50, |e| e.status |= status::REACQUIRED),
+            ("filter started again", 50, |e| {
+                e.status &= !status::INITIALISED
+            }),
+            ("estimates missed", 50, |e| e.k += 1),
+            ("horizon stale", 50, |e| e.status |= status::HORIZON_STALE),
+        ];
+        for (what, at, change) in events {
+            let mut c = ControllerModel::new(&Params::default());
+            let mut engaged = None;
+            let mut skip = 0;
+            for k in 0..100 {
+                let mut e = stream(k + skip);
+                if k == at {
+                    change(&mut e);
+                    skip = e.k - k;
+                }
+                let cmd = c.on_estimate(&e).expect("control instant");
+                if cmd.status & crate::types::cmd_status::RECOVERY != 0 {
+                    engaged.get_or_insert(k);
+                }
+            }
+            let want = if what == "filter started again" || what == "horizon stale" {
+                at + 1
+            } else {
+                at
+            };
+            assert_eq!(engaged, Some(want), "{what}: {:?}", c.jumps());
+        }
+        // a controller that starts mid-run
+        let mut c = ControllerModel::new(&Params::default());
+        let cmd = c.on_estimate(&stream(30)).expect("control instant");
+        assert_ne!(cmd.status & crate::types::cmd_status::RECOVERY, 0);
+        assert_eq!(c.jumps().1, Some((30, "controller started mid-run")));
     }
 }

@@ -7,7 +7,7 @@
 
 use nalgebra::Vector3;
 
-use crate::integrity::{Alarm, NisWindow};
+use crate::integrity::{Alarm, NisWindow, StepAlarm, StepGlr};
 use crate::kf::Kf;
 use crate::params::Params;
 use crate::types::{Estimate, GyroSample, HorizonSample, SunSample, status};
@@ -61,6 +61,25 @@ pub const MAX_RATE_RPS: f64 = 1.0;
 /// A small-angle observation above this (rad) is not one.
 pub const MAX_ANGLE_RAD: f64 = std::f64::consts::FRAC_PI_2;
 
+/// The step test runs only while every angle's √P is at most this (rad):
+/// on a filter that has settled from its prior (0.05°; the filter is at
+/// 0.015° 100 s after it starts). During the first seconds its innovations
+/// are not those of the converged filter the test's null assumes.
+pub const STEP_TEST_SIGMA_RAD: f64 = 0.05 * DEG;
+/// … and every estimated angle is at most this (rad): beyond it the
+/// small-angle kinematics are off by more than the horizon's noise over a
+/// window (0.5°).
+pub const STEP_TEST_ANGLE_RAD: f64 = 0.5 * DEG;
+
+/// What tripped the integrity monitor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum IntegrityAlarm {
+    /// The windowed NIS or mean test: the covariance was inflated.
+    Window(Alarm),
+    /// The step test: the state was corrected by the step it found.
+    Step(StepAlarm),
+}
+
 /// The estimator.
 #[derive(Debug, Clone)]
 pub struct EstimatorModel {
@@ -75,10 +94,18 @@ pub struct EstimatorModel {
     stale_after_ns: u64,
     last_horizon_ns: u64,
     last_sun_ns: u64,
+    /// When the horizon and the Sun sensor last sent anything (valid or
+    /// not), and whether they came back after a silence longer than
+    /// `stale_after_ns` and have not been used since.
+    heard_ns: [Option<u64>; 2],
+    back: [bool; 2],
     gated_in_row: [u32; 3],
     integrity: NisWindow,
+    step_test: StepGlr,
+    /// The largest drift step the step test corrects the state by, rad/s.
+    step_max_rps: f64,
     /// The integrity monitor's last alarm, and the step it came at.
-    pub last_alarm: Option<(u64, Alarm)>,
+    pub last_alarm: Option<(u64, IntegrityAlarm)>,
     /// What was refused so far.
     pub rejected: Rejections,
 }
@@ -114,8 +141,17 @@ impl EstimatorModel {
             stale_after_ns: crate::s_to_ns(e.stale_after_s),
             last_horizon_ns: 0,
             last_sun_ns: 0,
+            heard_ns: [None; 2],
+            back: [false; 2],
             gated_in_row: [0; 3],
             integrity: NisWindow::new(e.integrity_window as usize, e.integrity_alpha),
+            step_test: StepGlr::new(
+                crate::discrete::Discrete::new(p.orbit.w0_rps(), dt).phi6(),
+                e.integrity_step_spacing,
+                e.integrity_step_window as usize,
+                e.integrity_step_z,
+            ),
+            step_max_rps: e.integrity_step_max_deg_h * DEG_PER_H,
             last_alarm: None,
             rejected: Rejections::default(),
         }
@@ -164,6 +200,7 @@ impl EstimatorModel {
                 self.rejected.gyro_missing_steps += missed;
                 for _ in 0..missed {
                     self.kf.propagate(&Vector3::from(prev));
+                    self.step_test.propagate();
                 }
             }
             let mut w = Vector3::from(prev);
@@ -171,6 +208,15 @@ impl EstimatorModel {
                 w = (w + Vector3::from(rate)) * 0.5;
             }
             self.kf.propagate(&w);
+            self.step_test.propagate();
+        }
+        for (i, heard) in [horizon.is_some(), sun.is_some()].into_iter().enumerate() {
+            if heard {
+                if let Some(t0) = self.heard_ns[i] {
+                    self.back[i] |= gyro.t_ns.saturating_sub(t0) > self.stale_after_ns;
+                }
+                self.heard_ns[i] = Some(gyro.t_ns);
+            }
         }
         let angle_ok = |a: f64| a.is_finite() && a.abs() <= MAX_ANGLE_RAD;
         let mut h = horizon.filter(|h| h.valid);
@@ -192,6 +238,8 @@ impl EstimatorModel {
                 self.kf
                     .init([h.roll_rad, h.pitch_rad, yaw], [0.0; 3], self.p0_diag);
                 self.initialised = true;
+                self.step_test.clear();
+                self.back = [false; 2];
                 self.last_horizon_ns = gyro.t_ns;
                 self.last_sun_ns = gyro.t_ns;
                 st |= status::HORIZON_USED;
@@ -232,7 +280,42 @@ impl EstimatorModel {
                 }
             }
             upd = self.kf.update(y, use_);
-            if let Some(a) = self.integrity.push(
+            // the step test runs on a settled filter, at small angles
+            let armed = (0..3).all(|i| {
+                self.kf.p[(i, i)] <= STEP_TEST_SIGMA_RAD * STEP_TEST_SIGMA_RAD
+                    && self.kf.x[i].abs() <= STEP_TEST_ANGLE_RAD
+            });
+            let step = self.step_test.update(
+                armed,
+                gyro.t_ns,
+                use_,
+                &Vector3::from(upd.innovation_rad),
+                &upd.gain,
+                &upd.s_inv,
+            );
+            if let Some(mut a) = step {
+                let m = a.error_per_step;
+                a.corrected = a.step_rps.abs() <= self.step_max_rps;
+                if a.corrected {
+                    // the step's effect on the state, and the uncertainty
+                    // of its estimate (docs/components/estimator.md)
+                    self.kf.x += m * a.step_rps;
+                    self.kf.p += m * m.transpose() * a.step_var_rps2;
+                } else {
+                    // too large for a drift step (a failed gyro, not a
+                    // drift): not a correction to trust, but an error the
+                    // filter must allow for
+                    let e = m * a.step_rps;
+                    let mut drift = [0.0; 3];
+                    drift[a.axis] = a.step_rps * a.step_rps;
+                    self.kf
+                        .inflate_by([e[0] * e[0], e[1] * e[1], e[2] * e[2]], drift);
+                }
+                self.integrity.clear();
+                self.rejected.integrity_alarms += 1;
+                self.last_alarm = Some((gyro.k, IntegrityAlarm::Step(a)));
+                st |= status::INTEGRITY_ALARM;
+            } else if let Some(a) = self.integrity.push(
                 gyro.t_ns,
                 upd.nis,
                 upd.n_obs,
@@ -242,7 +325,8 @@ impl EstimatorModel {
                 self.kf
                     .inflate_by(a.angle_var_added_rad2, a.drift_var_added_rps2);
                 self.rejected.integrity_alarms += 1;
-                self.last_alarm = Some((gyro.k, a));
+                self.last_alarm = Some((gyro.k, IntegrityAlarm::Window(a)));
+                self.step_test.clear();
                 st |= status::INTEGRITY_ALARM;
             }
             if use_[0] || use_[1] {
@@ -252,6 +336,11 @@ impl EstimatorModel {
             if use_[2] {
                 st |= status::SUN_USED;
                 self.last_sun_ns = gyro.t_ns;
+            }
+            for (i, used) in [use_[0] || use_[1], use_[2]].into_iter().enumerate() {
+                if used && std::mem::take(&mut self.back[i]) {
+                    st |= status::REACQUIRED;
+                }
             }
         }
         if self.initialised {
@@ -313,6 +402,7 @@ mod tests {
         let mut p = Params::default();
         p.estimator.nis_gate = 0.0;
         p.estimator.integrity_window = 0;
+        p.estimator.integrity_step_window = 0;
         let mut est = EstimatorModel::new(&p);
         let mut gyro = GyroModel::new(&p, stream(1, "gyro"));
         let mut hor = HorizonModel::new(&p, stream(1, "horizon"));
@@ -402,5 +492,123 @@ mod tests {
         assert_eq!(e.n_obs, 2);
         assert_eq!(e.innovation_rad[2], 0.0);
         assert_eq!(e.status & status::SUN_USED, 0);
+    }
+
+    /// REACQUIRED comes with the first observation used after its sensor
+    /// sent nothing for longer than `stale_after_s` (3 s), once: not after
+    /// a silence of 2 s, and not after invalid samples (an eclipse), which
+    /// are messages.
+    #[test]
+    fn reacquired_marks_a_sensor_back_after_silence_not_an_eclipse() {
+        let p = Params::default();
+        let step = p.base_step_ns(); // 0.1 s
+        let g = |k: u64| GyroSample {
+            k,
+            t_ns: k * step,
+            rate_b_rps: [0.0, p.orbit.w0_rps(), 0.0],
+        };
+        let h = HorizonSample {
+            valid: true,
+            ..Default::default()
+        };
+        let sun = |valid: bool| SunSample {
+            valid,
+            ..Default::default()
+        };
+        // the Sun every second; silent over 20–60 (4 s) and 80–100 (2 s),
+        // invalid over 120–180 (6 s); REACQUIRED at 60 only
+        let mut est = EstimatorModel::new(&p);
+        let mut marked = Vec::new();
+        for k in 0..200u64 {
+            let second = k.is_multiple_of(10);
+            let silent = (21..60).contains(&k) || (81..100).contains(&k);
+            let s = sun(!(120..=180).contains(&k));
+            let e = est.step(
+                &g(k),
+                second.then_some(&h),
+                (second && !silent).then_some(&s),
+            );
+            if e.status & status::REACQUIRED != 0 {
+                marked.push(k);
+            }
+        }
+        assert_eq!(marked, vec![60]);
+        // the horizon likewise, with the Sun there
+        let mut est = EstimatorModel::new(&p);
+        let s = sun(true);
+        let marked: Vec<u64> = (0..100u64)
+            .filter(|&k| {
+                let second = k.is_multiple_of(10);
+                let h_here = second && !(11..50).contains(&k);
+                let e = est.step(&g(k), h_here.then_some(&h), second.then_some(&s));
+                e.status & status::REACQUIRED != 0
+            })
+            .collect();
+        assert_eq!(marked, vec![50]);
+    }
+
+    /// The step test's signature is the filter's own error: without noise,
+    /// a 5 °/h step of the x drift from the candidate onset at 600 s gives
+    /// innovations that are exactly `H m b`, so that candidate's estimate
+    /// is `b` to rounding, it is the best of all, and the test trips when
+    /// `b √C` passes its bound (5.5), 80–100 s after the step (the bound of
+    /// docs/components/estimator.md). The correction then leaves the filter
+    /// at the truth: angles within 1e-9 rad, the x drift at `b`.
+    #[test]
+    fn the_step_test_finds_a_noise_free_step_exactly() {
+        let p = Params::default();
+        let step = p.base_step_ns();
+        let b = 5.0 * DEG_PER_H;
+        let mut est = EstimatorModel::new(&p);
+        let h = HorizonSample {
+            valid: true,
+            ..Default::default()
+        };
+        let s = SunSample {
+            valid: true,
+            ..Default::default()
+        };
+        let mut found = None;
+        for k in 0..10_000u64 {
+            // the sample of step k drives the propagation from k to k + 1
+            let drift = if k >= 6000 { b } else { 0.0 };
+            let g = GyroSample {
+                k,
+                t_ns: k * step,
+                rate_b_rps: [drift, p.orbit.w0_rps(), 0.0],
+            };
+            let second = k.is_multiple_of(10);
+            let e = est.step(&g, second.then_some(&h), second.then_some(&s));
+            if e.status & status::INTEGRITY_ALARM != 0 {
+                found = Some((k, est.last_alarm, e));
+                break;
+            }
+        }
+        let (k, alarm, e) = found.expect("an alarm");
+        let Some((_, IntegrityAlarm::Step(a))) = alarm else {
+            panic!("not the step test: {alarm:?}");
+        };
+        println!("{a:?} at step {k}");
+        assert_eq!(a.onset_ns, 600_000_000_000);
+        assert_eq!(a.axis, 0);
+        assert!(
+            (a.step_rps / b - 1.0).abs() < 1e-6,
+            "{} deg/h",
+            a.step_rps / DEG_PER_H
+        );
+        assert!(
+            (8_00..=1_000).contains(&(k - 6000)),
+            "after {} s",
+            (k - 6000) / 10
+        );
+        assert!(a.z > a.bound && a.bound == 5.5);
+        for i in 0..3 {
+            assert!(
+                e.angles_rad[i].abs() < 1e-9,
+                "angle {i}: {}",
+                e.angles_rad[i]
+            );
+        }
+        assert!((e.drift_b_rps[0] / b - 1.0).abs() < 1e-6);
     }
 }

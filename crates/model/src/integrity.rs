@@ -34,6 +34,8 @@
 
 use std::collections::VecDeque;
 
+use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
+
 /// What the test saw when it tripped.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Alarm {
@@ -142,6 +144,11 @@ impl NisWindow {
         }
     }
 
+    /// Empty the window (the filter was corrected otherwise).
+    pub fn clear(&mut self) {
+        self.entries.clear();
+    }
+
     /// Add the update at `t_ns` (its NIS, dof, innovations and their
     /// variances); returns an alarm when the window, full, exceeds its
     /// bound. The caller applies the alarm's inflation to the filter.
@@ -243,6 +250,187 @@ impl NisWindow {
             angle_var_added_rad2,
             drift_var_added_rps2,
         })
+    }
+}
+
+/// A drift step the step test found: on gyro `axis`, of `step_rps`, from
+/// about `onset_ns` on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepAlarm {
+    /// The candidate onset that explains the innovations best, ns.
+    pub onset_ns: u64,
+    /// Gyro axis (0 = x, 1 = y, 2 = z).
+    pub axis: usize,
+    /// The test statistic `d / √C` and its bound.
+    pub z: f64,
+    pub bound: f64,
+    /// The step's estimate `b̂ = d / C`, rad/s, and its variance `1 / C`.
+    pub step_rps: f64,
+    pub step_var_rps2: f64,
+    /// The filter's error per unit step now, after this update: `x̂` is off
+    /// by `m b` if the step is `b` (angles rad, drifts rad/s per rad/s).
+    pub error_per_step: Vector6<f64>,
+    /// Whether the filter corrected its state by it (the estimator's
+    /// choice: a step too large for a drift inflates the covariance
+    /// instead).
+    pub corrected: bool,
+}
+
+/// One candidate onset of the step test.
+#[derive(Debug, Clone)]
+struct Onset {
+    t_ns: u64,
+    /// The filter's prior error per unit step of each drift (columns).
+    m: SMatrix<f64, 6, 3>,
+    /// Per axis: `C = Σ gᵀ S⁻¹ g` and `d = Σ gᵀ S⁻¹ ν`, `g = H m`.
+    c: [f64; 3],
+    d: [f64; 3],
+}
+
+/// The generalised likelihood ratio test for a step of one gyro drift at
+/// an unknown time (Willsky and Jones, 1976; docs/components/estimator.md,
+/// "The step test"). A step `b` of drift `j` at `θ` makes the filter's
+/// error `e = m b`, with `m` propagated and updated as the filter's own
+/// error is (`m ← Φ6 m`, `m ← (I − K H) m`, from `m = e_{3+j}` at `θ`), and
+/// the innovations' mean `H m b`. Over the updates since `θ`,
+/// `d = Σ (Hm)ᵀ S⁻¹ ν` and `C = Σ (Hm)ᵀ S⁻¹ (Hm)` give the best estimate
+/// `b̂ = d / C` and the statistic `z = d / √C`, standard normal without a
+/// step. The test keeps a candidate onset every `spacing` updates for the
+/// last `len` updates and trips when some `|z|` exceeds its bound.
+#[derive(Debug, Clone)]
+pub struct StepGlr {
+    phi6: Matrix6<f64>,
+    /// `Φ6ⁿ`, n = 0, 1, …, as needed.
+    powers: Vec<Matrix6<f64>>,
+    /// Base steps since the last update.
+    steps: usize,
+    spacing: u32,
+    len: usize,
+    z: f64,
+    updates: u32,
+    onsets: VecDeque<Onset>,
+    /// The largest `|z|` seen since the last alarm.
+    pub max_z: f64,
+}
+
+impl StepGlr {
+    /// The test for the filter's base-step transition `phi6`, with a
+    /// candidate onset every `spacing` updates over the last `len`
+    /// updates, and the bound `z` on `|d| / √C`; `len == 0` disables it.
+    pub fn new(phi6: Matrix6<f64>, spacing: u32, len: usize, z: f64) -> Self {
+        Self {
+            phi6,
+            powers: vec![Matrix6::identity()],
+            steps: 0,
+            spacing: spacing.max(1),
+            len,
+            z,
+            updates: 0,
+            onsets: VecDeque::new(),
+            max_z: 0.0,
+        }
+    }
+
+    /// The filter propagated one base step.
+    pub fn propagate(&mut self) {
+        self.steps += 1;
+    }
+
+    /// Start again: no candidate onsets (after an alarm, or when the
+    /// filter starts again).
+    pub fn clear(&mut self) {
+        self.onsets.clear();
+        self.steps = 0;
+        self.max_z = 0.0;
+    }
+
+    /// The filter's update at `t_ns`, with its innovation (0 where not
+    /// observed), gain and `S⁻¹`; an alarm when some candidate's `|z|`
+    /// exceeds the bound. `armed` false (the filter has not settled, or the
+    /// angles are beyond the small-angle model) drops every candidate: the
+    /// test assumes a consistent filter before the onset.
+    #[allow(clippy::too_many_arguments)]
+    pub fn update(
+        &mut self,
+        armed: bool,
+        t_ns: u64,
+        observed: [bool; 3],
+        innovation_rad: &Vector3<f64>,
+        gain: &SMatrix<f64, 6, 3>,
+        s_inv: &Matrix3<f64>,
+    ) -> Option<StepAlarm> {
+        if self.len == 0 {
+            return None;
+        }
+        // every update counts, armed or not, so that the onsets keep their
+        // schedule
+        self.updates = self.updates.wrapping_add(1);
+        if !armed {
+            self.clear();
+            return None;
+        }
+        while self.powers.len() <= self.steps {
+            let next = self.phi6 * self.powers[self.powers.len() - 1];
+            self.powers.push(next);
+        }
+        let phi_n = self.powers[self.steps];
+        self.steps = 0;
+        let w = s_inv * innovation_rad;
+        let mut best: Option<(f64, usize, usize)> = None;
+        for (n, o) in self.onsets.iter_mut().enumerate() {
+            o.m = phi_n * o.m;
+            let mut g = o.m.fixed_rows::<3>(0).into_owned();
+            for i in 0..3 {
+                if !observed[i] {
+                    g.row_mut(i).fill(0.0);
+                }
+            }
+            let sg = s_inv * g;
+            for j in 0..3 {
+                let gj = g.column(j);
+                o.c[j] += gj.dot(&sg.column(j));
+                o.d[j] += gj.dot(&w);
+                if o.c[j] > 0.0 {
+                    let z = o.d[j] / o.c[j].sqrt();
+                    if best.is_none_or(|(b, _, _)| z.abs() > b) {
+                        best = Some((z.abs(), n, j));
+                    }
+                }
+            }
+            o.m -= gain * g;
+        }
+        if let Some((z, n, j)) = best {
+            self.max_z = self.max_z.max(z);
+            if z > self.z {
+                let o = &self.onsets[n];
+                let alarm = StepAlarm {
+                    onset_ns: o.t_ns,
+                    axis: j,
+                    z: o.d[j] / o.c[j].sqrt(),
+                    bound: self.z,
+                    step_rps: o.d[j] / o.c[j],
+                    step_var_rps2: 1.0 / o.c[j],
+                    error_per_step: o.m.column(j).into_owned(),
+                    corrected: false,
+                };
+                self.clear();
+                return Some(alarm);
+            }
+        }
+        if self.updates.is_multiple_of(self.spacing) {
+            if self.onsets.len() * self.spacing as usize >= self.len {
+                self.onsets.pop_front();
+            }
+            let mut m = SMatrix::<f64, 6, 3>::zeros();
+            m.fixed_rows_mut::<3>(3).fill_with_identity();
+            self.onsets.push_back(Onset {
+                t_ns,
+                m,
+                c: [0.0; 3],
+                d: [0.0; 3],
+            });
+        }
+        None
     }
 }
 

@@ -5,7 +5,7 @@
 //! `P⁻ = Φ6 P Φ6ᵀ + Qd`; update with `H = [I₃ 0]` on whichever of roll,
 //! pitch, yaw are observed, in Joseph form.
 
-use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
 
 use crate::discrete::Discrete;
 
@@ -20,6 +20,11 @@ pub struct Update {
     pub nis: f64,
     /// Number of scalar observations used.
     pub n_obs: u32,
+    /// The gain `K` (6×3, zero columns for angles not observed) and `S⁻¹`
+    /// of this update (`S` has 1 on the diagonal of an angle not observed),
+    /// for the integrity monitor's step test.
+    pub gain: SMatrix<f64, 6, 3>,
+    pub s_inv: Matrix3<f64>,
 }
 
 /// The filter.
@@ -178,6 +183,8 @@ impl Kf {
         let p = ikh * self.p * ikh.transpose() + k * r * k.transpose();
         self.p = (p + p.transpose()) * 0.5;
         out.nis = (nu.transpose() * s_inv * nu)[0];
+        out.gain = k;
+        out.s_inv = s_inv;
         for i in 0..3 {
             if observed[i] {
                 out.innovation_rad[i] = nu[i];

@@ -242,6 +242,16 @@ pub struct Estimator {
     pub integrity_window: u32,
     /// False-alarm probability of one window test of the integrity monitor.
     pub integrity_alpha: f64,
+    /// The step test (a GLR for a step of one gyro drift): candidate onsets
+    /// over the last this many updates; 0 disables it.
+    pub integrity_step_window: u32,
+    /// A candidate onset every this many updates.
+    pub integrity_step_spacing: u32,
+    /// Its bound on `|d| / √C` (standard normal without a step).
+    pub integrity_step_z: f64,
+    /// The largest step it corrects the state by, deg/h; a larger one (a
+    /// failed gyro rather than a drift) inflates the covariance instead.
+    pub integrity_step_max_deg_h: f64,
 }
 
 impl Default for Estimator {
@@ -259,6 +269,10 @@ impl Default for Estimator {
             stale_after_s: 3.0,
             integrity_window: 60,
             integrity_alpha: 1e-9,
+            integrity_step_window: 150,
+            integrity_step_spacing: 5,
+            integrity_step_z: 5.5,
+            integrity_step_max_deg_h: 30.0,
         }
     }
 }
@@ -294,6 +308,22 @@ pub struct Controller {
     pub gyro_averaging: bool,
     /// Desired attitude Z_ref (roll, pitch, yaw), deg.
     pub attitude_ref_deg: [f64; 3],
+    /// The bounded correction after an estimate jump
+    /// (docs/components/controller.md): on (default) or off.
+    pub recovery: bool,
+    /// Its rate bound, per axis (roll, pitch, yaw), deg/s: the fastest it
+    /// moves the attitude back to `Z_ref`.
+    pub recovery_rate_deg_s: [f64; 3],
+    /// Its time constant τ, s: it moves each angle at `(Z_ref − Ẑ)/τ`, at
+    /// most at its rate bound.
+    pub recovery_time_s: f64,
+    /// It ends when each angle's √P is at most this, deg (roll, pitch, yaw),
+    /// and each angle is within one control period of its rate bound of
+    /// `Z_ref`.
+    pub recovery_sigma_deg: [f64; 3],
+    /// It hands over to the nominal law when an angle is farther than this
+    /// from `Z_ref`, deg: an attitude to acquire, not a jump to smooth.
+    pub recovery_max_deg: f64,
 }
 
 impl Default for Controller {
@@ -307,6 +337,11 @@ impl Default for Controller {
             gain_scale: 1.0,
             gyro_averaging: false,
             attitude_ref_deg: [0.0; 3],
+            recovery: true,
+            recovery_rate_deg_s: [1.5e-3, 1.5e-3, 2.5e-3],
+            recovery_time_s: 20.0,
+            recovery_sigma_deg: [0.010, 0.010, 0.020],
+            recovery_max_deg: 0.5,
         }
     }
 }
@@ -581,6 +616,30 @@ impl Params {
             p.estimator.integrity_window != 1 && p.estimator.integrity_window <= 100_000,
             "must be 0 (off) or 2 to 100000 updates",
         )?;
+        check(
+            "estimator.integrity_step_window",
+            f64::from(p.estimator.integrity_step_window),
+            p.estimator.integrity_step_window <= 10_000,
+            "must be 0 (off) to 10000 updates",
+        )?;
+        check(
+            "estimator.integrity_step_spacing",
+            f64::from(p.estimator.integrity_step_spacing),
+            (1..=1000).contains(&p.estimator.integrity_step_spacing),
+            "must be 1 to 1000 updates",
+        )?;
+        check(
+            "estimator.integrity_step_max_deg_h",
+            p.estimator.integrity_step_max_deg_h,
+            p.estimator.integrity_step_max_deg_h > 0.0,
+            "must be > 0",
+        )?;
+        check(
+            "estimator.integrity_step_z",
+            p.estimator.integrity_step_z,
+            p.estimator.integrity_step_z > 0.0,
+            "must be > 0",
+        )?;
         for (i, f) in p.faults.iter().enumerate() {
             f.validate(i)?;
         }
@@ -642,6 +701,34 @@ impl Params {
                 "must be > 0",
             )?;
         }
+        for (i, v) in p.controller.recovery_rate_deg_s.into_iter().enumerate() {
+            check(
+                &format!("controller.recovery_rate_deg_s[{i}]"),
+                v,
+                v > 0.0 && v <= 1.0,
+                "must be > 0 and at most 1 deg/s",
+            )?;
+        }
+        for (i, v) in p.controller.recovery_sigma_deg.into_iter().enumerate() {
+            check(
+                &format!("controller.recovery_sigma_deg[{i}]"),
+                v,
+                v > 0.0,
+                "must be > 0",
+            )?;
+        }
+        check(
+            "controller.recovery_max_deg",
+            p.controller.recovery_max_deg,
+            p.controller.recovery_max_deg > 0.0,
+            "must be > 0",
+        )?;
+        check(
+            "controller.recovery_time_s",
+            p.controller.recovery_time_s,
+            p.controller.recovery_time_s >= p.controller.period_s,
+            "must be at least controller.period_s",
+        )?;
         Ok(())
     }
 }

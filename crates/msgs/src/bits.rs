@@ -89,12 +89,18 @@ bits! {
         /// Gyro samples were missing before this one (realtime, the gyro was
         /// down): the filter coasted on the last good rate over the gap.
         GYRO_MISSING = 256,
-        /// The integrity monitor tripped at this step: the innovations of
-        /// the last `estimator.integrity_window` updates were too large for
-        /// their covariance (the NIS test) or of one sign (the mean test),
-        /// and the filter inflated its angle and drift covariance
+        /// The integrity monitor tripped at this step: its step test found a
+        /// gyro drift step and the state was corrected by it, or the
+        /// innovations of the last `estimator.integrity_window` updates were
+        /// too large for their covariance (the NIS test) or of one sign (the
+        /// mean test) and the filter inflated its angle and drift covariance
         /// (docs/components/estimator.md).
         INTEGRITY_ALARM = 512,
+        /// An observation was used again after its sensor had sent nothing
+        /// (not even an invalid sample, as in eclipse) for longer than
+        /// `estimator.stale_after_s` (realtime, the sensor was down): the
+        /// estimate may jump here.
+        REACQUIRED = 1024,
     }
 
     /// `Command.status`.
@@ -102,6 +108,11 @@ bits! {
         /// Safe mode: the estimate was not usable (not initialised, or not
         /// finite), so the command is zero torque.
         SAFE = 1,
+        /// The bounded correction: after an estimate jump (an integrity
+        /// alarm, a sensor back after an outage, the filter started again,
+        /// missed estimates or gyro samples) the body is turned back to
+        /// `Z_ref` at a bounded rate (docs/components/controller.md).
+        RECOVERY = 2,
     }
 
     /// `Command.saturated`: bit i set when axis i was clamped to the torque

@@ -221,7 +221,7 @@ messages! {
         torque_unsat_b_nm: [f64; 3] => "N m",
         /// Bit i: axis i clamped to the torque limit (`bits::command_saturated`).
         saturated: u32 => "bits",
-        /// Status bits (`bits::command_status`): safe mode, the estimate was not usable and the torque is zero.
+        /// Status bits (`bits::command_status`): safe mode (the estimate was not usable and the torque is zero), the bounded correction after an estimate jump.
         status: u32 => "bits",
     }
 

@@ -659,7 +659,7 @@ impl std::fmt::Display for Summary {
         if self.integrity_alarms > 0 {
             writeln!(
                 f,
-                "  integrity monitor: {} alarm(s), the first at {} s (the windowed NIS or mean test tripped: covariance inflated)",
+                "  integrity monitor: {} alarm(s), the first at {} s (a drift step corrected, or the covariance inflated: the estimator's log says which)",
                 self.integrity_alarms,
                 self.first_integrity_alarm_s
                     .map_or("-".into(), |t| format!("{t:.1}"))

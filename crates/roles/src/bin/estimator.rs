@@ -2,7 +2,7 @@
 //! when it has the gyro, horizon and Sun messages of step k (the runtime's
 //! join, `atitude_runtime::role::join`); publishes the estimate of step k.
 
-use atitude_model::estimator::EstimatorModel;
+use atitude_model::estimator::{EstimatorModel, IntegrityAlarm};
 use atitude_model::types::status;
 use atitude_msgs::{Gyro, Horizon, Message, Role, Sun};
 use atitude_runtime::role;
@@ -36,23 +36,40 @@ fn main() -> std::process::ExitCode {
         let mut est = EstimatorModel::new(&ctx.sc.params());
         role::estimator_role(ctx, |g, h, s| {
             let e = est.step(g, h, s);
-            if e.status & status::INTEGRITY_ALARM != 0
-                && let Some((_, a)) = est.last_alarm
-            {
-                tracing::warn!(
-                    step = e.k,
-                    t_s = atitude_model::ns_to_s(e.t_ns),
-                    "integrity monitor: over the last {} updates ({:.0} s, {} dof) Σ NIS = {:.1} (bound {:.1}), mean test |Σ ν/√S|/√n = {} (bound {:.2}); covariance inflated: angles by {} deg², drifts by {} (deg/h)²",
-                    a.updates,
-                    a.window_s,
-                    a.dof,
-                    a.nis_sum,
-                    a.bound,
-                    a.mean_z.map(|z| format!("{z:.2}")).join("/"),
-                    a.mean_bound,
-                    triple(a.angle_var_added_rad2, atitude_model::DEG),
-                    triple(a.drift_var_added_rps2, atitude_model::DEG_PER_H),
-                );
+            if e.status & status::INTEGRITY_ALARM != 0 {
+                match est.last_alarm {
+                    Some((_, IntegrityAlarm::Window(a))) => tracing::warn!(
+                        step = e.k,
+                        t_s = atitude_model::ns_to_s(e.t_ns),
+                        "integrity monitor: over the last {} updates ({:.0} s, {} dof) Σ NIS = {:.1} (bound {:.1}), mean test |Σ ν/√S|/√n = {} (bound {:.2}); covariance inflated: angles by {} deg², drifts by {} (deg/h)²",
+                        a.updates,
+                        a.window_s,
+                        a.dof,
+                        a.nis_sum,
+                        a.bound,
+                        a.mean_z.map(|z| format!("{z:.2}")).join("/"),
+                        a.mean_bound,
+                        triple(a.angle_var_added_rad2, atitude_model::DEG),
+                        triple(a.drift_var_added_rps2, atitude_model::DEG_PER_H),
+                    ),
+                    Some((_, IntegrityAlarm::Step(a))) => tracing::warn!(
+                        step = e.k,
+                        t_s = atitude_model::ns_to_s(e.t_ns),
+                        "integrity monitor: step test |d|/√C = {:.2} (bound {:.2}): a {} gyro drift step of {:+.3} ± {:.3} deg/h from about t = {:.0} s; {}",
+                        a.z.abs(),
+                        a.bound,
+                        ["x", "y", "z"][a.axis],
+                        a.step_rps / atitude_model::DEG_PER_H,
+                        a.step_var_rps2.sqrt() / atitude_model::DEG_PER_H,
+                        atitude_model::ns_to_s(a.onset_ns),
+                        if a.corrected {
+                            "state corrected by it"
+                        } else {
+                            "too large for a drift (estimator.integrity_step_max_deg_h): covariance inflated by it instead"
+                        },
+                    ),
+                    None => {}
+                }
             }
             for (bit, topic, what) in REJECTED.iter().filter(|r| e.status & r.0 != 0) {
                 tracing::warn!(

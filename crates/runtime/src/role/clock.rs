@@ -283,9 +283,13 @@ impl Applied {
     }
 }
 
-/// Control periods without a command after which the realtime plant
-/// applies zero torque.
-const WATCHDOG_PERIODS: u64 = 3;
+/// Base steps past its control period that the realtime plant still holds a
+/// command, waiting for the next one, before it applies zero torque. A law
+/// C command is computed for one control period (the torque that brings
+/// the next instant's attitude and rate to the reference): held for longer,
+/// it spins the body up. Held for 3 periods, it did so to twice the rate
+/// limit, before the outage had even begun (docs/reliability.md).
+const WATCHDOG_GRACE_STEPS: u64 = 1;
 
 /// Why the realtime command thread failed.
 #[derive(Debug, thiserror::Error)]
@@ -382,9 +386,11 @@ impl CommandThread {
 /// Realtime: tick k at `t0 + k·δt/pace` on CLOCK_MONOTONIC (slept to, or
 /// the last `runtime.plant_spin_us` spun to): publish truth k, take the
 /// latest command (zero-order hold), integrate to k+1. Never waits for
-/// anyone; ticks more than a period late are counted. A command older than
-/// [`WATCHDOG_PERIODS`] control periods (its controller, or the estimator
-/// before it, is down) is replaced by zero torque until a fresh one comes.
+/// anyone; ticks more than a period late are counted. A command is held for
+/// its control period; one that is older than that by more than
+/// [`WATCHDOG_GRACE_STEPS`] base steps (its controller, or the estimator
+/// before it, is down or late) is replaced by zero torque until a fresh one
+/// comes.
 fn realtime(
     ctx: &Ctx,
     mut plant: PlantModel,
@@ -396,7 +402,7 @@ fn realtime(
     let mut held = [0.0; 3];
     let mut applied = Applied::default();
     let (mut late, mut max_late) = (0u64, 0u64);
-    let watchdog_steps = WATCHDOG_PERIODS * ctx.sc.ctl_steps();
+    let watchdog_steps = ctx.sc.ctl_steps() + WATCHDOG_GRACE_STEPS;
     let (mut stale, mut stale_ticks) = (false, 0u64);
     let spin_ns = ctx.sc.runtime.plant_spin_us * 1_000;
     let t0 = monotonic_ns() + 2 * period.max(1_000_000);
@@ -438,7 +444,7 @@ fn realtime(
                 tracing::warn!(
                     step = k,
                     last_command_step = applied.step,
-                    "command watchdog: no command for {WATCHDOG_PERIODS} control periods, applying zero torque"
+                    "command watchdog: no command for a control period and {WATCHDOG_GRACE_STEPS} base step(s), applying zero torque"
                 );
             } else {
                 tracing::info!(step = k, "command watchdog: commands again");
