@@ -281,7 +281,13 @@ impl ControllerModel {
         let z_hat = Vector3::from(est.angles_rad);
         let dt = ns_to_s(self.period_ns());
         let to_go = self.law.z_ref() - z_hat;
-        if to_go.iter().any(|e| e.abs() > self.recovery_max_rad) {
+        // an error the estimate is sure of (3√P below it), not a young
+        // filter's guess: one restarted from its prior is off by more than
+        // 0.5° for its first seconds
+        if (0..3).any(|i| {
+            to_go[i].abs() > self.recovery_max_rad
+                && 3.0 * est.p_row_major[i * 7].sqrt() < to_go[i].abs()
+        }) {
             // not a transient to smooth but an attitude to acquire (or a
             // loop that does not converge): the nominal law takes it, since
             // pointing comes first; the correction resumes inside the bound
