@@ -285,14 +285,7 @@ impl EstimatorModel {
                 self.kf.p[(i, i)] <= STEP_TEST_SIGMA_RAD * STEP_TEST_SIGMA_RAD
                     && self.kf.x[i].abs() <= STEP_TEST_ANGLE_RAD
             });
-            let step = self.step_test.update(
-                armed,
-                gyro.t_ns,
-                use_,
-                &Vector3::from(upd.innovation_rad),
-                &upd.gain,
-                &upd.s_inv,
-            );
+            let step = self.step_test.update(armed, gyro.t_ns, &upd);
             if let Some(mut a) = step {
                 let m = a.error_per_step;
                 a.corrected = a.step_rps.abs() <= self.step_max_rps;

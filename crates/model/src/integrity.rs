@@ -34,7 +34,9 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
+use nalgebra::{Matrix6, SMatrix, Vector3, Vector6};
+
+use crate::kf::Update;
 
 /// What the test saw when it tripped.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -309,8 +311,6 @@ pub struct StepGlr {
     z: f64,
     updates: u32,
     onsets: VecDeque<Onset>,
-    /// The largest `|z|` seen since the last alarm.
-    pub max_z: f64,
 }
 
 impl StepGlr {
@@ -327,7 +327,6 @@ impl StepGlr {
             z,
             updates: 0,
             onsets: VecDeque::new(),
-            max_z: 0.0,
         }
     }
 
@@ -341,24 +340,16 @@ impl StepGlr {
     pub fn clear(&mut self) {
         self.onsets.clear();
         self.steps = 0;
-        self.max_z = 0.0;
     }
 
-    /// The filter's update at `t_ns`, with its innovation (0 where not
-    /// observed), gain and `S⁻¹`; an alarm when some candidate's `|z|`
+    /// The filter's update `upd` at `t_ns` (its innovations, their
+    /// variances, which say what was observed, its gain and `S⁻¹`); an alarm when some candidate's `|z|`
     /// exceeds the bound. `armed` false (the filter has not settled, or the
     /// angles are beyond the small-angle model) drops every candidate: the
     /// test assumes a consistent filter before the onset.
-    #[allow(clippy::too_many_arguments)]
-    pub fn update(
-        &mut self,
-        armed: bool,
-        t_ns: u64,
-        observed: [bool; 3],
-        innovation_rad: &Vector3<f64>,
-        gain: &SMatrix<f64, 6, 3>,
-        s_inv: &Matrix3<f64>,
-    ) -> Option<StepAlarm> {
+    pub fn update(&mut self, armed: bool, t_ns: u64, upd: &Update) -> Option<StepAlarm> {
+        let observed: [bool; 3] = std::array::from_fn(|i| upd.innovation_var_rad2[i] > 0.0);
+        let (gain, s_inv) = (&upd.gain, &upd.s_inv);
         if self.len == 0 {
             return None;
         }
@@ -375,7 +366,7 @@ impl StepGlr {
         }
         let phi_n = self.powers[self.steps];
         self.steps = 0;
-        let w = s_inv * innovation_rad;
+        let w = s_inv * Vector3::from(upd.innovation_rad);
         let mut best: Option<(f64, usize, usize)> = None;
         for (n, o) in self.onsets.iter_mut().enumerate() {
             o.m = phi_n * o.m;
@@ -400,7 +391,6 @@ impl StepGlr {
             o.m -= gain * g;
         }
         if let Some((z, n, j)) = best {
-            self.max_z = self.max_z.max(z);
             if z > self.z {
                 let o = &self.onsets[n];
                 let alarm = StepAlarm {
