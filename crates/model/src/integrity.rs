@@ -390,22 +390,22 @@ impl StepGlr {
             }
             o.m -= gain * g;
         }
-        if let Some((z, n, j)) = best {
-            if z > self.z {
-                let o = &self.onsets[n];
-                let alarm = StepAlarm {
-                    onset_ns: o.t_ns,
-                    axis: j,
-                    z: o.d[j] / o.c[j].sqrt(),
-                    bound: self.z,
-                    step_rps: o.d[j] / o.c[j],
-                    step_var_rps2: 1.0 / o.c[j],
-                    error_per_step: o.m.column(j).into_owned(),
-                    corrected: false,
-                };
-                self.clear();
-                return Some(alarm);
-            }
+        if let Some((z, n, j)) = best
+            && z > self.z
+        {
+            let o = &self.onsets[n];
+            let alarm = StepAlarm {
+                onset_ns: o.t_ns,
+                axis: j,
+                z: o.d[j] / o.c[j].sqrt(),
+                bound: self.z,
+                step_rps: o.d[j] / o.c[j],
+                step_var_rps2: 1.0 / o.c[j],
+                error_per_step: o.m.column(j).into_owned(),
+                corrected: false,
+            };
+            self.clear();
+            return Some(alarm);
         }
         if self.updates.is_multiple_of(self.spacing) {
             if self.onsets.len() * self.spacing as usize >= self.len {
