@@ -427,6 +427,44 @@ fn a_recorder_killed_at_any_moment_leaves_a_log_every_reader_reads() {
         "largest loss: lockstep {:.1} s, realtime ×50 {:.1} s of simulated time",
         worst[0], worst[1]
     );
+    // a kill inside a `write` of several pages leaves the file cut where
+    // the kernel stopped copying it, at a page boundary (a kill lands there
+    // rarely, so such cuts are made here): every one is a record boundary,
+    // and the stream readers read each such file to its end
+    let page = atitude_runtime::log::PAGE;
+    let mut paged = Vec::new();
+    for (i, (out, rt, _)) in runs.iter().enumerate() {
+        if *rt || paged.len() >= 40 {
+            continue;
+        }
+        let bytes = std::fs::read(&cut[i]).expect("cut log");
+        for _ in 0..4 {
+            let at = rng.random_range(1..bytes.len() as u64 / page) * page;
+            let f = out.join(format!("flight.page-{at}.mcap"));
+            std::fs::write(&f, &bytes[..at as usize]).expect("a copy");
+            paged.push((f.to_string_lossy().into_owned(), at));
+        }
+    }
+    assert!(paged.len() >= 20, "{} page cuts", paged.len());
+    let files: Vec<&String> = paged.iter().map(|(f, _)| f).collect();
+    let (py, js) = (
+        common::mcap_cut("stream", &files),
+        common::mcap_stream(&files),
+    );
+    // (the Python reader reads a message cut short as a shorter one, so
+    // `@mcap/core`, which keeps it as bytes remaining, says whether the
+    // file ends at a record boundary)
+    for (((f, at), p), j) in paged.iter().zip(&py).zip(&js) {
+        assert_eq!(p["end"], "end of file", "{f}: {p}");
+        assert_eq!(p["size"].as_u64(), Some(*at), "{f}: {p}");
+        assert!(p["messages"].as_u64() > Some(0), "{f}: {p}");
+        assert!(j["error"].is_null(), "{f}: @mcap/core {j}");
+        assert_eq!(j["bytes_remaining"], 0, "{f}: @mcap/core {j}");
+        assert_eq!(
+            j["messages"], p["messages"],
+            "{f}: @mcap/core {j}, Python {p}"
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

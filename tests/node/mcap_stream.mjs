@@ -5,9 +5,10 @@
 //     node mcap_stream.mjs MCAP...
 //
 // The whole file is appended, then records are taken until the reader
-// needs more bytes. A file the recorder did not finish ends there: at a
-// record boundary (`bytes_remaining` 0), or inside a last record cut short
-// (a kill during a write of more than a page). An exception (a record
+// needs more bytes. A file the recorder did not finish ends there, at a
+// record boundary (`bytes_remaining` 0): a kill inside a write of several
+// pages stops it at a page boundary, which the live log keeps a record
+// boundary. An exception (a record
 // length that is still a placeholder, "Record content length … is too
 // large") is the reader failing on the file, and is reported as `error`.
 import { readFileSync } from "node:fs";

@@ -5,12 +5,15 @@ atitude code), and print one JSON object per file, in order:
     mcap_cut.py indexed MCAP...         the indexed reader (summary, index)
 
 `stream`: `StreamReader` from the first byte. A file the recorder did not
-finish has no footer, so the reader ends in `EndOfFile`: at a record
-boundary, or inside a last record cut short (a kill during a write of
-more than a page). Any other exception (a record length that is still a
+finish has no footer, so the reader ends in `EndOfFile`, at a record
+boundary: the recorder hands the file whole records only, and a kill
+inside a `write` of several pages stops it at a page boundary, which the
+live log keeps a record boundary (atitude_runtime::log::PAGE; this reader
+stops with a `struct.error` in a record's first fields). Any other exception (a record length that is still a
 placeholder, a damaged record) is the reader failing on the file, and is
 reported as `error`. Counted: the messages of the loop's channels, their
-newest log time, and the bytes of whole records read.
+newest log time, and where the last record the reader yielded ends (it
+does not yield the padding records it skips).
 
 `indexed`: `make_reader(f).iter_messages()`, which uses the summary and
 the chunk index: every message of the loop's channels (the viewers'

@@ -22,9 +22,13 @@
 //!   whose length is not yet known is ever in the file, so a SIGKILL of any
 //!   process, the recorder included, leaves a file that every stream reader
 //!   (`@mcap/core`'s `McapStreamReader`, the Python `mcap` reader, [`read`])
-//!   reads to its last whole record. (A kill during a `write` of more than
-//!   a page can leave part of the last record: the readers then stop before
-//!   it, as at any end of a file without a footer.) What such a file lacks
+//!   reads to its last whole record. A kill during a `write` of more than
+//!   a page cuts it where the kernel copies one page (or large folio) into
+//!   the file: at a multiple of [`PAGE`] of the file. So no record of the
+//!   loop crosses one: where the next message would, a private padding
+//!   record ([`PAD_OPCODE`], which readers skip as the MCAP spec asks)
+//!   fills the page first, and every page boundary is a record boundary
+//!   ([`FlightWriter::keep_pages`]). What such a file lacks
 //!   (summary, index, footer) the launcher restores: [`repair`]. When the
 //!   run has ended, the launcher rewrites it ([`compact`],
 //!   [`Mode::Compact`]): zstd chunks,
@@ -40,6 +44,8 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{self, BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use atitude_msgs as w;
@@ -68,6 +74,18 @@ pub const COMMIT_EVERY_NS: u64 = 500_000_000;
 /// ... and in wall time (realtime: at ×50, 5 ms is 0.25 s simulated).
 pub const COMMIT_EVERY_WALL: Duration = Duration::from_millis(5);
 
+/// The unit in which the kernel copies a `write` into a file, and so where
+/// a `write` killed half-way ends: a page, or a large folio (a multiple of
+/// it).
+pub const PAGE: u64 = 4096;
+
+/// The opcode of the live log's padding records: one of the MCAP spec's
+/// private opcodes (0x80–0xFF), which readers ignore; its content is zeros.
+pub const PAD_OPCODE: u8 = 0xA7;
+
+/// The smallest record: opcode and length.
+const RECORD_HEAD: u64 = 9;
+
 /// The file under the MCAP writer. With `whole` (the recorder's log,
 /// [`Mode::Live`]) what the writer gives it is held in memory and handed to
 /// the OS only by [`Write::flush`], which the writer calls only between
@@ -81,15 +99,19 @@ pub struct Sink {
     /// The file's position (where `pending` goes).
     pos: u64,
     whole: bool,
+    /// Where the next byte written goes (`pos` + what is pending), for the
+    /// [`FlightWriter`] that keeps records inside pages.
+    end: Arc<AtomicU64>,
 }
 
 impl Sink {
-    fn new(file: File, whole: bool) -> Self {
+    fn new(file: File, whole: bool, end: Arc<AtomicU64>) -> Self {
         Self {
             file,
             pending: Vec::with_capacity(1 << 18),
             pos: 0,
             whole,
+            end,
         }
     }
 
@@ -113,6 +135,7 @@ impl Sink {
 impl Write for Sink {
     fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
         self.pending.extend_from_slice(buf);
+        self.end.fetch_add(buf.len() as u64, Ordering::Relaxed);
         if !self.whole && self.pending.len() >= 1 << 18 {
             self.commit()?;
         }
@@ -131,6 +154,7 @@ impl Seek for Sink {
         }
         self.commit()?;
         self.pos = self.file.seek(to)?;
+        self.end.store(self.pos, Ordering::Relaxed);
         Ok(self.pos)
     }
 }
@@ -247,6 +271,10 @@ pub struct FlightWriter {
     committed_ns: u64,
     committed_at: Instant,
     buf: Vec<u8>,
+    /// Where the next record starts ([`Sink::end`]).
+    end: Arc<AtomicU64>,
+    /// Keep every record inside a [`PAGE`] ([`Mode::Live`]).
+    paged: bool,
 }
 
 impl FlightWriter {
@@ -282,8 +310,9 @@ impl FlightWriter {
                 .compression_level(1)
                 .chunk_size(Some(4 << 20)),
         };
+        let end = Arc::new(AtomicU64::new(0));
         let mut mcap = opts
-            .create(Sink::new(file, mode == Mode::Live))
+            .create(Sink::new(file, mode == Mode::Live, end.clone()))
             .map_err(mio)?;
         let none = BTreeMap::new();
         let mut add = |s: ros2::Schema, topic: &str| -> mcap::McapResult<u16> {
@@ -309,6 +338,22 @@ impl FlightWriter {
             metadata,
         })
         .map_err(mio)?;
+        let paged = mode == Mode::Live;
+        if paged {
+            // the loop's records start at a page
+            let room = PAGE - end.load(Ordering::Relaxed) % PAGE;
+            if room != PAGE {
+                pad(
+                    &mut mcap,
+                    if room >= RECORD_HEAD {
+                        room
+                    } else {
+                        room + PAGE
+                    },
+                )
+                .map_err(mio)?;
+            }
+        }
         // the header, schemas, channels and metadata: from now on the file
         // reads as an MCAP stream
         mcap.flush().map_err(mio)?;
@@ -324,6 +369,30 @@ impl FlightWriter {
             committed_ns: 0,
             committed_at: Instant::now(),
             buf: Vec::with_capacity(1024),
+            end,
+            paged,
+        })
+    }
+
+    /// Before a record of `len` bytes, in [`Mode::Live`]: if it would cross
+    /// a [`PAGE`] boundary, or end fewer than a padding record's 9 bytes
+    /// before one, a padding record fills the page, so that every page
+    /// boundary of the file is a record boundary. (A record longer than a
+    /// page less 9 bytes, which no message of the loop is, is left to cross
+    /// one.)
+    fn keep_pages(&mut self, len: u64) -> Result<(), WriteError> {
+        if !self.paged || len + RECORD_HEAD > PAGE {
+            return Ok(());
+        }
+        let room = PAGE - self.end.load(Ordering::Relaxed) % PAGE;
+        if len == room || len + RECORD_HEAD <= room {
+            return Ok(());
+        }
+        // the room left is never less than 9 bytes: every record before
+        // left either none or at least 9
+        pad(&mut self.mcap, room).map_err(|source| WriteError::Mcap {
+            path: self.path.clone(),
+            source,
         })
     }
 
@@ -369,6 +438,8 @@ impl FlightWriter {
             log_time: h.t_sim_ns,
             publish_time: h.t_pub_mono_ns,
         };
+        // opcode and length, channel, sequence, the two times, the data
+        self.keep_pages(RECORD_HEAD + 2 + 4 + 8 + 8 + self.buf.len() as u64)?;
         self.mcap
             .write_to_known_channel(&header, &self.buf)
             .map_err(|source| WriteError::Mcap {
@@ -458,6 +529,16 @@ impl FlightWriter {
     pub fn path(&self) -> &Path {
         &self.path
     }
+}
+
+/// Write a padding record of `len` bytes in all ([`PAD_OPCODE`], zeros).
+fn pad(mcap: &mut mcap::Writer<Sink>, len: u64) -> mcap::McapResult<()> {
+    const ZEROS: [u8; 2 * PAGE as usize] = [0; 2 * PAGE as usize];
+    mcap.write_private_record(
+        PAD_OPCODE,
+        &ZEROS[..(len - RECORD_HEAD) as usize],
+        Default::default(),
+    )
 }
 
 /// Rewrite the flight log at `path` of a finished run of `graph` from its
@@ -871,9 +952,40 @@ mod tests {
         let t = c.tail.as_ref().expect("no footer");
         assert_eq!(t.at_byte, std::fs::metadata(&path).unwrap().len(), "{t}");
         assert!(t.why.contains("footer"), "{t}");
-        // header, 2 × (schema, channel) per logged topic, metadata, messages
+        // header, 2 × (schema, channel) per logged topic, metadata, messages,
+        // and the padding that keeps the loop's records inside pages
+        let bytes = std::fs::read(&path).unwrap();
+        let mut at = MAGIC.len() as u64;
+        let (mut starts, mut pads) = (Vec::new(), 0);
+        while at < bytes.len() as u64 {
+            starts.push(at);
+            let len =
+                u64::from_le_bytes(bytes[at as usize + 1..at as usize + 9].try_into().unwrap());
+            pads += u64::from(bytes[at as usize] == PAD_OPCODE);
+            at += RECORD_HEAD + len;
+        }
+        assert_eq!(at, bytes.len() as u64);
         let logged = LOOP.logged().len() as u64;
-        assert_eq!(t.whole_records, 1 + 2 * logged + 1 + 3 * on_disk, "{t}");
+        assert_eq!(
+            t.whole_records - pads,
+            1 + 2 * logged + 1 + 3 * on_disk,
+            "{t}"
+        );
+        // the loop's records start at a page, and no page boundary after
+        // that is inside a record: a `write` cut where the kernel stops
+        // copying it ends at a record boundary
+        let first = starts[2 * logged as usize
+            + 2
+            + usize::from(bytes[starts[2 * logged as usize + 2] as usize] == PAD_OPCODE)];
+        assert_eq!(first % PAGE, 0, "{starts:?}");
+        assert!(bytes.len() as u64 > first + 2 * PAGE, "{}", bytes.len());
+        for boundary in (first..bytes.len() as u64).step_by(PAGE as usize) {
+            assert!(
+                starts.contains(&boundary),
+                "a record crosses byte {boundary}"
+            );
+        }
+        assert!(pads > 1, "{pads}");
         // cut anywhere: whole messages are read, in order, and the tail
         // names the first byte of the record cut short; never an error or
         // a panic
