@@ -45,28 +45,6 @@ fn count(v: &Value, channel: &str) -> u64 {
     v["channels"][channel]["count"].as_u64().unwrap_or(0)
 }
 
-/// `atitude run` of `scenario` into `out` with `args`, waited for with a
-/// deadline: its exit code, stdout, stderr and pid.
-fn run(scenario: &Path, out: &Path, args: &[&str]) -> (Option<i32>, String, String, u32) {
-    let child = common::spawn(
-        common::atitude()
-            .arg("run")
-            .arg(scenario)
-            .arg("--out")
-            .arg(out)
-            .args(args),
-        "atitude run",
-    );
-    let pid = child.id();
-    let o = wait_or_kill(child, common::DEADLINE, "atitude run");
-    (
-        o.status.code(),
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-        pid,
-    )
-}
-
 /// 300 s of the nominal loop in lockstep. The independent reader finds one
 /// channel per logged topic with its ros2msg schema and CDR, as many
 /// messages on each as the run made (3001 per base-step topic, 301
@@ -80,7 +58,7 @@ fn an_independent_decoder_reads_every_channel_as_the_run_computed_it() {
     let _one = serial();
     let dir = scratch("telemetry-read");
     let out = dir.join("run");
-    let (code, stdout, stderr, pid) = run(
+    let (code, stdout, stderr, pid) = common::run_args(
         &root().join("launch/nominal.toml"),
         &out,
         &["--seed", "7", "--duration", "300"],
@@ -205,7 +183,7 @@ fn a_recorder_killed_at_300_s_leaves_a_log_read_to_299_s() {
         format!("{nominal}\n[[faults]]\nkind = \"kill\"\nrole = \"recorder\"\nat_s = 300.0\n"),
     )
     .expect("scenario");
-    let (code, stdout, stderr, pid) = run(&scenario, &out, &["--duration", "6000"]);
+    let (code, stdout, stderr, pid) = common::run_args(&scenario, &out, &["--duration", "6000"]);
     assert_eq!(
         code,
         Some(Role::Recorder.spec().exit_code as i32),
@@ -296,7 +274,7 @@ fn a_recorder_killed_at_any_moment_leaves_a_log_every_reader_reads() {
         )
         .expect("scenario");
         let out = dir.join(format!("run-{i}"));
-        let (code, _, stderr, pid) = run(&scenario, &out, &["--duration", duration]);
+        let (code, _, stderr, pid) = common::run_args(&scenario, &out, &["--duration", duration]);
         let what = format!(
             "run {i} ({}, kill at {at_s:.2} s)",
             if rt { "realtime" } else { "lockstep" }
@@ -854,11 +832,11 @@ fn the_live_view_answers_a_foxglove_client_and_holds_nobody() {
     // lockstep: the same trajectory with and without the viewer
     let nominal = root().join("launch/nominal.toml");
     let lock = ["--seed", "7", "--duration", "300"];
-    let (code, out1, err1, _) = run(&nominal, &dir.join("lock"), &lock);
+    let (code, out1, err1, _) = common::run_args(&nominal, &dir.join("lock"), &lock);
     assert_eq!(code, Some(0), "{out1}\n{err1}");
     let addr = format!("127.0.0.1:{}", common::port::free_port());
     let live_lock = [&lock[..], &["--live", &addr]].concat();
-    let (code, out2, err2, pid) = run(&nominal, &dir.join("lock-live"), &live_lock);
+    let (code, out2, err2, pid) = common::run_args(&nominal, &dir.join("lock-live"), &live_lock);
     assert_eq!(code, Some(0), "{out2}\n{err2}");
     nothing_left(pid, &dir.join("lock-live"));
     let a = std::fs::read(dir.join("lock/trajectory.csv")).expect("trajectory");

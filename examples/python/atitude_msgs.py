@@ -7,8 +7,11 @@ Layouts, units and frames: docs/icd.md.
 
 import ctypes
 
-FLAG_LAST = 1
-FLAG_EMPTY = 2
+
+# Header.flags
+FLAG_LAST = 1  # The last message of the run on this topic.
+FLAG_EMPTY = 2  # A step marker that carries no data (a sensor between its samples); every payload field is zero.
+FLAG_FLUSHED = 4  # On `progress` only: the recorder has found the loop idle and written its log out, so the file on disk holds every message published before `header.t_origin_mono_ns` (a restarted role of a lockstep run reads it to rebuild its state).
 
 # Estimate.status
 STATUS_INITIALISED = 1  # The filter has been initialised from a first measurement.

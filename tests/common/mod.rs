@@ -396,6 +396,28 @@ pub fn run_ok(scenario: &Path, out: &Path) -> (String, u32) {
     (text, pid)
 }
 
+/// `atitude run SCENARIO --out OUT ARGS…` to its end (or killed at
+/// [`DEADLINE`]): exit code, stdout, stderr, the launcher's pid.
+pub fn run_args(scenario: &Path, out: &Path, args: &[&str]) -> (Option<i32>, String, String, u32) {
+    let child = spawn(
+        atitude()
+            .arg("run")
+            .arg(scenario)
+            .arg("--out")
+            .arg(out)
+            .args(args),
+        "atitude run",
+    );
+    let pid = child.id();
+    let o = wait_or_kill(child, DEADLINE, "atitude run");
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+        pid,
+    )
+}
+
 /// A JSON file.
 pub fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).expect("json file")).expect("valid json")

@@ -20,6 +20,20 @@ use crate::{Command, Estimate, Gyro, GyroTruth, Header, Horizon, Progress, Ready
 /// the Zenoh keys of a run that spans hosts.
 pub const NAMESPACE: &str = "atitude";
 
+/// Settings every topic's publish-subscribe service shares (with its own
+/// in [`TopicSpec`]); `atitude_runtime::port`, the Python mirror and the C
+/// header all read them from here.
+pub mod service {
+    /// Samples a subscriber may hold at once.
+    pub const SUBSCRIBER_MAX_BORROWED_SAMPLES: usize = 2;
+    /// A full subscriber queue drops its oldest sample rather than block
+    /// the publisher.
+    pub const SAFE_OVERFLOW: bool = true;
+    /// Nodes that may open a service (and its event service): the roles,
+    /// restarts, the launcher and tools.
+    pub const MAX_NODES: usize = 32;
+}
+
 /// How often a topic carries a message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Rate {
@@ -78,6 +92,15 @@ impl TopicSpec {
         match self.depth {
             Depth::Periods(n) => n * q.max(1) + 4,
             Depth::Fixed(n) => n,
+        }
+    }
+
+    /// The depth as the mirrors' two columns: `(depth_periods,
+    /// fixed_depth)`, one of them 0.
+    pub fn depth_columns(&self) -> (usize, usize) {
+        match self.depth {
+            Depth::Periods(n) => (n, 0),
+            Depth::Fixed(n) => (0, n),
         }
     }
 

@@ -13,6 +13,7 @@
 use iceoryx2::prelude::*;
 
 pub mod bits;
+pub mod c;
 pub mod graph;
 pub mod layout;
 pub mod python;
@@ -306,7 +307,7 @@ impl Header {
                 offset_of!(Header, flags),
                 layout::Kind::U32,
                 "bits",
-                "1 last message of the run, 2 empty step marker.",
+                "Bits (`bits::header_flags`, listed below).",
             ),
             f(
                 "header._pad",
@@ -522,6 +523,29 @@ pub fn icd_markdown() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every bit field has its table in [`bits::BIT_FIELDS`] (which the ICD,
+    /// the Python mirror and the C header list), and its description points
+    /// there instead of listing bits by hand.
+    #[test]
+    fn every_bit_field_has_its_table() {
+        for l in layouts() {
+            for f in l.fields.iter().filter(|f| f.unit == "bits") {
+                let (owner, name) = match f.name.strip_prefix("header.") {
+                    Some(n) => ("Header", n),
+                    None => (l.rust_name, f.name),
+                };
+                let field = format!("{owner}.{name}");
+                let table = bits::BIT_FIELDS.iter().find(|b| b.field == field);
+                assert!(table.is_some(), "{field}: no table in bits::BIT_FIELDS");
+                assert!(
+                    f.doc.contains("`bits::"),
+                    "{field}: its description does not point at its table: {}",
+                    f.doc
+                );
+            }
+        }
+    }
 
     /// Size, alignment and offsets: fields are contiguous (no implicit
     /// padding), in declaration order, and fill the struct exactly.

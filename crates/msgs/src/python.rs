@@ -6,9 +6,9 @@
 
 use core::fmt::Write;
 
-use crate::graph::{Depth, LOOP, Use};
+use crate::graph::{LOOP, Use, service};
 use crate::layout::Kind;
-use crate::{FLAG_EMPTY, FLAG_LAST, bits, layouts};
+use crate::{bits, layouts};
 
 fn ctype(k: Kind) -> &'static str {
     match k {
@@ -33,12 +33,10 @@ Layouts, units and frames: docs/icd.md.
 
 import ctypes
 
-FLAG_LAST = {FLAG_LAST}
-FLAG_EMPTY = {FLAG_EMPTY}
 "#
     );
-    // every bit field, as PREFIX_NAME constants (FLAG_LAST above is one)
-    for b in bits::BIT_FIELDS.iter().filter(|b| b.prefix != "FLAG") {
+    // every bit field, as PREFIX_NAME constants
+    for b in bits::BIT_FIELDS {
         let _ = writeln!(s, "# {}", b.field);
         for bit in b.bits {
             let _ = writeln!(
@@ -111,10 +109,7 @@ FLAG_EMPTY = {FLAG_EMPTY}
     );
     for l in &all {
         let t = l.topic;
-        let (depth_periods, fixed_depth) = match t.depth {
-            Depth::Periods(n) => (n, 0),
-            Depth::Fixed(n) => (0, n),
-        };
+        let (depth_periods, fixed_depth) = t.depth_columns();
         let _ = writeln!(
             s,
             "    \"{}\": dict(type={}, max_publishers={}, max_subscribers={}, history={}, depth_periods={}, fixed_depth={}, event=\"{}\", event_max_notifiers={}, event_max_listeners={}),",
@@ -169,8 +164,15 @@ FLAG_EMPTY = {FLAG_EMPTY}
     let _ = writeln!(s, "}}\n");
     let _ = writeln!(
         s,
-        "# Settings shared by every topic.\nMAX_NODES = 32\nSUBSCRIBER_MAX_BORROWED_SAMPLES = 2\nSAFE_OVERFLOW = True\n\n\n\
-def depth(topic: str, q: int) -> int:\n    \"\"\"Subscriber buffer size of `topic` for Q base steps per queue unit.\"\"\"\n    t = TOPICS[topic]\n    return t[\"fixed_depth\"] if t[\"fixed_depth\"] > 0 else t[\"depth_periods\"] * max(q, 1) + 4"
+        "# Settings shared by every topic.\nMAX_NODES = {}\nSUBSCRIBER_MAX_BORROWED_SAMPLES = {}\nSAFE_OVERFLOW = {}\n\n\n\
+def depth(topic: str, q: int) -> int:\n    \"\"\"Subscriber buffer size of `topic` for Q base steps per queue unit.\"\"\"\n    t = TOPICS[topic]\n    return t[\"fixed_depth\"] if t[\"fixed_depth\"] > 0 else t[\"depth_periods\"] * max(q, 1) + 4",
+        service::MAX_NODES,
+        service::SUBSCRIBER_MAX_BORROWED_SAMPLES,
+        if service::SAFE_OVERFLOW {
+            "True"
+        } else {
+            "False"
+        },
     );
     s
 }

@@ -4,7 +4,7 @@
 
 use std::collections::VecDeque;
 
-use atitude_msgs::graph::Rate;
+use atitude_msgs::graph::{Rate, service};
 use atitude_msgs::{FLAG_EMPTY, FLAG_LAST, Message, TopicId, TopicSpec};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -117,9 +117,9 @@ fn service<S: Service, T: Message>(
         .max_subscribers(t.max_subscribers)
         .history_size(t.history)
         .subscriber_max_buffer_size(t.queue_depth(ctl_steps))
-        .subscriber_max_borrowed_samples(2)
-        .enable_safe_overflow(true)
-        .max_nodes(32)
+        .subscriber_max_borrowed_samples(service::SUBSCRIBER_MAX_BORROWED_SAMPLES)
+        .enable_safe_overflow(service::SAFE_OVERFLOW)
+        .max_nodes(service::MAX_NODES)
         .open_or_create()
         .map_err(|e| match e {
             PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
@@ -167,7 +167,7 @@ fn event<S: Service, T: Message>(
         .event()
         .max_notifiers(t.event_max_notifiers())
         .max_listeners(t.event_max_listeners())
-        .max_nodes(32)
+        .max_nodes(service::MAX_NODES)
         .open_or_create()
         .map_err(|e| PortError::Open {
             topic: t.id,
