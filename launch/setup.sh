@@ -7,6 +7,11 @@ rustup component add rustfmt clippy >/dev/null 2>&1 || true
 if [ ! -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] && [ -z "${ATITUDE_FONT:-}" ] && command -v apt-get >/dev/null 2>&1; then
   apt-get update -qq && apt-get install -y -qq fonts-dejavu-core >/dev/null
 fi
+# C and C++ compilers and CMake, for the C library's examples and tests
+# (examples/c-estimator, tests/c; docs/c-api.md)
+if { ! command -v cmake >/dev/null 2>&1 || ! command -v gcc >/dev/null 2>&1 || ! command -v g++ >/dev/null 2>&1; } && command -v apt-get >/dev/null 2>&1; then
+  apt-get update -qq && apt-get install -y -qq cmake gcc g++ make >/dev/null
+fi
 # GNU parallel, for the sharded campaign of launch/campaign-parallel.sh
 # (tests/campaign.rs runs it)
 if ! command -v parallel >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1; then

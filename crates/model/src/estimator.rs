@@ -110,11 +110,30 @@ pub struct EstimatorModel {
     pub rejected: Rejections,
 }
 
-impl EstimatorModel {
-    pub fn new(p: &Params) -> Self {
+/// The filter's numbers as the scenario resolves them (the estimator's own
+/// keys, else the sensors' true values), in SI units: what a filter in
+/// another language reads (`atitude-ffi`) to run the same filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FilterSettings {
+    /// Orbit rate w0, rad/s.
+    pub w0_rps: f64,
+    /// Propagation step δt (the base step), s.
+    pub dt_s: f64,
+    /// Gyro white-noise density σv, rad/√s.
+    pub arw_rad_sqrt_s: f64,
+    /// Drift random-walk density σu, rad/s^1.5.
+    pub drift_rw_rad_s15: f64,
+    /// Scale of the process noise Qd.
+    pub q_scale: f64,
+    /// Observation variances: roll, pitch (horizon), yaw (Sun), rad².
+    pub r_rad2: [f64; 3],
+    /// Initial covariance diagonal: angles rad², drifts (rad/s)².
+    pub p0_diag: [f64; 6],
+}
+
+impl FilterSettings {
+    pub fn of(p: &Params) -> Self {
         let e = &p.estimator;
-        let sv = e.arw_rad_sqrt_s.unwrap_or(p.gyro.arw_rad_sqrt_s);
-        let su = e.drift_rw_rad_s15.unwrap_or(p.gyro.drift_rw_rad_s15);
         let sh = e.horizon_noise_deg.unwrap_or(p.horizon.noise_deg) * DEG;
         let ss = e.sun_noise_deg.unwrap_or(p.sun.noise_deg) * DEG;
         let sa = e.angle_sigma0_deg * DEG;
@@ -122,17 +141,33 @@ impl EstimatorModel {
             .drift_sigma0_deg_h
             .unwrap_or(p.gyro.initial_drift_sigma_deg_h)
             * DEG_PER_H;
-        let dt = ns_to_s(p.base_step_ns());
+        Self {
+            w0_rps: p.orbit.w0_rps(),
+            dt_s: ns_to_s(p.base_step_ns()),
+            arw_rad_sqrt_s: e.arw_rad_sqrt_s.unwrap_or(p.gyro.arw_rad_sqrt_s),
+            drift_rw_rad_s15: e.drift_rw_rad_s15.unwrap_or(p.gyro.drift_rw_rad_s15),
+            q_scale: e.q_scale,
+            r_rad2: [sh * sh, sh * sh, ss * ss],
+            p0_diag: [sa * sa, sa * sa, sa * sa, sb * sb, sb * sb, sb * sb],
+        }
+    }
+}
+
+impl EstimatorModel {
+    pub fn new(p: &Params) -> Self {
+        let e = &p.estimator;
+        let f = FilterSettings::of(p);
+        let dt = f.dt_s;
         Self {
             kf: Kf::new(
-                p.orbit.w0_rps(),
+                f.w0_rps,
                 dt,
-                sv,
-                su,
-                e.q_scale,
-                [sh * sh, sh * sh, ss * ss],
+                f.arw_rad_sqrt_s,
+                f.drift_rw_rad_s15,
+                f.q_scale,
+                f.r_rad2,
             ),
-            p0_diag: [sa * sa, sa * sa, sa * sa, sb * sb, sb * sb, sb * sb],
+            p0_diag: f.p0_diag,
             initialised: false,
             trapezoidal: e.trapezoidal,
             last_gyro: None,

@@ -11,12 +11,12 @@
 //!   down) is no observation.
 
 use atitude_model::types::{Estimate as EstimateV, GyroSample, HorizonSample, SunSample};
-use atitude_msgs::{Estimate, FLAG_LAST, Gyro, Horizon, Message, Sun, TopicId};
+use atitude_msgs::{Estimate, FLAG_LAST, Gyro, Header, Horizon, Message, Sun, TopicId};
 
 use super::relay::answer;
 use super::{Ctx, Ipc, RoleError};
 use crate::convert::Wire;
-use crate::cycle::{Flow, cycle};
+use crate::cycle::{Flow, RunError, cycle};
 use crate::port::Input;
 
 /// What the estimator's loop counted.
@@ -32,6 +32,24 @@ pub struct JoinStats {
 pub fn estimator_role(
     ctx: Ctx,
     mut step: impl FnMut(&GyroSample, Option<&HorizonSample>, Option<&SunSample>) -> EstimateV,
+) -> Result<JoinStats, RoleError> {
+    estimator_role_wire(ctx, |g, h, s, answer| {
+        Ok(step(
+            &GyroSample::from_msg(g),
+            h.map(HorizonSample::from_msg).as_ref(),
+            s.map(SunSample::from_msg).as_ref(),
+        )
+        .to_msg(answer))
+    })
+}
+
+/// [`estimator_role`] on the messages themselves, for a filter in another
+/// language (`atitude-ffi`): `step(gyro, horizon, sun, header)` returns the
+/// estimate of the gyro's step with `header` (or an error, which ends the
+/// role); horizon and Sun are `None` where the step has an empty marker.
+pub fn estimator_role_wire(
+    ctx: Ctx,
+    mut step: impl FnMut(&Gyro, Option<&Horizon>, Option<&Sun>, Header) -> Result<Estimate, RunError>,
 ) -> Result<JoinStats, RoleError> {
     let mut gyro_in = ctx.reader::<Gyro>()?;
     let mut hor_in = ctx.reader::<Horizon>()?;
@@ -105,13 +123,8 @@ pub fn estimator_role(
             let g = gyro_in.pop().expect("front checked");
             let h = hor_in.take_step(k).flatten();
             let s = sun_in.take_step(k).flatten();
-            let e = step(
-                &GyroSample::from_msg(&g),
-                h.map(|m| HorizonSample::from_msg(&m)).as_ref(),
-                s.map(|m| SunSample::from_msg(&m)).as_ref(),
-            );
-            out.publish(e.to_msg(answer(&g.header)))
-                .map_err(|e| ctx.port(e))?;
+            let e = step(&g, h.as_ref(), s.as_ref(), answer(&g.header))?;
+            out.publish(e).map_err(|e| ctx.port(e))?;
             progressed = true;
             k += 1;
             if g.header.flags & FLAG_LAST != 0 {

@@ -43,8 +43,8 @@ pub mod record;
 pub mod rejoin;
 pub mod relay;
 
-pub use join::estimator_role;
-pub use relay::{Steps, controller_role, relay_role, sensor_role};
+pub use join::{estimator_role, estimator_role_wire};
+pub use relay::{Steps, answer, controller_role, marker, relay_role, sensor_role, try_relay_role};
 
 /// The service type of the processes.
 pub type Ipc = ipc::Service;
@@ -378,10 +378,16 @@ pub fn about(spec: &RoleSpec) -> String {
 /// ([`exit`]): 0 done, 1 runtime failure, 2 configuration error, 130
 /// terminated by a signal. The error is printed with its causes.
 pub fn main_with(role: &RoleSpec, body: impl FnOnce() -> Result<(), RoleError>) -> ExitCode {
+    ExitCode::from(run_with(role, body))
+}
+
+/// [`main_with`], the exit code as a number (for `atitude-ffi`, whose
+/// entry points return it to C's `main`).
+pub fn run_with(role: &RoleSpec, body: impl FnOnce() -> Result<(), RoleError>) -> u8 {
     match body() {
         Ok(()) => {
             tracing::info!(role = role.name, "finished");
-            ExitCode::SUCCESS
+            exit::DONE
         }
         Err(e) => {
             let code = e.exit_code();
@@ -394,7 +400,7 @@ pub fn main_with(role: &RoleSpec, body: impl FnOnce() -> Result<(), RoleError>) 
                 }
                 _ => eprintln!("{}: error: {text}", role.name),
             }
-            ExitCode::from(code)
+            code
         }
     }
 }

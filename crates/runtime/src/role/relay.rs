@@ -87,6 +87,15 @@ pub fn relay_role<I: Message, P: Outputs>(
     ctx: Ctx,
     mut map: impl FnMut(&I, bool) -> P::Msgs,
 ) -> Result<(), RoleError> {
+    try_relay_role::<I, P>(ctx, |m, last| Ok(map(m, last)))
+}
+
+/// [`relay_role`] with a `map` that may fail (a component in another
+/// language, `atitude-ffi`): its error ends the role.
+pub fn try_relay_role<I: Message, P: Outputs>(
+    ctx: Ctx,
+    mut map: impl FnMut(&I, bool) -> Result<P::Msgs, RunError>,
+) -> Result<(), RoleError> {
     let mut inp = ctx.reader::<I>()?;
     let mut out = P::open(&ctx)?;
     let l = ctx.listener::<I>()?;
@@ -102,7 +111,7 @@ pub fn relay_role<I: Message, P: Outputs>(
         let mut progressed = inp.drain().map_err(|e| ctx.port(e))? > 0;
         while let Some(m) = inp.pop() {
             let last = m.header().flags & FLAG_LAST != 0;
-            out.publish(&ctx, map(&m, last))?;
+            out.publish(&ctx, map(&m, last)?)?;
             progressed = true;
             if last {
                 out.flush(&ctx)?;
@@ -160,7 +169,7 @@ pub fn missed_steps(next: &mut u64, step: u64, n_steps: u64) -> std::ops::Range<
 }
 
 /// An empty step marker of `O` answering header `h`.
-fn marker<O: Message>(h: &Header, last: bool) -> O {
+pub fn marker<O: Message>(h: &Header, last: bool) -> O {
     let mut e = O::zeroed();
     *e.header_mut() = header(
         h.step,

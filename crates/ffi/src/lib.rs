@@ -1,0 +1,762 @@
+//! atitude-ffi: the role toolkit for components written in C and C++.
+//!
+//! A C program gives an entry point its `argc`/`argv`, an optional `init`
+//! callback, a step function and a user pointer; the library does the rest
+//! of what docs/runtime.md asks of a role, through the same code as the
+//! Rust roles ([`atitude_runtime::role`]): the arguments, the domain and the
+//! ports, `ready`, the order and sequence checks, header stamping, the
+//! EMPTY/LAST markers, events, SIGTERM, the exit codes, the realtime policy
+//! and the restart in lockstep from the flight log (the replayed inputs go
+//! through the C step function like live ones).
+//!
+//! What C sees is `include/atitude.h`: the messages, generated from
+//! `atitude_msgs` ([`atitude_msgs::c::c_messages`]), and this API
+//! ([`API`]); a test fails when the file is out of date
+//! (`ATITUDE_BLESS=1 cargo test --release -p atitude-ffi` writes it). The
+//! reference is docs/c-api.md.
+//!
+//! Entry points:
+//! - [`atitude_estimator_main`]: the join of the estimator (gyro, horizon
+//!   and Sun messages of one step in, an estimate out);
+//! - [`atitude_controller_main`]: an estimate in, a command at control
+//!   instants out.
+//!
+//! Not yet here (docs/c-api.md, "Not yet"): entry points for the relay,
+//! sensor and clock loops.
+
+#![allow(non_camel_case_types)]
+
+use std::ffi::{CStr, c_char, c_int, c_void};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use atitude_model::estimator::{
+    FilterSettings, MAX_ANGLE_RAD, MAX_COAST_STEPS, MAX_RATE_RPS, REACQUIRE_AFTER,
+};
+use atitude_msgs::graph::RoleSpec;
+use atitude_msgs::{Command, Estimate, Gyro, Horizon, Role, Sun};
+use atitude_runtime::cycle::RunError;
+use atitude_runtime::exit;
+use atitude_runtime::port::Output;
+use atitude_runtime::role::{self, CommonArgs, Ctx, Ipc, RoleError};
+
+/// A call succeeded.
+pub const ATITUDE_OK: c_int = 0;
+/// A pointer argument was NULL.
+pub const ATITUDE_ERR_NULL: c_int = -1;
+/// No parameter of that name.
+pub const ATITUDE_ERR_KEY: c_int = -2;
+/// The parameter is not a number (or not an array of numbers).
+pub const ATITUDE_ERR_TYPE: c_int = -3;
+/// The array parameter has another length than the one given.
+pub const ATITUDE_ERR_SIZE: c_int = -4;
+
+/// The estimator's numbers as the scenario resolves them, in SI units
+/// ([`FilterSettings`] and the estimator's keys and limits): a C filter
+/// reads the same Q, R, δt and Δt as the Rust one.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct atitude_estimator_params {
+    /// Orbit rate w0, rad/s.
+    pub w0_rps: f64,
+    /// Propagation step δt (the base step), s.
+    pub dt_s: f64,
+    /// Control period Δt, s.
+    pub control_period_s: f64,
+    /// Gyro white-noise density σv, rad/√s.
+    pub arw_rad_sqrt_s: f64,
+    /// Drift random-walk density σu, rad/s^1.5.
+    pub drift_rw_rad_s15: f64,
+    /// Scale of the process noise Qd.
+    pub q_scale: f64,
+    /// Observation variances: roll, pitch (horizon), yaw (Sun), rad².
+    pub r_rad2: [f64; 3],
+    /// Initial covariance diagonal: angles rad², drifts (rad/s)².
+    pub p0_diag: [f64; 6],
+    /// Outlier gate on ν²/S per observed angle (0: off).
+    pub nis_gate: f64,
+    /// A sensor not used for longer than this is stale, ns.
+    pub stale_after_ns: u64,
+    /// Propagate with the mean of two gyro samples (1) or the last (0).
+    pub trapezoidal: u32,
+    /// Gated observations in a row after which an angle is re-acquired.
+    pub reacquire_after: u32,
+    /// The longest gyro gap coasted over, base steps.
+    pub max_coast_steps: u64,
+    /// A gyro rate above this is not a measurement, rad/s.
+    pub max_rate_rps: f64,
+    /// An observed angle above this is not one, rad.
+    pub max_angle_rad: f64,
+}
+
+/// The run, as a C component sees it during `init`.
+pub struct atitude_ctx {
+    role: &'static str,
+    params: serde_json::Value,
+    estimator: atitude_estimator_params,
+    base_step_ns: u64,
+    control_steps: u64,
+    last_step: u64,
+}
+
+impl atitude_ctx {
+    fn of(ctx: &Ctx) -> Self {
+        let p = ctx.sc.params();
+        let f = FilterSettings::of(&p);
+        let e = &p.estimator;
+        let base = p.base_step_ns();
+        let ctl = ctx.sc.ctl_steps();
+        Self {
+            role: ctx.role.name,
+            params: serde_json::to_value(&p).unwrap_or_default(),
+            estimator: atitude_estimator_params {
+                w0_rps: f.w0_rps,
+                dt_s: f.dt_s,
+                control_period_s: atitude_model::ns_to_s(base * ctl),
+                arw_rad_sqrt_s: f.arw_rad_sqrt_s,
+                drift_rw_rad_s15: f.drift_rw_rad_s15,
+                q_scale: f.q_scale,
+                r_rad2: f.r_rad2,
+                p0_diag: f.p0_diag,
+                nis_gate: e.nis_gate,
+                stale_after_ns: atitude_model::s_to_ns(e.stale_after_s),
+                trapezoidal: u32::from(e.trapezoidal),
+                reacquire_after: REACQUIRE_AFTER,
+                max_coast_steps: MAX_COAST_STEPS,
+                max_rate_rps: MAX_RATE_RPS,
+                max_angle_rad: MAX_ANGLE_RAD,
+            },
+            base_step_ns: base,
+            control_steps: ctl,
+            last_step: ctx.n_steps,
+        }
+    }
+
+    fn param(&self, key: &str) -> Option<&serde_json::Value> {
+        key.split('.').try_fold(&self.params, |v, k| v.get(k))
+    }
+}
+
+/// `init(user, ctx)`: once, after the scenario is read and before any
+/// input; `ctx` is valid during the call only. Nonzero stops the role.
+pub type atitude_init_fn =
+    unsafe extern "C" fn(user: *mut c_void, ctx: *const atitude_ctx) -> c_int;
+
+/// The estimator's step: the gyro message of step k, the horizon and Sun
+/// messages of the same step (NULL where the step has an empty marker),
+/// and the estimate to fill (zeroed; its header is the library's). 0: the
+/// estimate is published; anything else stops the role with that code.
+pub type atitude_estimator_step_fn = unsafe extern "C" fn(
+    user: *mut c_void,
+    gyro: *const Gyro,
+    horizon: *const Horizon,
+    sun: *const Sun,
+    estimate: *mut Estimate,
+) -> c_int;
+
+/// The controller's step: every estimate, in order, and the command to
+/// fill (zeroed; its header is the library's). 1: the command is
+/// published (a control instant); 0: nothing at this step; negative: the
+/// role stops with that code.
+pub type atitude_controller_step_fn = unsafe extern "C" fn(
+    user: *mut c_void,
+    estimate: *const Estimate,
+    command: *mut Command,
+) -> c_int;
+
+/// The C text of this API: the part of `include/atitude.h` after the
+/// messages.
+pub fn api() -> String {
+    let size = core::mem::size_of::<atitude_estimator_params>();
+    API.replace("@PARAMS_SIZE@", &size.to_string())
+}
+
+/// [`api`] before the sizes are filled in.
+pub const API: &str = r#"
+/* ---- the C API of atitude-ffi (crates/ffi/src/lib.rs; docs/c-api.md) ---- */
+
+#define ATITUDE_OK 0
+#define ATITUDE_ERR_NULL (-1)
+#define ATITUDE_ERR_KEY (-2)
+#define ATITUDE_ERR_TYPE (-3)
+#define ATITUDE_ERR_SIZE (-4)
+
+/* The run as a component sees it during init; valid during that call only. */
+typedef struct atitude_ctx atitude_ctx;
+
+/* The estimator's numbers as the scenario resolves them, SI units. */
+typedef struct atitude_estimator_params {
+    double w0_rps;           /* orbit rate w0, rad/s */
+    double dt_s;             /* propagation step (base step), s */
+    double control_period_s; /* control period, s */
+    double arw_rad_sqrt_s;   /* gyro white-noise density, rad/sqrt(s) */
+    double drift_rw_rad_s15; /* drift random-walk density, rad/s^1.5 */
+    double q_scale;          /* scale of the process noise Qd */
+    double r_rad2[3];        /* observation variances: roll, pitch, yaw, rad^2 */
+    double p0_diag[6];       /* initial covariance: angles rad^2, drifts (rad/s)^2 */
+    double nis_gate;         /* outlier gate on nu^2/S per angle (0: off) */
+    uint64_t stale_after_ns; /* a sensor unused this long is stale, ns */
+    uint32_t trapezoidal;    /* 1: propagate with the mean of two gyro samples */
+    uint32_t reacquire_after; /* gated observations in a row before re-acquiring */
+    uint64_t max_coast_steps; /* longest gyro gap coasted over, base steps */
+    double max_rate_rps;     /* a gyro rate above this is not a measurement */
+    double max_angle_rad;    /* an observed angle above this is not one */
+} atitude_estimator_params;
+ATITUDE_ASSERT(sizeof(atitude_estimator_params) == @PARAMS_SIZE@, "atitude_estimator_params: size");
+
+typedef int (*atitude_init_fn)(void *user, const atitude_ctx *ctx);
+typedef int (*atitude_estimator_step_fn)(void *user, const atitude_gyro *gyro,
+                                         const atitude_horizon *horizon, const atitude_sun *sun,
+                                         atitude_estimate *estimate);
+typedef int (*atitude_controller_step_fn)(void *user, const atitude_estimate *estimate,
+                                          atitude_command *command);
+
+/* Run the estimator role: returns the process exit code (0 done, 1 failed,
+ * 2 configuration error, 130 terminated). Once per process. */
+int atitude_estimator_main(int argc, char **argv, atitude_init_fn init,
+                           atitude_estimator_step_fn step, void *user);
+/* Run the controller role; the same. */
+int atitude_controller_main(int argc, char **argv, atitude_init_fn init,
+                            atitude_controller_step_fn step, void *user);
+
+/* During init: the estimator's numbers. */
+int atitude_estimator_params_get(const atitude_ctx *ctx, atitude_estimator_params *out);
+/* During init: a parameter of the scenario by its key ("controller.law",
+ * "estimator.q_scale"), resolved as the Rust roles read it. */
+int atitude_param_f64(const atitude_ctx *ctx, const char *key, double *out);
+int atitude_param_f64_array(const atitude_ctx *ctx, const char *key, double *out, size_t n);
+/* During init: the base step (ns), the control period (base steps), the
+ * index of the run's last base step. */
+int atitude_timing(const atitude_ctx *ctx, uint64_t *base_step_ns, uint64_t *control_steps,
+                   uint64_t *last_step);
+/* A line in the role's log (0 error, 1 warn, 2 info, 3 debug); any time. */
+void atitude_log(int level, const char *text);
+"#;
+
+static STARTED: AtomicBool = AtomicBool::new(false);
+
+/// Say what a call did wrong: in the role's log once it runs, on stderr
+/// before (a call outside a role's run).
+fn complain(text: &str) {
+    if tracing::dispatcher::has_been_set() {
+        tracing::error!("{text}");
+    } else {
+        eprintln!("{text}");
+    }
+}
+
+/// The arguments as strings, or why not.
+///
+/// # Safety
+///
+/// `argv` is NULL or points at `argc` pointers, each NULL or a C string.
+unsafe fn strings(argc: c_int, argv: *const *const c_char) -> Result<Vec<String>, String> {
+    if argv.is_null() {
+        return Err("argv is NULL".into());
+    }
+    let n = usize::try_from(argc).map_err(|_| format!("argc is {argc}"))?;
+    (0..n)
+        .map(|i| {
+            // SAFETY: the caller's contract: argc pointers
+            let p = unsafe { *argv.add(i) };
+            if p.is_null() {
+                return Err(format!("argv[{i}] is NULL"));
+            }
+            // SAFETY: a C string, by the contract
+            Ok(unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned())
+        })
+        .collect()
+}
+
+/// The shared body of the entry points: the arguments, the set-up, `init`,
+/// then `body`; never unwinds into C.
+///
+/// # Safety
+///
+/// As [`strings`]; `init` is called with `user`.
+unsafe fn run(
+    entry: &str,
+    spec: &'static RoleSpec,
+    argc: c_int,
+    argv: *const *const c_char,
+    init: Option<atitude_init_fn>,
+    user: *mut c_void,
+    body: impl FnOnce(Ctx) -> Result<(), RoleError>,
+) -> c_int {
+    // SAFETY: the caller's contract
+    let args = match unsafe { strings(argc, argv) } {
+        Ok(a) => a,
+        Err(why) => {
+            eprintln!("{entry}: {why}");
+            return c_int::from(exit::CONFIG);
+        }
+    };
+    if STARTED.swap(true, Ordering::SeqCst) {
+        eprintln!("{entry}: called again after the role's run: a process runs one role, once");
+        return c_int::from(exit::CONFIG);
+    }
+    let outcome = catch_unwind(AssertUnwindSafe(|| {
+        use clap::{Args, FromArgMatches};
+        let name: &'static str = Box::leak(format!("atitude-{}", spec.name).into_boxed_str());
+        let cmd = CommonArgs::augment_args(clap::Command::new(name))
+            .version(env!("CARGO_PKG_VERSION"))
+            .about(&*Box::leak(role::about(spec).into_boxed_str()));
+        let a = match cmd
+            .try_get_matches_from(args)
+            .and_then(|m| CommonArgs::from_arg_matches(&m))
+        {
+            Ok(a) => a,
+            Err(e) => {
+                let _ = e.print();
+                return if e.use_stderr() {
+                    exit::CONFIG
+                } else {
+                    exit::DONE
+                };
+            }
+        };
+        role::run_with(spec, || {
+            let ctx = role::setup(spec, &a)?;
+            if let Some(init) = init {
+                let c = atitude_ctx::of(&ctx);
+                // SAFETY: the component's own function, given its pointer
+                let rc = unsafe { init(user, &c) };
+                if rc != 0 {
+                    return Err(RoleError::Setup {
+                        role: spec.name,
+                        what: format!("the component's init returned {rc}"),
+                        source: None,
+                    });
+                }
+            }
+            body(ctx)
+        })
+    }));
+    match outcome {
+        Ok(code) => c_int::from(code),
+        Err(_) => {
+            eprintln!("{entry}: internal error (a panic in atitude-ffi)");
+            c_int::from(exit::FAILED)
+        }
+    }
+}
+
+/// The pointer C is given for an input that may be an empty marker.
+fn ptr<T>(m: Option<&T>) -> *const T {
+    m.map_or(std::ptr::null(), |m| m as *const T)
+}
+
+fn component(role: &str, reason: String) -> RunError {
+    RunError::Component {
+        role: role.to_string(),
+        reason,
+    }
+}
+
+/// The first field of `e` that is not a finite number, if any.
+fn not_finite(e: &Estimate) -> Option<String> {
+    let groups: [(&str, &[f64]); 5] = [
+        ("angles_rad", &e.angles_rad),
+        ("drift_b_rps", &e.drift_b_rps),
+        ("p_row_major", &e.p_row_major),
+        ("rate_cal_b_rps", &e.rate_cal_b_rps),
+        ("innovation_rad", &e.innovation_rad),
+    ];
+    for (name, v) in groups {
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return Some(format!("{name}[{i}] = {}", v[i]));
+        }
+    }
+    (!e.nis.is_finite()).then(|| format!("nis = {}", e.nis))
+}
+
+/// Run the estimator role with a C step function. Returns the process's
+/// exit code.
+///
+/// # Safety
+///
+/// `argv` points at `argc` C strings; `init` and `step` are functions of
+/// the signatures in `atitude.h`, called with `user` from this thread only.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn atitude_estimator_main(
+    argc: c_int,
+    argv: *const *const c_char,
+    init: Option<atitude_init_fn>,
+    step: Option<atitude_estimator_step_fn>,
+    user: *mut c_void,
+) -> c_int {
+    const ENTRY: &str = "atitude_estimator_main";
+    let Some(step) = step else {
+        eprintln!("{ENTRY}: the step function is NULL");
+        return c_int::from(exit::CONFIG);
+    };
+    let spec = Role::Estimator.spec();
+    // SAFETY: the caller's contract
+    unsafe {
+        run(ENTRY, spec, argc, argv, init, user, |ctx| {
+            role::estimator_role_wire(ctx, |g, h, s, header| {
+                let mut e = Estimate::zeroed();
+                // SAFETY: the component's own function; every pointer is
+                // valid for the call
+                let rc = step(user, g, ptr(h), ptr(s), &mut e);
+                let k = g.header.step;
+                if rc != 0 {
+                    return Err(component(
+                        spec.name,
+                        format!("the component's step returned {rc} at step {k}"),
+                    ));
+                }
+                if let Some(what) = not_finite(&e) {
+                    return Err(component(
+                        spec.name,
+                        format!("the component's estimate of step {k} is not finite: {what}"),
+                    ));
+                }
+                e.header = header;
+                Ok(e)
+            })
+            .map(|_| ())
+        })
+    }
+}
+
+/// Run the controller role with a C step function. Returns the process's
+/// exit code.
+///
+/// # Safety
+///
+/// As [`atitude_estimator_main`].
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn atitude_controller_main(
+    argc: c_int,
+    argv: *const *const c_char,
+    init: Option<atitude_init_fn>,
+    step: Option<atitude_controller_step_fn>,
+    user: *mut c_void,
+) -> c_int {
+    const ENTRY: &str = "atitude_controller_main";
+    let Some(step) = step else {
+        eprintln!("{ENTRY}: the step function is NULL");
+        return c_int::from(exit::CONFIG);
+    };
+    let spec = Role::Controller.spec();
+    // SAFETY: the caller's contract
+    unsafe {
+        run(ENTRY, spec, argc, argv, init, user, |ctx| {
+            role::try_relay_role::<Estimate, Output<Ipc, Command>>(ctx, |m, last| {
+                let mut c = Command::zeroed();
+                // SAFETY: the component's own function; both pointers are
+                // valid for the call
+                let rc = step(user, m, &mut c);
+                let k = m.header.step;
+                match rc {
+                    1 => {
+                        if let Some(i) = c.torque_b_nm.iter().position(|x| !x.is_finite()) {
+                            return Err(component(
+                                spec.name,
+                                format!(
+                                    "the component's command of step {k} is not finite: torque_b_nm[{i}] = {}",
+                                    c.torque_b_nm[i]
+                                ),
+                            ));
+                        }
+                        c.header = role::answer(&m.header);
+                        Ok(Some(c))
+                    }
+                    0 if last => Ok(Some(role::marker(&m.header, true))),
+                    0 => Ok(None),
+                    rc => Err(component(
+                        spec.name,
+                        format!("the component's step returned {rc} at step {k}"),
+                    )),
+                }
+            })
+        })
+    }
+}
+
+/// The estimator's numbers, during `init`.
+///
+/// # Safety
+///
+/// `ctx` is the one `init` was given, or NULL; `out` is NULL or writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn atitude_estimator_params_get(
+    ctx: *const atitude_ctx,
+    out: *mut atitude_estimator_params,
+) -> c_int {
+    // SAFETY: the caller's contract
+    let (Some(c), Some(out)) = (unsafe { ctx.as_ref() }, unsafe { out.as_mut() }) else {
+        complain("atitude_estimator_params_get: a NULL argument");
+        return ATITUDE_ERR_NULL;
+    };
+    *out = c.estimator;
+    ATITUDE_OK
+}
+
+/// # Safety
+///
+/// `key` is NULL or a C string.
+unsafe fn lookup<'a>(
+    entry: &str,
+    c: &'a atitude_ctx,
+    key: *const c_char,
+) -> Result<&'a serde_json::Value, c_int> {
+    if key.is_null() {
+        complain(&format!("{entry}: the key is NULL"));
+        return Err(ATITUDE_ERR_NULL);
+    }
+    // SAFETY: the caller's contract
+    let k = unsafe { CStr::from_ptr(key) }.to_string_lossy();
+    c.param(&k).ok_or_else(|| {
+        complain(&format!("{entry}: no parameter `{k}` (role {})", c.role));
+        ATITUDE_ERR_KEY
+    })
+}
+
+/// A number of the scenario by its key, during `init`.
+///
+/// # Safety
+///
+/// `ctx` as [`atitude_estimator_params_get`]; `key` a C string; `out`
+/// writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn atitude_param_f64(
+    ctx: *const atitude_ctx,
+    key: *const c_char,
+    out: *mut f64,
+) -> c_int {
+    const ENTRY: &str = "atitude_param_f64";
+    // SAFETY: the caller's contract
+    let (Some(c), Some(out)) = (unsafe { ctx.as_ref() }, unsafe { out.as_mut() }) else {
+        complain(&format!("{ENTRY}: a NULL argument"));
+        return ATITUDE_ERR_NULL;
+    };
+    // SAFETY: the caller's contract
+    match unsafe { lookup(ENTRY, c, key) } {
+        Ok(v) => match v.as_f64() {
+            Some(x) => {
+                *out = x;
+                ATITUDE_OK
+            }
+            None => {
+                complain(&format!("{ENTRY}: the parameter is not a number"));
+                ATITUDE_ERR_TYPE
+            }
+        },
+        Err(rc) => rc,
+    }
+}
+
+/// An array of numbers of the scenario by its key, during `init`.
+///
+/// # Safety
+///
+/// As [`atitude_param_f64`]; `out` has room for `n` numbers.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn atitude_param_f64_array(
+    ctx: *const atitude_ctx,
+    key: *const c_char,
+    out: *mut f64,
+    n: usize,
+) -> c_int {
+    const ENTRY: &str = "atitude_param_f64_array";
+    // SAFETY: the caller's contract
+    let Some(c) = (unsafe { ctx.as_ref() }) else {
+        complain(&format!("{ENTRY}: ctx is NULL"));
+        return ATITUDE_ERR_NULL;
+    };
+    if out.is_null() {
+        complain(&format!("{ENTRY}: out is NULL"));
+        return ATITUDE_ERR_NULL;
+    }
+    // SAFETY: the caller's contract
+    let v = match unsafe { lookup(ENTRY, c, key) } {
+        Ok(v) => v,
+        Err(rc) => return rc,
+    };
+    let Some(xs) = v.as_array().and_then(|a| {
+        a.iter()
+            .map(serde_json::Value::as_f64)
+            .collect::<Option<Vec<_>>>()
+    }) else {
+        return ATITUDE_ERR_TYPE;
+    };
+    if xs.len() != n {
+        complain(&format!(
+            "{ENTRY}: the parameter has {} numbers, not {n} (role {})",
+            xs.len(),
+            c.role
+        ));
+        return ATITUDE_ERR_SIZE;
+    }
+    // SAFETY: room for n numbers, by the contract
+    unsafe { std::ptr::copy_nonoverlapping(xs.as_ptr(), out, n) };
+    ATITUDE_OK
+}
+
+/// The run's timing, during `init`.
+///
+/// # Safety
+///
+/// `ctx` as [`atitude_estimator_params_get`]; each out pointer NULL (not
+/// wanted) or writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn atitude_timing(
+    ctx: *const atitude_ctx,
+    base_step_ns: *mut u64,
+    control_steps: *mut u64,
+    last_step: *mut u64,
+) -> c_int {
+    // SAFETY: the caller's contract
+    let Some(c) = (unsafe { ctx.as_ref() }) else {
+        complain("atitude_timing: ctx is NULL");
+        return ATITUDE_ERR_NULL;
+    };
+    for (p, v) in [
+        (base_step_ns, c.base_step_ns),
+        (control_steps, c.control_steps),
+        (last_step, c.last_step),
+    ] {
+        // SAFETY: NULL or writable, by the contract
+        if let Some(p) = unsafe { p.as_mut() } {
+            *p = v;
+        }
+    }
+    ATITUDE_OK
+}
+
+/// A line in the role's log.
+///
+/// # Safety
+///
+/// `text` is NULL or a C string.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn atitude_log(level: c_int, text: *const c_char) {
+    if text.is_null() {
+        complain("atitude_log: the text is NULL");
+        return;
+    }
+    // SAFETY: the caller's contract
+    let t = unsafe { CStr::from_ptr(text) }.to_string_lossy();
+    match level {
+        i32::MIN..=0 => tracing::error!("{t}"),
+        1 => tracing::warn!("{t}"),
+        2 => tracing::info!("{t}"),
+        _ => tracing::debug!("{t}"),
+    }
+}
+
+/// The whole text of `include/atitude.h`.
+pub fn header() -> String {
+    format!(
+        "/* atitude.h: the C and C++ API of atitude (crates/ffi) and its messages.\n\
+         \x20* GENERATED by `ATITUDE_BLESS=1 cargo test --release -p atitude-ffi`; do not edit.\n\
+         \x20* Valid C99 and C++17. Layouts, units and frames: docs/icd.md; the API: docs/c-api.md. */\n\
+         #ifndef ATITUDE_H\n#define ATITUDE_H\n\n\
+         #ifdef __cplusplus\nextern \"C\" {{\n#endif\n\n{}{}\n\
+         #ifdef __cplusplus\n}}\n#endif\n\n#endif /* ATITUDE_H */\n",
+        atitude_msgs::c::c_messages(),
+        api()
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `include/atitude.h` is the generated text.
+    #[test]
+    fn the_header_matches_the_code() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("include/atitude.h");
+        let want = header();
+        if std::env::var_os("ATITUDE_BLESS").is_some() {
+            std::fs::write(&path, &want).expect("write include/atitude.h");
+            return;
+        }
+        let have = std::fs::read_to_string(&path).unwrap_or_default();
+        assert!(
+            have == want,
+            "crates/ffi/include/atitude.h is out of date: run ATITUDE_BLESS=1 cargo test --release -p atitude-ffi"
+        );
+    }
+
+    #[test]
+    fn bad_calls_return_a_status() {
+        // SAFETY: NULL arguments are what is tested
+        unsafe {
+            let mut x = 0.0;
+            assert_eq!(
+                atitude_param_f64(std::ptr::null(), c"a".as_ptr(), &mut x),
+                ATITUDE_ERR_NULL
+            );
+            assert_eq!(
+                atitude_estimator_params_get(std::ptr::null(), std::ptr::null_mut()),
+                ATITUDE_ERR_NULL
+            );
+            assert_eq!(
+                atitude_timing(
+                    std::ptr::null(),
+                    std::ptr::null_mut(),
+                    std::ptr::null_mut(),
+                    std::ptr::null_mut()
+                ),
+                ATITUDE_ERR_NULL
+            );
+            atitude_log(2, std::ptr::null());
+        }
+        let c = atitude_ctx {
+            role: "estimator",
+            params: serde_json::json!({"estimator": {"q_scale": 1.5, "r": [1.0, 2.0]}, "s": "x"}),
+            estimator: atitude_estimator_params::default(),
+            base_step_ns: 100_000_000,
+            control_steps: 10,
+            last_step: 9,
+        };
+        let mut x = 0.0;
+        let mut v = [0.0; 2];
+        // SAFETY: valid pointers, C strings
+        unsafe {
+            assert_eq!(
+                atitude_param_f64(&c, c"estimator.q_scale".as_ptr(), &mut x),
+                ATITUDE_OK
+            );
+            assert_eq!(x, 1.5);
+            assert_eq!(
+                atitude_param_f64(&c, c"estimator.nope".as_ptr(), &mut x),
+                ATITUDE_ERR_KEY
+            );
+            assert_eq!(
+                atitude_param_f64(&c, c"s".as_ptr(), &mut x),
+                ATITUDE_ERR_TYPE
+            );
+            assert_eq!(
+                atitude_param_f64(&c, std::ptr::null(), &mut x),
+                ATITUDE_ERR_NULL
+            );
+            assert_eq!(
+                atitude_param_f64_array(&c, c"estimator.r".as_ptr(), v.as_mut_ptr(), 2),
+                ATITUDE_OK
+            );
+            assert_eq!(v, [1.0, 2.0]);
+            assert_eq!(
+                atitude_param_f64_array(&c, c"estimator.r".as_ptr(), v.as_mut_ptr(), 3),
+                ATITUDE_ERR_SIZE
+            );
+            let mut k = 0;
+            assert_eq!(
+                atitude_timing(&c, std::ptr::null_mut(), &mut k, std::ptr::null_mut()),
+                ATITUDE_OK
+            );
+            assert_eq!(k, 10);
+        }
+    }
+
+    #[test]
+    fn a_non_finite_estimate_is_named() {
+        let mut e = Estimate::zeroed();
+        assert_eq!(not_finite(&e), None);
+        e.p_row_major[7] = f64::NAN;
+        assert_eq!(not_finite(&e).as_deref(), Some("p_row_major[7] = NaN"));
+    }
+}

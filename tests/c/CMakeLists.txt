@@ -1,0 +1,25 @@
+# The C programs of tests/ffi.rs: cmake -S tests/c -B target/c-tests && cmake --build target/c-tests
+# (launch/test.sh does it, after `cargo build --release -p atitude-ffi`).
+# -DATITUDE_SANITIZE=ON builds them, and the C estimator, with AddressSanitizer
+# and UndefinedBehaviorSanitizer.
+cmake_minimum_required(VERSION 3.16)
+project(atitude_c_tests C)
+find_package(atitude 0.1 CONFIG REQUIRED HINTS "${CMAKE_CURRENT_LIST_DIR}/../../crates/ffi/cmake")
+option(ATITUDE_SANITIZE "build with ASan and UBSan" OFF)
+set(flags -O2 -ffp-contract=off -fno-fast-math -Wall -Wextra -pedantic -Werror)
+if(ATITUDE_SANITIZE)
+  list(APPEND flags -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+endif()
+foreach(t faulty estimator)
+  if(t STREQUAL "estimator")
+    add_executable(atitude-c-${t} ${CMAKE_CURRENT_LIST_DIR}/../../examples/c-estimator/estimator.c)
+  else()
+    add_executable(atitude-c-${t} ${t}.c)
+  endif()
+  set_target_properties(atitude-c-${t} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+  target_compile_options(atitude-c-${t} PRIVATE ${flags})
+  if(ATITUDE_SANITIZE)
+    target_link_options(atitude-c-${t} PRIVATE -fsanitize=address,undefined)
+  endif()
+  target_link_libraries(atitude-c-${t} PRIVATE atitude::atitude)
+endforeach()
