@@ -1,11 +1,12 @@
-//! Components in C (crates/ffi, docs/c-api.md): the generated header is
-//! valid C99, C11 and C++17 and agrees with the Rust layouts as a C
-//! compiler lays them out; the C99 filter of examples/c-estimator flies the
-//! nominal loop bit for bit, replays bit for bit, and rejoins bit for bit
-//! after a SIGKILL; a C component that fails (an error code, a NaN, a
+//! Components in C and C++ (crates/ffi, docs/c-api.md): the generated
+//! header is valid C99, C11 and C++17 and agrees with the Rust layouts as a
+//! C compiler lays them out; the C99 filter of examples/c-estimator flies
+//! the nominal loop bit for bit, replays bit for bit, and rejoins bit for
+//! bit after a SIGKILL; so does the C++17 law C of examples/cpp-controller; a C component that fails (an error code, a NaN, a
 //! crash, a hang) is named with its cause; bad use of the API returns a
-//! status. `launch/test.sh` builds the C programs with CMake
-//! (target/c-estimator, target/c-tests); a missing compiler or program
+//! status; the C programs run clean under ASan and UBSan. `launch/test.sh`
+//! builds them with CMake (target/c-estimator, target/cpp-controller,
+//! target/c-tests, target/c-asan); a missing compiler or program
 //! fails in CI.
 
 mod common;
@@ -186,6 +187,82 @@ fn the_c_estimator_flies_the_loop_bit_for_bit_and_rejoins_after_a_kill() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The C++17 law C in place of the Rust controller, lockstep, seed 7: the
+/// nominal loop (1000 s) and the gyro-averaging variant
+/// (launch/law-c-averaging.toml, 600 s) give `trajectory.csv` byte for byte
+/// the Rust loop's, and `atitude replay --with` it on the Rust log finds
+/// every command identical.
+#[test]
+fn the_cpp_controller_flies_the_loop_bit_for_bit() {
+    let _one = serial();
+    let test = "the_cpp_controller_flies_the_loop_bit_for_bit";
+    let Some(cpp) = program(test, "target/cpp-controller/atitude-cpp-controller") else {
+        return;
+    };
+    let dir = scratch("ffi-controller");
+    let averaging = dir.join("averaging.toml");
+    std::fs::write(
+        &averaging,
+        format!(
+            "{}\n[roles.controller]\nexec = \"{}\"\n",
+            std::fs::read_to_string(root().join("launch/law-c-averaging.toml")).expect("scenario"),
+            cpp.display()
+        ),
+    )
+    .expect("scenario");
+    for (what, rust, cpp_sc, duration) in [
+        (
+            "nominal",
+            root().join("launch/nominal.toml"),
+            root().join("launch/cpp-controller.toml"),
+            "1000",
+        ),
+        (
+            "gyro averaging",
+            root().join("launch/law-c-averaging.toml"),
+            averaging,
+            "600",
+        ),
+    ] {
+        let args = ["--seed", "7", "--duration", duration];
+        let mut trajectories = Vec::new();
+        for (name, sc) in [("rust", &rust), ("cpp", &cpp_sc)] {
+            let out = dir.join(format!("{what}-{name}"));
+            let (code, stdout, stderr, pid) = common::run_args(sc, &out, &args);
+            assert_eq!(code, Some(0), "{what}, {name}: {stdout}\n{stderr}");
+            nothing_left(pid, &out);
+            let log =
+                std::fs::read_to_string(out.join("logs/controller.log")).expect("controller log");
+            assert_eq!(
+                log.contains("C++ controller: law C"),
+                name == "cpp",
+                "{what}, {name}: the controller that ran:\n{log}"
+            );
+            trajectories.push(std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv"));
+        }
+        assert!(
+            trajectories[0] == trajectories[1],
+            "{what}: the C++ controller's trajectory differs from the Rust controller's"
+        );
+    }
+    let o = common::output(
+        atitude()
+            .arg("replay")
+            .arg(dir.join("nominal-rust/flight.mcap"))
+            .args(["--role", "controller", "--with"])
+            .arg(&cpp)
+            .arg("--check"),
+        "atitude replay",
+    );
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && said.contains("1001 published: identical"),
+        "{said}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A C estimator whose step returns an error code, publishes a NaN, dies of
 /// SIGSEGV or never returns, at step 50 of a 100 s lockstep run: the run
 /// stops with the role named and the cause (a hang: when its readers' input
@@ -277,4 +354,82 @@ fn bad_use_of_the_c_api_returns_a_status_and_says_why() {
     ] {
         assert!(err.contains(said), "`{said}` not said:\n{err}");
     }
+}
+
+/// The C estimator and the API checks built with AddressSanitizer and
+/// UndefinedBehaviorSanitizer (leak detection on, any finding fatal): the
+/// API checks pass, a 300 s lockstep run with the instrumented estimator
+/// ends well with its trajectory the Rust loop's, and neither says a word
+/// of a sanitizer finding.
+#[test]
+fn the_c_programs_run_clean_under_address_and_undefined_behaviour_sanitizers() {
+    let _one = serial();
+    let test = "the_c_programs_run_clean_under_address_and_undefined_behaviour_sanitizers";
+    let (Some(api), Some(est)) = (
+        program(test, "target/c-asan/atitude-c-faulty"),
+        program(test, "target/c-asan/atitude-c-estimator"),
+    ) else {
+        return;
+    };
+    let sanitizers = [
+        ("ASAN_OPTIONS", "detect_leaks=1:halt_on_error=1:exitcode=99"),
+        ("UBSAN_OPTIONS", "print_stacktrace=1:halt_on_error=1"),
+    ];
+    let finding = |text: &str| text.contains("Sanitizer") || text.contains("runtime error:");
+    let o = common::output(
+        Command::new(&api)
+            .arg("api")
+            .arg("--scenario")
+            .arg(root().join("launch/nominal.toml"))
+            .envs(sanitizers),
+        "atitude-c-faulty api (sanitized)",
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && !finding(&err), "{err}");
+    let dir = scratch("ffi-asan");
+    let scenario = dir.join("asan.toml");
+    std::fs::write(
+        &scenario,
+        std::fs::read_to_string(root().join("launch/c-estimator.toml"))
+            .expect("scenario")
+            .replace(
+                "exec = \"../target/c-estimator/atitude-c-estimator\"",
+                &format!("exec = \"{}\"", est.display()),
+            ),
+    )
+    .expect("scenario");
+    let args = ["--seed", "7", "--duration", "300"];
+    let mut trajectories = Vec::new();
+    for (name, sc) in [
+        ("c", scenario),
+        ("rust", root().join("launch/nominal.toml")),
+    ] {
+        let out = dir.join(name);
+        let child = common::spawn(
+            atitude()
+                .arg("run")
+                .arg(&sc)
+                .arg("--out")
+                .arg(&out)
+                .args(args)
+                .envs(sanitizers),
+            "atitude run",
+        );
+        let pid = child.id();
+        let o = common::wait_or_kill(child, common::DEADLINE, "atitude run");
+        let log = std::fs::read_to_string(out.join("logs/estimator.log")).expect("estimator log");
+        assert!(
+            o.status.success(),
+            "{name}: {}\n{log}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(!finding(&log), "{name}: {log}");
+        nothing_left(pid, &out);
+        trajectories.push(std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv"));
+    }
+    assert!(
+        trajectories[0] == trajectories[1],
+        "the sanitized C estimator's trajectory differs from the Rust estimator's"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -320,10 +320,13 @@ int atitude_controller_main(int argc, char **argv, atitude_init_fn init,
 
 /* During init: the estimator's numbers. */
 int atitude_estimator_params_get(const atitude_ctx *ctx, atitude_estimator_params *out);
-/* During init: a parameter of the scenario by its key ("controller.law",
- * "estimator.q_scale"), resolved as the Rust roles read it. */
+/* During init: a number of the scenario by its key ("estimator.q_scale"),
+ * resolved as the Rust roles read it (defaults applied); a boolean reads as
+ * 1 or 0; a key without a value (an optional one left out) is ATITUDE_ERR_TYPE. */
 int atitude_param_f64(const atitude_ctx *ctx, const char *key, double *out);
 int atitude_param_f64_array(const atitude_ctx *ctx, const char *key, double *out, size_t n);
+/* During init: a text parameter ("controller.law"), NUL-terminated into out[len]. */
+int atitude_param_str(const atitude_ctx *ctx, const char *key, char *out, size_t len);
 /* During init: the base step (ns), the control period (base steps), the
  * index of the run's last base step. */
 int atitude_timing(const atitude_ctx *ctx, uint64_t *base_step_ns, uint64_t *control_steps,

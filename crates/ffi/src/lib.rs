@@ -28,6 +28,7 @@
 
 use std::ffi::{CStr, c_char, c_int, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::OnceLock;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use atitude_model::estimator::{
@@ -221,10 +222,13 @@ int atitude_controller_main(int argc, char **argv, atitude_init_fn init,
 
 /* During init: the estimator's numbers. */
 int atitude_estimator_params_get(const atitude_ctx *ctx, atitude_estimator_params *out);
-/* During init: a parameter of the scenario by its key ("controller.law",
- * "estimator.q_scale"), resolved as the Rust roles read it. */
+/* During init: a number of the scenario by its key ("estimator.q_scale"),
+ * resolved as the Rust roles read it (defaults applied); a boolean reads as
+ * 1 or 0; a key without a value (an optional one left out) is ATITUDE_ERR_TYPE. */
 int atitude_param_f64(const atitude_ctx *ctx, const char *key, double *out);
 int atitude_param_f64_array(const atitude_ctx *ctx, const char *key, double *out, size_t n);
+/* During init: a text parameter ("controller.law"), NUL-terminated into out[len]. */
+int atitude_param_str(const atitude_ctx *ctx, const char *key, char *out, size_t len);
 /* During init: the base step (ns), the control period (base steps), the
  * index of the run's last base step. */
 int atitude_timing(const atitude_ctx *ctx, uint64_t *base_step_ns, uint64_t *control_steps,
@@ -297,10 +301,13 @@ unsafe fn run(
     }
     let outcome = catch_unwind(AssertUnwindSafe(|| {
         use clap::{Args, FromArgMatches};
-        let name: &'static str = Box::leak(format!("atitude-{}", spec.name).into_boxed_str());
-        let cmd = CommonArgs::augment_args(clap::Command::new(name))
+        // held by statics, not leaked: a C program's leak checker sees none
+        static NAME: OnceLock<String> = OnceLock::new();
+        static ABOUT: OnceLock<String> = OnceLock::new();
+        let name = NAME.get_or_init(|| format!("atitude-{}", spec.name));
+        let cmd = CommonArgs::augment_args(clap::Command::new(name.as_str()))
             .version(env!("CARGO_PKG_VERSION"))
-            .about(&*Box::leak(role::about(spec).into_boxed_str()));
+            .about(ABOUT.get_or_init(|| role::about(spec)).as_str());
         let a = match cmd
             .try_get_matches_from(args)
             .and_then(|m| CommonArgs::from_arg_matches(&m))
@@ -514,7 +521,33 @@ unsafe fn lookup<'a>(
     })
 }
 
-/// A number of the scenario by its key, during `init`.
+/// The context and the value of `key` for an accessor whose out pointer is
+/// `out_null` or not.
+///
+/// # Safety
+///
+/// `ctx` is NULL or the one `init` was given; `key` NULL or a C string.
+unsafe fn keyed<'a>(
+    entry: &str,
+    ctx: *const atitude_ctx,
+    key: *const c_char,
+    out_null: bool,
+) -> Result<(&'a atitude_ctx, &'a serde_json::Value), c_int> {
+    // SAFETY: the caller's contract
+    let Some(c) = (unsafe { ctx.as_ref() }) else {
+        complain(&format!("{entry}: ctx is NULL"));
+        return Err(ATITUDE_ERR_NULL);
+    };
+    if out_null {
+        complain(&format!("{entry}: out is NULL"));
+        return Err(ATITUDE_ERR_NULL);
+    }
+    // SAFETY: the caller's contract
+    Ok((c, unsafe { lookup(entry, c, key) }?))
+}
+
+/// A number of the scenario by its key, during `init` (a boolean reads as
+/// 1 or 0).
 ///
 /// # Safety
 ///
@@ -534,7 +567,10 @@ pub unsafe extern "C" fn atitude_param_f64(
     };
     // SAFETY: the caller's contract
     match unsafe { lookup(ENTRY, c, key) } {
-        Ok(v) => match v.as_f64() {
+        Ok(v) => match v
+            .as_f64()
+            .or_else(|| v.as_bool().map(|b| f64::from(u8::from(b))))
+        {
             Some(x) => {
                 *out = x;
                 ATITUDE_OK
@@ -562,17 +598,8 @@ pub unsafe extern "C" fn atitude_param_f64_array(
 ) -> c_int {
     const ENTRY: &str = "atitude_param_f64_array";
     // SAFETY: the caller's contract
-    let Some(c) = (unsafe { ctx.as_ref() }) else {
-        complain(&format!("{ENTRY}: ctx is NULL"));
-        return ATITUDE_ERR_NULL;
-    };
-    if out.is_null() {
-        complain(&format!("{ENTRY}: out is NULL"));
-        return ATITUDE_ERR_NULL;
-    }
-    // SAFETY: the caller's contract
-    let v = match unsafe { lookup(ENTRY, c, key) } {
-        Ok(v) => v,
+    let (c, v) = match unsafe { keyed(ENTRY, ctx, key, out.is_null()) } {
+        Ok(cv) => cv,
         Err(rc) => return rc,
     };
     let Some(xs) = v.as_array().and_then(|a| {
@@ -592,6 +619,44 @@ pub unsafe extern "C" fn atitude_param_f64_array(
     }
     // SAFETY: room for n numbers, by the contract
     unsafe { std::ptr::copy_nonoverlapping(xs.as_ptr(), out, n) };
+    ATITUDE_OK
+}
+
+/// A text parameter of the scenario by its key ("controller.law"), during
+/// `init`: copied into `out` (`len` bytes with the terminating NUL).
+///
+/// # Safety
+///
+/// As [`atitude_param_f64`]; `out` has room for `len` bytes.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn atitude_param_str(
+    ctx: *const atitude_ctx,
+    key: *const c_char,
+    out: *mut c_char,
+    len: usize,
+) -> c_int {
+    const ENTRY: &str = "atitude_param_str";
+    // SAFETY: the caller's contract
+    let v = match unsafe { keyed(ENTRY, ctx, key, out.is_null()) } {
+        Ok((_, v)) => v,
+        Err(rc) => return rc,
+    };
+    let Some(text) = v.as_str() else {
+        complain(&format!("{ENTRY}: the parameter is not a text"));
+        return ATITUDE_ERR_TYPE;
+    };
+    if text.len() + 1 > len {
+        complain(&format!(
+            "{ENTRY}: the text needs {} bytes, not {len}",
+            text.len() + 1
+        ));
+        return ATITUDE_ERR_SIZE;
+    }
+    // SAFETY: room for len ≥ text.len() + 1 bytes, by the contract
+    unsafe {
+        std::ptr::copy_nonoverlapping(text.as_ptr().cast::<c_char>(), out, text.len());
+        *out.add(text.len()) = 0;
+    }
     ATITUDE_OK
 }
 
@@ -742,6 +807,20 @@ mod tests {
             assert_eq!(
                 atitude_param_f64_array(&c, c"estimator.r".as_ptr(), v.as_mut_ptr(), 3),
                 ATITUDE_ERR_SIZE
+            );
+            let mut text = [0 as c_char; 4];
+            assert_eq!(
+                atitude_param_str(&c, c"s".as_ptr(), text.as_mut_ptr(), 4),
+                ATITUDE_OK
+            );
+            assert_eq!(CStr::from_ptr(text.as_ptr()), c"x");
+            assert_eq!(
+                atitude_param_str(&c, c"s".as_ptr(), text.as_mut_ptr(), 1),
+                ATITUDE_ERR_SIZE
+            );
+            assert_eq!(
+                atitude_param_str(&c, c"estimator.q_scale".as_ptr(), text.as_mut_ptr(), 4),
+                ATITUDE_ERR_TYPE
             );
             let mut k = 0;
             assert_eq!(
