@@ -307,6 +307,11 @@ typedef int (*atitude_init_fn)(void *user, const atitude_ctx *ctx);
 typedef int (*atitude_estimator_step_fn)(void *user, const atitude_gyro *gyro,
                                          const atitude_horizon *horizon, const atitude_sun *sun,
                                          atitude_estimate *estimate);
+/* The estimator's step returns 0 (the estimate is published) or anything
+ * else (the role stops, naming the value and the step). The controller's
+ * returns 1 (the command is published: a control instant), 0 (nothing at
+ * this step) or anything else (the role stops). The message to fill is
+ * zeroed; its header is the library's. */
 typedef int (*atitude_controller_step_fn)(void *user, const atitude_estimate *estimate,
                                           atitude_command *command);
 
@@ -331,7 +336,8 @@ int atitude_param_str(const atitude_ctx *ctx, const char *key, char *out, size_t
  * index of the run's last base step. */
 int atitude_timing(const atitude_ctx *ctx, uint64_t *base_step_ns, uint64_t *control_steps,
                    uint64_t *last_step);
-/* A line in the role's log (0 error, 1 warn, 2 info, 3 debug); any time. */
+/* A line in the role's log (0 error, 1 warn, 2 info, 3 debug); before the
+ * entry point has set the log up, on stderr. */
 void atitude_log(int level, const char *text);
 
 #ifdef __cplusplus

@@ -157,8 +157,8 @@ pub type atitude_estimator_step_fn = unsafe extern "C" fn(
 
 /// The controller's step: every estimate, in order, and the command to
 /// fill (zeroed; its header is the library's). 1: the command is
-/// published (a control instant); 0: nothing at this step; negative: the
-/// role stops with that code.
+/// published (a control instant); 0: nothing at this step; anything else
+/// stops the role, naming the value and the step.
 pub type atitude_controller_step_fn = unsafe extern "C" fn(
     user: *mut c_void,
     estimate: *const Estimate,
@@ -209,6 +209,11 @@ typedef int (*atitude_init_fn)(void *user, const atitude_ctx *ctx);
 typedef int (*atitude_estimator_step_fn)(void *user, const atitude_gyro *gyro,
                                          const atitude_horizon *horizon, const atitude_sun *sun,
                                          atitude_estimate *estimate);
+/* The estimator's step returns 0 (the estimate is published) or anything
+ * else (the role stops, naming the value and the step). The controller's
+ * returns 1 (the command is published: a control instant), 0 (nothing at
+ * this step) or anything else (the role stops). The message to fill is
+ * zeroed; its header is the library's. */
 typedef int (*atitude_controller_step_fn)(void *user, const atitude_estimate *estimate,
                                           atitude_command *command);
 
@@ -233,7 +238,8 @@ int atitude_param_str(const atitude_ctx *ctx, const char *key, char *out, size_t
  * index of the run's last base step. */
 int atitude_timing(const atitude_ctx *ctx, uint64_t *base_step_ns, uint64_t *control_steps,
                    uint64_t *last_step);
-/* A line in the role's log (0 error, 1 warn, 2 info, 3 debug); any time. */
+/* A line in the role's log (0 error, 1 warn, 2 info, 3 debug); before the
+ * entry point has set the log up, on stderr. */
 void atitude_log(int level, const char *text);
 "#;
 
@@ -515,10 +521,19 @@ unsafe fn lookup<'a>(
     }
     // SAFETY: the caller's contract
     let k = unsafe { CStr::from_ptr(key) }.to_string_lossy();
-    c.param(&k).ok_or_else(|| {
-        complain(&format!("{entry}: no parameter `{k}` (role {})", c.role));
-        ATITUDE_ERR_KEY
-    })
+    match c.param(&k) {
+        None => {
+            complain(&format!("{entry}: no parameter `{k}` (role {})", c.role));
+            Err(ATITUDE_ERR_KEY)
+        }
+        // an optional key the scenario leaves out: no value, and no error
+        // in the log (a component asks to know whether it is set)
+        Some(serde_json::Value::Null) => {
+            tracing::debug!("{entry}: `{k}` is not set");
+            Err(ATITUDE_ERR_TYPE)
+        }
+        Some(v) => Ok(v),
+    }
 }
 
 /// The context and the value of `key` for an accessor whose out pointer is
@@ -576,7 +591,9 @@ pub unsafe extern "C" fn atitude_param_f64(
                 ATITUDE_OK
             }
             None => {
-                complain(&format!("{ENTRY}: the parameter is not a number"));
+                // SAFETY: a C string: the look-up took it
+                let k = unsafe { CStr::from_ptr(key) }.to_string_lossy();
+                complain(&format!("{ENTRY}: `{k}` is not a number: {v}"));
                 ATITUDE_ERR_TYPE
             }
         },
@@ -607,11 +624,16 @@ pub unsafe extern "C" fn atitude_param_f64_array(
             .map(serde_json::Value::as_f64)
             .collect::<Option<Vec<_>>>()
     }) else {
+        // SAFETY: a C string: the look-up took it
+        let k = unsafe { CStr::from_ptr(key) }.to_string_lossy();
+        complain(&format!("{ENTRY}: `{k}` is not an array of numbers: {v}"));
         return ATITUDE_ERR_TYPE;
     };
     if xs.len() != n {
         complain(&format!(
-            "{ENTRY}: the parameter has {} numbers, not {n} (role {})",
+            "{ENTRY}: `{}` has {} numbers, not {n} (role {})",
+            // SAFETY: a C string: the look-up took it
+            unsafe { CStr::from_ptr(key) }.to_string_lossy(),
             xs.len(),
             c.role
         ));
@@ -642,7 +664,9 @@ pub unsafe extern "C" fn atitude_param_str(
         Err(rc) => return rc,
     };
     let Some(text) = v.as_str() else {
-        complain(&format!("{ENTRY}: the parameter is not a text"));
+        // SAFETY: a C string: the look-up took it
+        let k = unsafe { CStr::from_ptr(key) }.to_string_lossy();
+        complain(&format!("{ENTRY}: `{k}` is not a text: {v}"));
         return ATITUDE_ERR_TYPE;
     };
     if text.len() + 1 > len {
@@ -704,6 +728,11 @@ pub unsafe extern "C" fn atitude_log(level: c_int, text: *const c_char) {
     }
     // SAFETY: the caller's contract
     let t = unsafe { CStr::from_ptr(text) }.to_string_lossy();
+    if !tracing::dispatcher::has_been_set() {
+        // before the entry point has set the log up (or without one)
+        eprintln!("{t}");
+        return;
+    }
     match level {
         i32::MIN..=0 => tracing::error!("{t}"),
         1 => tracing::warn!("{t}"),
