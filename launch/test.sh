@@ -13,15 +13,22 @@ cargo build --release --workspace --bins
 # with CMake: the C estimator and C++ controller examples, and the C programs
 # of tests/ffi.rs
 cargo build --release -p atitude-ffi
-cmake -S examples/c-estimator -B target/c-estimator -DCMAKE_BUILD_TYPE=Release >/dev/null
-cmake --build target/c-estimator
-cmake -S examples/cpp-controller -B target/cpp-controller -DCMAKE_BUILD_TYPE=Release >/dev/null
-cmake --build target/cpp-controller
-cmake -S tests/c -B target/c-tests -DCMAKE_BUILD_TYPE=Release >/dev/null
-cmake --build target/c-tests
+# a build folder configured for another checkout (a moved or copied
+# repository) is made again
+cmake_build() { # SOURCE BUILD [CMAKE ARGS...]
+  local src=$1 build=$2
+  shift 2
+  if [ -f "$build/CMakeCache.txt" ] && ! grep -qx "CMAKE_HOME_DIRECTORY:INTERNAL=$PWD/$src" "$build/CMakeCache.txt"; then
+    rm -rf "$build"
+  fi
+  cmake -S "$src" -B "$build" -DCMAKE_BUILD_TYPE=Release "$@" >/dev/null
+  cmake --build "$build"
+}
+cmake_build examples/c-estimator target/c-estimator
+cmake_build examples/cpp-controller target/cpp-controller
+cmake_build tests/c target/c-tests
 # the same with AddressSanitizer and UndefinedBehaviorSanitizer
-cmake -S tests/c -B target/c-asan -DCMAKE_BUILD_TYPE=Release -DATITUDE_SANITIZE=ON >/dev/null
-cmake --build target/c-asan
+cmake_build tests/c target/c-asan -DATITUDE_SANITIZE=ON
 log=target/test.log
 rc=0
 cargo test --release --workspace "$@" 2>&1 | tee "$log" || rc=$?
