@@ -263,6 +263,68 @@ fn the_cpp_controller_flies_the_loop_bit_for_bit() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The sensor and relay entry points: a noise-free horizon sensor and a
+/// noise-free gyro block in C (tests/c/horizon.c, gyro.c), each against
+/// the Rust model with the same noise set to zero (horizon: a bias of
+/// 0.02/−0.01°; gyro: a constant drift of 1/−0.5/0.7 °/h), lockstep, seed 7,
+/// 600 s: `trajectory.csv` byte for byte.
+#[test]
+fn c_sensors_play_the_horizon_and_the_gyro_bit_for_bit() {
+    let _one = serial();
+    let test = "c_sensors_play_the_horizon_and_the_gyro_bit_for_bit";
+    let (Some(horizon), Some(gyro)) = (
+        program(test, "target/c-tests/atitude-c-horizon"),
+        program(test, "target/c-tests/atitude-c-gyro"),
+    ) else {
+        return;
+    };
+    let dir = scratch("ffi-sensors");
+    let nominal = std::fs::read_to_string(root().join("launch/nominal.toml")).expect("scenario");
+    for (role, exe, keys, said) in [
+        (
+            "horizon",
+            &horizon,
+            "[horizon]\nnoise_deg = 0.0\nbias_deg = [0.02, -0.01]\n[estimator]\nhorizon_noise_deg = 0.1\n",
+            "C horizon: noise-free",
+        ),
+        (
+            "gyro",
+            &gyro,
+            "[gyro]\narw_rad_sqrt_s = 0.0\ndrift_rw_rad_s15 = 0.0\ninitial_drift_deg_h = [1.0, -0.5, 0.7]\n\
+             [estimator]\narw_rad_sqrt_s = 1e-6\ndrift_rw_rad_s15 = 1e-9\n",
+            "C gyro: noise-free",
+        ),
+    ] {
+        let mut trajectories = Vec::new();
+        for swapped in [false, true] {
+            let sc = dir.join(format!("{role}-{swapped}.toml"));
+            let exec = if swapped {
+                format!("[roles.{role}]\nexec = \"{}\"\n", exe.display())
+            } else {
+                String::new()
+            };
+            std::fs::write(&sc, format!("{nominal}\n{keys}{exec}")).expect("scenario");
+            let out = dir.join(format!("{role}-{swapped}"));
+            let (code, stdout, stderr, pid) =
+                common::run_args(&sc, &out, &["--seed", "7", "--duration", "600"]);
+            assert_eq!(
+                code,
+                Some(0),
+                "{role}, swapped {swapped}: {stdout}\n{stderr}"
+            );
+            nothing_left(pid, &out);
+            let log = std::fs::read_to_string(out.join(format!("logs/{role}.log"))).expect("log");
+            assert_eq!(log.contains(said), swapped, "{role}: {log}");
+            trajectories.push(std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv"));
+        }
+        assert!(
+            trajectories[0] == trajectories[1],
+            "the C {role}'s trajectory differs from the Rust {role}'s"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A C estimator whose step returns an error code, publishes a NaN, dies of
 /// SIGSEGV or never returns, at step 50 of a 100 s lockstep run: the run
 /// stops with the role named and the cause (a hang: when its readers' input

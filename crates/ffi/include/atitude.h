@@ -315,6 +315,15 @@ typedef int (*atitude_estimator_step_fn)(void *user, const atitude_gyro *gyro,
 typedef int (*atitude_controller_step_fn)(void *user, const atitude_estimate *estimate,
                                           atitude_command *command);
 
+/* The sensors' steps (horizon, Sun): 1 publishes the sample, 0 an empty
+ * step marker (not one of the sensor's instants), anything else stops the
+ * role. The gyro block's: 0 publishes both messages, anything else stops. */
+typedef int (*atitude_horizon_step_fn)(void *user, const atitude_truth *truth,
+                                       atitude_horizon *horizon);
+typedef int (*atitude_sun_step_fn)(void *user, const atitude_truth *truth, atitude_sun *sun);
+typedef int (*atitude_gyro_step_fn)(void *user, const atitude_truth *truth, atitude_gyro *gyro,
+                                    atitude_gyro_truth *gyro_truth);
+
 /* Run the estimator role: returns the process exit code (0 done, 1 failed,
  * 2 configuration error, 130 terminated). Once per process. */
 int atitude_estimator_main(int argc, char **argv, atitude_init_fn init,
@@ -322,6 +331,15 @@ int atitude_estimator_main(int argc, char **argv, atitude_init_fn init,
 /* Run the controller role; the same. */
 int atitude_controller_main(int argc, char **argv, atitude_init_fn init,
                             atitude_controller_step_fn step, void *user);
+/* Run the horizon sensor, the Sun sensor, the gyro block; the same. */
+int atitude_horizon_main(int argc, char **argv, atitude_init_fn init,
+                         atitude_horizon_step_fn step, void *user);
+int atitude_sun_main(int argc, char **argv, atitude_init_fn init, atitude_sun_step_fn step,
+                     void *user);
+int atitude_gyro_main(int argc, char **argv, atitude_init_fn init, atitude_gyro_step_fn step,
+                      void *user);
+/* During init: the run's seed (for a component's own noise streams). */
+int atitude_seed(const atitude_ctx *ctx, uint64_t *seed);
 
 /* During init: the estimator's numbers. */
 int atitude_estimator_params_get(const atitude_ctx *ctx, atitude_estimator_params *out);

@@ -19,10 +19,14 @@
 //! - [`atitude_estimator_main`]: the join of the estimator (gyro, horizon
 //!   and Sun messages of one step in, an estimate out);
 //! - [`atitude_controller_main`]: an estimate in, a command at control
-//!   instants out.
+//!   instants out;
+//! - [`atitude_horizon_main`], [`atitude_sun_main`]: the truth in, a sample
+//!   or an empty step marker out;
+//! - [`atitude_gyro_main`]: the truth in, the measured rate and the true
+//!   drift out.
 //!
-//! Not yet here (docs/c-api.md, "Not yet"): entry points for the relay,
-//! sensor and clock loops.
+//! Not yet here (docs/c-api.md, "Not yet"): an entry point for the clock
+//! (the plant).
 
 #![allow(non_camel_case_types)]
 
@@ -35,7 +39,7 @@ use atitude_model::estimator::{
     FilterSettings, MAX_ANGLE_RAD, MAX_COAST_STEPS, MAX_RATE_RPS, REACQUIRE_AFTER,
 };
 use atitude_msgs::graph::RoleSpec;
-use atitude_msgs::{Command, Estimate, Gyro, Horizon, Role, Sun};
+use atitude_msgs::{Command, Estimate, Gyro, GyroTruth, Horizon, Role, Sun, Truth};
 use atitude_runtime::cycle::RunError;
 use atitude_runtime::exit;
 use atitude_runtime::port::Output;
@@ -98,6 +102,7 @@ pub struct atitude_ctx {
     base_step_ns: u64,
     control_steps: u64,
     last_step: u64,
+    seed: u64,
 }
 
 impl atitude_ctx {
@@ -130,6 +135,7 @@ impl atitude_ctx {
             base_step_ns: base,
             control_steps: ctl,
             last_step: ctx.n_steps,
+            seed: ctx.sc.seed,
         }
     }
 
@@ -163,6 +169,25 @@ pub type atitude_controller_step_fn = unsafe extern "C" fn(
     user: *mut c_void,
     estimate: *const Estimate,
     command: *mut Command,
+) -> c_int;
+
+/// A sensor's step (horizon, Sun): the truth of step k and the sample to
+/// fill (zeroed; its header is the library's). 1: the sample is published;
+/// 0: an empty step marker (not one of the sensor's instants); anything
+/// else stops the role.
+pub type atitude_horizon_step_fn =
+    unsafe extern "C" fn(user: *mut c_void, truth: *const Truth, horizon: *mut Horizon) -> c_int;
+/// As [`atitude_horizon_step_fn`], for the Sun sensor.
+pub type atitude_sun_step_fn =
+    unsafe extern "C" fn(user: *mut c_void, truth: *const Truth, sun: *mut Sun) -> c_int;
+/// The gyro block's step: the truth of step k, the measured rate and the
+/// true drift to fill (both zeroed; their headers are the library's). 0:
+/// both are published; anything else stops the role.
+pub type atitude_gyro_step_fn = unsafe extern "C" fn(
+    user: *mut c_void,
+    truth: *const Truth,
+    gyro: *mut Gyro,
+    gyro_truth: *mut GyroTruth,
 ) -> c_int;
 
 /// The C text of this API: the part of `include/atitude.h` after the
@@ -217,6 +242,15 @@ typedef int (*atitude_estimator_step_fn)(void *user, const atitude_gyro *gyro,
 typedef int (*atitude_controller_step_fn)(void *user, const atitude_estimate *estimate,
                                           atitude_command *command);
 
+/* The sensors' steps (horizon, Sun): 1 publishes the sample, 0 an empty
+ * step marker (not one of the sensor's instants), anything else stops the
+ * role. The gyro block's: 0 publishes both messages, anything else stops. */
+typedef int (*atitude_horizon_step_fn)(void *user, const atitude_truth *truth,
+                                       atitude_horizon *horizon);
+typedef int (*atitude_sun_step_fn)(void *user, const atitude_truth *truth, atitude_sun *sun);
+typedef int (*atitude_gyro_step_fn)(void *user, const atitude_truth *truth, atitude_gyro *gyro,
+                                    atitude_gyro_truth *gyro_truth);
+
 /* Run the estimator role: returns the process exit code (0 done, 1 failed,
  * 2 configuration error, 130 terminated). Once per process. */
 int atitude_estimator_main(int argc, char **argv, atitude_init_fn init,
@@ -224,6 +258,15 @@ int atitude_estimator_main(int argc, char **argv, atitude_init_fn init,
 /* Run the controller role; the same. */
 int atitude_controller_main(int argc, char **argv, atitude_init_fn init,
                             atitude_controller_step_fn step, void *user);
+/* Run the horizon sensor, the Sun sensor, the gyro block; the same. */
+int atitude_horizon_main(int argc, char **argv, atitude_init_fn init,
+                         atitude_horizon_step_fn step, void *user);
+int atitude_sun_main(int argc, char **argv, atitude_init_fn init, atitude_sun_step_fn step,
+                     void *user);
+int atitude_gyro_main(int argc, char **argv, atitude_init_fn init, atitude_gyro_step_fn step,
+                      void *user);
+/* During init: the run's seed (for a component's own noise streams). */
+int atitude_seed(const atitude_ctx *ctx, uint64_t *seed);
 
 /* During init: the estimator's numbers. */
 int atitude_estimator_params_get(const atitude_ctx *ctx, atitude_estimator_params *out);
@@ -486,6 +529,162 @@ pub unsafe extern "C" fn atitude_controller_main(
             })
         })
     }
+}
+
+/// A sensor's loop (horizon, Sun) with a C step: a sample or an empty
+/// step marker per truth message.
+///
+/// # Safety
+///
+/// As [`atitude_estimator_main`]; `step` is called with `user`.
+unsafe fn sensor<V: atitude_msgs::Message>(
+    entry: &str,
+    role: Role,
+    argc: c_int,
+    argv: *const *const c_char,
+    init: Option<atitude_init_fn>,
+    user: *mut c_void,
+    step: Option<unsafe extern "C" fn(*mut c_void, *const Truth, *mut V) -> c_int>,
+) -> c_int {
+    let Some(step) = step else {
+        eprintln!("{entry}: the step function is NULL");
+        return c_int::from(exit::CONFIG);
+    };
+    let spec = role.spec();
+    // SAFETY: the caller's contract
+    unsafe {
+        run(entry, spec, argc, argv, init, user, |ctx| {
+            role::try_relay_role::<Truth, Output<Ipc, V>>(ctx, |m, last| {
+                let mut v = V::zeroed();
+                // SAFETY: the component's own function; both pointers are
+                // valid for the call
+                match step(user, m, &mut v) {
+                    1 => {
+                        *v.header_mut() = role::answer(&m.header);
+                        Ok(Some(v))
+                    }
+                    0 => Ok(Some(role::marker(&m.header, last))),
+                    rc => Err(component(
+                        spec.name,
+                        format!(
+                            "the component's step returned {rc} at step {}",
+                            m.header.step
+                        ),
+                    )),
+                }
+            })
+        })
+    }
+}
+
+/// Run the horizon sensor with a C step function. Returns the process's
+/// exit code.
+///
+/// # Safety
+///
+/// As [`atitude_estimator_main`].
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn atitude_horizon_main(
+    argc: c_int,
+    argv: *const *const c_char,
+    init: Option<atitude_init_fn>,
+    step: Option<atitude_horizon_step_fn>,
+    user: *mut c_void,
+) -> c_int {
+    // SAFETY: the caller's contract
+    unsafe {
+        sensor(
+            "atitude_horizon_main",
+            Role::Horizon,
+            argc,
+            argv,
+            init,
+            user,
+            step,
+        )
+    }
+}
+
+/// Run the Sun sensor with a C step function. Returns the process's exit
+/// code.
+///
+/// # Safety
+///
+/// As [`atitude_estimator_main`].
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn atitude_sun_main(
+    argc: c_int,
+    argv: *const *const c_char,
+    init: Option<atitude_init_fn>,
+    step: Option<atitude_sun_step_fn>,
+    user: *mut c_void,
+) -> c_int {
+    // SAFETY: the caller's contract
+    unsafe { sensor("atitude_sun_main", Role::Sun, argc, argv, init, user, step) }
+}
+
+/// Run the gyro block with a C step function. Returns the process's exit
+/// code.
+///
+/// # Safety
+///
+/// As [`atitude_estimator_main`].
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn atitude_gyro_main(
+    argc: c_int,
+    argv: *const *const c_char,
+    init: Option<atitude_init_fn>,
+    step: Option<atitude_gyro_step_fn>,
+    user: *mut c_void,
+) -> c_int {
+    const ENTRY: &str = "atitude_gyro_main";
+    let Some(step) = step else {
+        eprintln!("{ENTRY}: the step function is NULL");
+        return c_int::from(exit::CONFIG);
+    };
+    let spec = Role::Gyro.spec();
+    // SAFETY: the caller's contract
+    unsafe {
+        run(ENTRY, spec, argc, argv, init, user, |ctx| {
+            role::try_relay_role::<Truth, (Output<Ipc, Gyro>, Output<Ipc, GyroTruth>)>(
+                ctx,
+                |m, _| {
+                    let (mut g, mut gt) = (Gyro::zeroed(), GyroTruth::zeroed());
+                    // SAFETY: the component's own function; every pointer
+                    // is valid for the call
+                    let rc = step(user, m, &mut g, &mut gt);
+                    if rc != 0 {
+                        return Err(component(
+                            spec.name,
+                            format!(
+                                "the component's step returned {rc} at step {}",
+                                m.header.step
+                            ),
+                        ));
+                    }
+                    g.header = role::answer(&m.header);
+                    gt.header = g.header;
+                    Ok((g, gt))
+                },
+            )
+        })
+    }
+}
+
+/// The run's seed, during `init`.
+///
+/// # Safety
+///
+/// `ctx` as [`atitude_estimator_params_get`]; `seed` NULL or writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn atitude_seed(ctx: *const atitude_ctx, seed: *mut u64) -> c_int {
+    // SAFETY: the caller's contract
+    let (Some(c), Some(out)) = (unsafe { ctx.as_ref() }, unsafe { seed.as_mut() }) else {
+        complain("atitude_seed: a NULL argument");
+        return ATITUDE_ERR_NULL;
+    };
+    *out = c.seed;
+    ATITUDE_OK
 }
 
 /// The estimator's numbers, during `init`.
@@ -806,6 +1005,7 @@ mod tests {
             base_step_ns: 100_000_000,
             control_steps: 10,
             last_step: 9,
+            seed: 7,
         };
         let mut x = 0.0;
         let mut v = [0.0; 2];
