@@ -380,6 +380,44 @@ fn a_failing_c_component_is_named_with_its_cause() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A program that calls the entry point of another role than the one the
+/// scenario names it for (the C++ controller under `[roles.estimator]`) is
+/// refused at start-up with both roles named, not found by a time-out.
+#[test]
+fn the_wrong_entry_point_for_the_role_is_refused_at_start_up() {
+    let _one = serial();
+    let test = "the_wrong_entry_point_for_the_role_is_refused_at_start_up";
+    let Some(cpp) = program(test, "target/cpp-controller/atitude-cpp-controller") else {
+        return;
+    };
+    let dir = scratch("ffi-wrong-role");
+    let sc = dir.join("wrong.toml");
+    std::fs::write(
+        &sc,
+        format!(
+            "{}\n[roles.estimator]\nexec = \"{}\"\n",
+            std::fs::read_to_string(root().join("launch/nominal.toml")).expect("scenario"),
+            cpp.display()
+        ),
+    )
+    .expect("scenario");
+    let out = dir.join("run");
+    let (code, stdout, stderr, pid) = common::run_args(&sc, &out, &["--duration", "50"]);
+    assert_ne!(code, Some(0), "{stdout}\n{stderr}");
+    assert!(
+        stderr.contains("role `estimator` failed: exit code 2")
+            && stderr.contains(
+                "this program plays the role `controller`, but the launcher started it as `estimator`"
+            ),
+        "{stderr}"
+    );
+    // found by the program itself at start-up, not by the clock's wait for
+    // a role that never comes up
+    assert!(!stderr.contains("did not come up within"), "{stderr}");
+    nothing_left(pid, &out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// NULL pointers, a missing step function, a call after the role's run:
 /// each returns its status and says what was wrong.
 #[test]

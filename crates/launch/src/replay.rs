@@ -325,6 +325,7 @@ fn drive(
         .arg("--domain")
         .arg(dom.name())
         .env(DOMAIN_ENV, dom.name())
+        .env(atitude_runtime::role::ROLE_ENV, spec.name)
         .stdin(Stdio::null())
         .stdout(log.try_clone()?)
         .stderr(log)

@@ -7,8 +7,8 @@ use std::path::PathBuf;
 
 use atitude_msgs::graph::{BRIDGE, Graph, Kind, RoleSpec};
 use atitude_runtime::domain::{DOMAIN_ENV, Domain};
-use atitude_runtime::role::ROLES_ENV;
 use atitude_runtime::role::rejoin::REJOIN_ENV;
+use atitude_runtime::role::{ROLE_ENV, ROLES_ENV};
 use atitude_scenario::{Clock, OnFailure, Scenario};
 
 use crate::rundir::RunDir;
@@ -108,7 +108,7 @@ pub fn process_specs(
         ]);
     };
     let awaited: Vec<&str> = graph.awaited().map(|r| r.name).collect();
-    let env = vec![
+    let env = [
         (DOMAIN_ENV.to_string(), dom.name().to_string()),
         (ROLES_ENV.to_string(), awaited.join(",")),
     ];
@@ -124,7 +124,11 @@ pub fn process_specs(
         role: role.name.to_string(),
         exe,
         args,
-        env: env.clone(),
+        env: env
+            .iter()
+            .cloned()
+            .chain([(ROLE_ENV.to_string(), role.name.to_string())])
+            .collect(),
         restart_env: restart_env.clone(),
         log: rd.process_log(role.name),
         max_restarts,

@@ -55,6 +55,13 @@ pub type Ipc = ipc::Service;
 /// shipped loop's.
 pub const ROLES_ENV: &str = "ATITUDE_ROLES";
 
+/// Environment variable in which the launcher tells each process the role
+/// it starts it for: a program that plays another role (a swapped
+/// component's wrong entry point, `exec` under the wrong `[roles.NAME]`)
+/// is refused at start-up, naming both, instead of leaving the loop to
+/// wait for a role that never comes up.
+pub const ROLE_ENV: &str = "ATITUDE_ROLE";
+
 /// Arguments every process takes.
 #[derive(Debug, Clone, clap::Args)]
 pub struct CommonArgs {
@@ -166,6 +173,18 @@ pub fn queue_steps(sc: &Scenario) -> usize {
 /// Load the scenario and create the node of `role`.
 pub fn setup(role: &'static RoleSpec, a: &CommonArgs) -> Result<Ctx, RoleError> {
     crate::init_tracing(role.name);
+    if let Some(slot) = std::env::var_os(ROLE_ENV)
+        && slot != role.name
+    {
+        return Err(RoleError::Usage(format!(
+            "this program plays the role `{}`, but the launcher started it as `{}` (the scenario's [roles.{}] exec): name it under [roles.{}], or, for a component on the C library, call the entry point of `{}`",
+            role.name,
+            slot.to_string_lossy(),
+            slot.to_string_lossy(),
+            role.name,
+            slot.to_string_lossy(),
+        )));
+    }
     let sc = Scenario::load(&a.scenario)?;
     let sc = sc
         .with_overrides(a.seed, a.duration)
