@@ -9,7 +9,7 @@ if [ ! -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] && [ -z "${ATITUDE_F
 fi
 # C and C++ compilers and CMake, for the C library's examples and tests
 # (examples/c-estimator, tests/c; docs/c-api.md)
-if { ! command -v cmake >/dev/null 2>&1 || ! command -v gcc >/dev/null 2>&1 || ! command -v g++ >/dev/null 2>&1; } && command -v apt-get >/dev/null 2>&1; then
+if { ! command -v cmake >/dev/null 2>&1 || ! command -v gcc >/dev/null 2>&1 || ! command -v g++ >/dev/null 2>&1; } && command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
   apt-get update -qq && apt-get install -y -qq cmake gcc g++ make >/dev/null
 fi
 # GNU parallel, for the sharded campaign of launch/campaign-parallel.sh

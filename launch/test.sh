@@ -14,15 +14,21 @@ cargo build --release --workspace --bins
 # of tests/ffi.rs
 cargo build --release -p atitude-ffi
 # a build folder configured for another checkout (a moved or copied
-# repository) is made again
+# repository) is made again. Without CMake or a compiler the C programs are
+# not built, and the tests that need them say SKIPPED (fail with CI=true).
 cmake_build() { # SOURCE BUILD [CMAKE ARGS...]
   local src=$1 build=$2
   shift 2
-  if [ -f "$build/CMakeCache.txt" ] && ! grep -qx "CMAKE_HOME_DIRECTORY:INTERNAL=$PWD/$src" "$build/CMakeCache.txt"; then
+  if ! command -v cmake >/dev/null 2>&1; then
+    echo "not built: $build (cmake is missing; launch/setup.sh installs it)"
+    return 0
+  fi
+  if [ -f "$build/CMakeCache.txt" ] && ! grep -qxF "CMAKE_HOME_DIRECTORY:INTERNAL=$(pwd -P)/$src" "$build/CMakeCache.txt"; then
     rm -rf "$build"
   fi
-  cmake -S "$src" -B "$build" -DCMAKE_BUILD_TYPE=Release "$@" >/dev/null
-  cmake --build "$build"
+  if ! { cmake -S "$src" -B "$build" -DCMAKE_BUILD_TYPE=Release "$@" >/dev/null && cmake --build "$build"; }; then
+    echo "not built: $build (the CMake build failed, above)"
+  fi
 }
 cmake_build examples/c-estimator target/c-estimator
 cmake_build examples/cpp-controller target/cpp-controller

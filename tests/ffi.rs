@@ -2,7 +2,10 @@
 //! header is valid C99, C11 and C++17 and agrees with the Rust layouts as a
 //! C compiler lays them out; the C99 filter of examples/c-estimator flies
 //! the nominal loop bit for bit, replays bit for bit, and rejoins bit for
-//! bit after a SIGKILL; so does the C++17 law C of examples/cpp-controller; a C component that fails (an error code, a NaN, a
+//! bit after a SIGKILL; the C++17 law C of examples/cpp-controller flies
+//! and replays bit for bit; noise-free C sensors (horizon, gyro) match the
+//! Rust models with zero noise; a program on the wrong entry point is
+//! refused; a C component that fails (an error code, a NaN, a
 //! crash, a hang) is named with its cause; bad use of the API returns a
 //! status; the C programs run clean under ASan and UBSan. `launch/test.sh`
 //! builds them with CMake (target/c-estimator, target/cpp-controller,
@@ -21,14 +24,32 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// A C program that launch/test.sh builds, or `None` after saying why not.
+/// A C program that launch/test.sh builds, or `None` after saying why not:
+/// it is missing, or older than the library or the header it is built on
+/// (a build that failed, or `cargo test` without launch/test.sh after a
+/// change), and would test old code.
 fn program(test: &str, rel: &str) -> Option<PathBuf> {
     let p = root().join(rel);
+    let modified = |p: &std::path::Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    let newest_input = [
+        "target/release/libatitude_ffi.a",
+        "crates/ffi/include/atitude.h",
+    ]
+    .iter()
+    .filter_map(|f| modified(&root().join(f)))
+    .max();
+    let why = match (modified(&p), newest_input) {
+        (None, _) => "is missing",
+        (Some(built), Some(input)) if built < input => {
+            "is older than libatitude_ffi.a or atitude.h"
+        }
+        _ => "",
+    };
     common::prerequisite(
         test,
-        p.exists(),
+        why.is_empty(),
         &format!(
-            "{} is missing (launch/test.sh builds it with CMake)",
+            "{} {why} (launch/test.sh builds it with CMake)",
             p.display()
         ),
     )
@@ -442,7 +463,7 @@ fn bad_use_of_the_c_api_returns_a_status_and_says_why() {
         .lines()
         .filter(|l| l.starts_with("ok: ") || l.starts_with("FAILED: "))
         .collect();
-    assert_eq!(checks.len(), 10, "{out}");
+    assert_eq!(checks.len(), 9, "{out}");
     assert!(checks.iter().all(|l| l.starts_with("ok: ")), "{out}");
     for said in [
         "atitude_param_f64: a NULL argument",

@@ -295,6 +295,13 @@ static int init(void *user, const atitude_ctx *ctx) {
     memset(e, 0, sizeof *e);
     if (atitude_estimator_params_get(ctx, &e->q) != ATITUDE_OK) return 1;
     kf_new(&e->f, &e->q);
+    {
+        double window = 0.0, step_window = 0.0;
+        if ((atitude_param_f64(ctx, "estimator.integrity_window", &window) == ATITUDE_OK && window > 0.0) ||
+            (atitude_param_f64(ctx, "estimator.integrity_step_window", &step_window) == ATITUDE_OK &&
+             step_window > 0.0))
+            atitude_log(1, "C estimator: no integrity monitor (estimator.integrity_* are ignored; README.md)");
+    }
     atitude_log(2, "C estimator: the 6-state kinematic filter of examples/c-estimator");
     return 0;
 }

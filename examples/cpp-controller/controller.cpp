@@ -142,8 +142,14 @@ struct LawC {
         double avg = 0.0;  // a boolean reads as 1 or 0
         if (atitude_param_f64(ctx, "controller.gyro_averaging", &avg) != ATITUDE_OK) return 1;
         averaging = avg != 0.0;
-        // an absent prior (no key, the default) is no prior
-        bool prior = atitude_param_f64(ctx, "controller.torque_prior_sigma_nm", &su) == ATITUDE_OK;
+        // the prior is optional: unset (ATITUDE_ERR_TYPE, the default) is no
+        // prior; any other failure is an error
+        int rc = atitude_param_f64(ctx, "controller.torque_prior_sigma_nm", &su);
+        if (rc != ATITUDE_OK && rc != ATITUDE_ERR_TYPE) return 1;
+        bool prior = rc == ATITUDE_OK;
+        double recovery = 0.0;
+        if (atitude_param_f64(ctx, "controller.recovery", &recovery) == ATITUDE_OK && recovery != 0.0)
+            atitude_log(1, "C++ controller: no bounded correction after an estimate jump (controller.recovery is ignored; README.md)");
         period_ns = base_ns * ctl;
         base_dt = static_cast<double>(base_ns) * 1e-9;
         double w0 = q.w0_rps;
@@ -247,9 +253,12 @@ struct LawC {
     }
 };
 
-extern "C" int init(void *user, const atitude_ctx *ctx) { return static_cast<LawC *>(user)->init(ctx); }
+// no exception may leave a callback: these are noexcept
+extern "C" int init(void *user, const atitude_ctx *ctx) noexcept {
+    return static_cast<LawC *>(user)->init(ctx);
+}
 
-extern "C" int step(void *user, const atitude_estimate *e, atitude_command *c) {
+extern "C" int step(void *user, const atitude_estimate *e, atitude_command *c) noexcept {
     return static_cast<LawC *>(user)->step(e, c);
 }
 

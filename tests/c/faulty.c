@@ -63,8 +63,7 @@ static int api(int argc, char **argv) {
           "atitude_estimator_params_get with a NULL ctx returns ATITUDE_ERR_NULL");
     check(atitude_timing(NULL, &k, NULL, NULL) == ATITUDE_ERR_NULL,
           "atitude_timing with a NULL ctx returns ATITUDE_ERR_NULL");
-    atitude_log(2, NULL);
-    check(1, "atitude_log with NULL text returns");
+    atitude_log(2, NULL); /* returns; what it says on stderr is checked by tests/ffi.rs */
     check(atitude_estimator_main(argc, argv, NULL, NULL, NULL) == 2,
           "atitude_estimator_main without a step function returns 2");
     check(atitude_controller_main(0, NULL, NULL, NULL, NULL) == 2,

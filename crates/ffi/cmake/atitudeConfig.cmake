@@ -11,8 +11,9 @@ if(NOT EXISTS "${_atitude_lib}")
       "${_atitude_lib} is missing: build it with `cargo build --release -p atitude-ffi` in ${_atitude_root}")
   return()
 endif()
+include(CMakeFindDependencyMacro)
+find_dependency(Threads)
 if(NOT TARGET atitude::atitude)
-  find_package(Threads REQUIRED)
   add_library(atitude::atitude STATIC IMPORTED)
   set_target_properties(atitude::atitude PROPERTIES
     IMPORTED_LOCATION "${_atitude_lib}"

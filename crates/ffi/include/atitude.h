@@ -4,26 +4,31 @@
 #ifndef ATITUDE_H
 #define ATITUDE_H
 
+#include <stddef.h>
+#include <stdint.h>
+
 #ifdef __cplusplus
 extern "C" {
 #endif
 
 /* ---- messages: GENERATED from crates/msgs (atitude_msgs::c::c_messages) ---- */
-#include <stddef.h>
-#include <stdint.h>
-
-/* compile-time checks of the layouts, in C99, C11 and C++ */
+/* compile-time checks of the layouts, in C99, C11 and C++ (in C99 the
+ * alignment is checked with GNU __alignof__ where the compiler has it) */
 #if defined(__cplusplus)
 #define ATITUDE_ASSERT(c, m) static_assert(c, m)
-#define ATITUDE_ALIGNOF(t) alignof(t)
+#define ATITUDE_ASSERT_ALIGN(t, n) static_assert(alignof(t) == (n), #t ": alignment")
 #elif defined(__STDC_VERSION__) && __STDC_VERSION__ >= 201112L
 #define ATITUDE_ASSERT(c, m) _Static_assert(c, m)
-#define ATITUDE_ALIGNOF(t) _Alignof(t)
+#define ATITUDE_ASSERT_ALIGN(t, n) _Static_assert(_Alignof(t) == (n), #t ": alignment")
 #else
 #define ATITUDE_CAT_(a, b) a##b
 #define ATITUDE_CAT(a, b) ATITUDE_CAT_(a, b)
 #define ATITUDE_ASSERT(c, m) typedef char ATITUDE_CAT(atitude_assert_, __LINE__)[(c) ? 1 : -1]
-#define ATITUDE_ALIGNOF(t) offsetof(struct { char c; t x; }, x)
+#if defined(__GNUC__)
+#define ATITUDE_ASSERT_ALIGN(t, n) ATITUDE_ASSERT(__alignof__(t) == (n), "")
+#else
+#define ATITUDE_ASSERT_ALIGN(t, n) ATITUDE_ASSERT(1, "")
+#endif
 #endif
 
 /* Header.flags */
@@ -94,7 +99,7 @@ typedef struct atitude_truth {
     uint32_t _pad; /* [-] Explicit padding, 0. */
 } atitude_truth;
 ATITUDE_ASSERT(sizeof(atitude_truth) == 288, "atitude_truth: size");
-ATITUDE_ASSERT(ATITUDE_ALIGNOF(atitude_truth) == 8, "atitude_truth: alignment");
+ATITUDE_ASSERT_ALIGN(atitude_truth, 8);
 ATITUDE_ASSERT(offsetof(atitude_truth, q_bi) == 48, "atitude_truth.q_bi: offset");
 ATITUDE_ASSERT(offsetof(atitude_truth, omega_bi_b_rps) == 80, "atitude_truth.omega_bi_b_rps: offset");
 ATITUDE_ASSERT(offsetof(atitude_truth, omega_bo_b_rps) == 104, "atitude_truth.omega_bo_b_rps: offset");
@@ -118,7 +123,7 @@ typedef struct atitude_gyro {
     double rate_b_rps[3]; /* [rad/s] Measured rate w̄ = ω_BI + b + n, in B. */
 } atitude_gyro;
 ATITUDE_ASSERT(sizeof(atitude_gyro) == 72, "atitude_gyro: size");
-ATITUDE_ASSERT(ATITUDE_ALIGNOF(atitude_gyro) == 8, "atitude_gyro: alignment");
+ATITUDE_ASSERT_ALIGN(atitude_gyro, 8);
 ATITUDE_ASSERT(offsetof(atitude_gyro, rate_b_rps) == 48, "atitude_gyro.rate_b_rps: offset");
 #define ATITUDE_TYPE_NAME_GYRO "atitude::Gyro.v1"
 #define ATITUDE_TOPIC_GYRO "atitude/gyro"
@@ -129,7 +134,7 @@ typedef struct atitude_gyro_truth {
     double drift_b_rps[3]; /* [rad/s] True drift b, in B. */
 } atitude_gyro_truth;
 ATITUDE_ASSERT(sizeof(atitude_gyro_truth) == 72, "atitude_gyro_truth: size");
-ATITUDE_ASSERT(ATITUDE_ALIGNOF(atitude_gyro_truth) == 8, "atitude_gyro_truth: alignment");
+ATITUDE_ASSERT_ALIGN(atitude_gyro_truth, 8);
 ATITUDE_ASSERT(offsetof(atitude_gyro_truth, drift_b_rps) == 48, "atitude_gyro_truth.drift_b_rps: offset");
 #define ATITUDE_TYPE_NAME_GYRO_TRUTH "atitude::GyroTruth.v1"
 #define ATITUDE_TOPIC_GYRO_TRUTH "atitude/gyro_truth"
@@ -143,7 +148,7 @@ typedef struct atitude_horizon {
     uint32_t _pad; /* [-] Explicit padding, 0. */
 } atitude_horizon;
 ATITUDE_ASSERT(sizeof(atitude_horizon) == 72, "atitude_horizon: size");
-ATITUDE_ASSERT(ATITUDE_ALIGNOF(atitude_horizon) == 8, "atitude_horizon: alignment");
+ATITUDE_ASSERT_ALIGN(atitude_horizon, 8);
 ATITUDE_ASSERT(offsetof(atitude_horizon, roll_rad) == 48, "atitude_horizon.roll_rad: offset");
 ATITUDE_ASSERT(offsetof(atitude_horizon, pitch_rad) == 56, "atitude_horizon.pitch_rad: offset");
 ATITUDE_ASSERT(offsetof(atitude_horizon, valid) == 64, "atitude_horizon.valid: offset");
@@ -160,7 +165,7 @@ typedef struct atitude_sun {
     uint32_t _pad; /* [-] Explicit padding, 0. */
 } atitude_sun;
 ATITUDE_ASSERT(sizeof(atitude_sun) == 88, "atitude_sun: size");
-ATITUDE_ASSERT(ATITUDE_ALIGNOF(atitude_sun) == 8, "atitude_sun: alignment");
+ATITUDE_ASSERT_ALIGN(atitude_sun, 8);
 ATITUDE_ASSERT(offsetof(atitude_sun, yaw_rad) == 48, "atitude_sun.yaw_rad: offset");
 ATITUDE_ASSERT(offsetof(atitude_sun, sun_b) == 56, "atitude_sun.sun_b: offset");
 ATITUDE_ASSERT(offsetof(atitude_sun, valid) == 80, "atitude_sun.valid: offset");
@@ -181,7 +186,7 @@ typedef struct atitude_estimate {
     uint32_t status; /* [bits] Status bits (`bits::estimate_status`, listed below). */
 } atitude_estimate;
 ATITUDE_ASSERT(sizeof(atitude_estimate) == 448, "atitude_estimate: size");
-ATITUDE_ASSERT(ATITUDE_ALIGNOF(atitude_estimate) == 8, "atitude_estimate: alignment");
+ATITUDE_ASSERT_ALIGN(atitude_estimate, 8);
 ATITUDE_ASSERT(offsetof(atitude_estimate, angles_rad) == 48, "atitude_estimate.angles_rad: offset");
 ATITUDE_ASSERT(offsetof(atitude_estimate, drift_b_rps) == 72, "atitude_estimate.drift_b_rps: offset");
 ATITUDE_ASSERT(offsetof(atitude_estimate, p_row_major) == 96, "atitude_estimate.p_row_major: offset");
@@ -202,7 +207,7 @@ typedef struct atitude_command {
     uint32_t status; /* [bits] Status bits (`bits::command_status`): safe mode (the estimate was not usable and the torque is zero), the bounded correction after an estimate jump. */
 } atitude_command;
 ATITUDE_ASSERT(sizeof(atitude_command) == 104, "atitude_command: size");
-ATITUDE_ASSERT(ATITUDE_ALIGNOF(atitude_command) == 8, "atitude_command: alignment");
+ATITUDE_ASSERT_ALIGN(atitude_command, 8);
 ATITUDE_ASSERT(offsetof(atitude_command, torque_b_nm) == 48, "atitude_command.torque_b_nm: offset");
 ATITUDE_ASSERT(offsetof(atitude_command, torque_unsat_b_nm) == 72, "atitude_command.torque_unsat_b_nm: offset");
 ATITUDE_ASSERT(offsetof(atitude_command, saturated) == 96, "atitude_command.saturated: offset");
@@ -218,7 +223,7 @@ typedef struct atitude_ready {
     uint32_t _pad; /* [-] Explicit padding, 0. */
 } atitude_ready;
 ATITUDE_ASSERT(sizeof(atitude_ready) == 72, "atitude_ready: size");
-ATITUDE_ASSERT(ATITUDE_ALIGNOF(atitude_ready) == 8, "atitude_ready: alignment");
+ATITUDE_ASSERT_ALIGN(atitude_ready, 8);
 ATITUDE_ASSERT(offsetof(atitude_ready, role) == 48, "atitude_ready.role: offset");
 ATITUDE_ASSERT(offsetof(atitude_ready, pid) == 64, "atitude_ready.pid: offset");
 ATITUDE_ASSERT(offsetof(atitude_ready, _pad) == 68, "atitude_ready._pad: offset");
@@ -231,7 +236,7 @@ typedef struct atitude_progress {
     uint64_t records; /* [1] Messages written so far. */
 } atitude_progress;
 ATITUDE_ASSERT(sizeof(atitude_progress) == 56, "atitude_progress: size");
-ATITUDE_ASSERT(ATITUDE_ALIGNOF(atitude_progress) == 8, "atitude_progress: alignment");
+ATITUDE_ASSERT_ALIGN(atitude_progress, 8);
 ATITUDE_ASSERT(offsetof(atitude_progress, records) == 48, "atitude_progress.records: offset");
 #define ATITUDE_TYPE_NAME_PROGRESS "atitude::Progress.v1"
 #define ATITUDE_TOPIC_PROGRESS "atitude/progress"
@@ -302,6 +307,21 @@ typedef struct atitude_estimator_params {
     double max_angle_rad;    /* an observed angle above this is not one */
 } atitude_estimator_params;
 ATITUDE_ASSERT(sizeof(atitude_estimator_params) == 168, "atitude_estimator_params: size");
+ATITUDE_ASSERT(offsetof(atitude_estimator_params, w0_rps) == 0, "atitude_estimator_params.w0_rps: offset");
+ATITUDE_ASSERT(offsetof(atitude_estimator_params, dt_s) == 8, "atitude_estimator_params.dt_s: offset");
+ATITUDE_ASSERT(offsetof(atitude_estimator_params, control_period_s) == 16, "atitude_estimator_params.control_period_s: offset");
+ATITUDE_ASSERT(offsetof(atitude_estimator_params, arw_rad_sqrt_s) == 24, "atitude_estimator_params.arw_rad_sqrt_s: offset");
+ATITUDE_ASSERT(offsetof(atitude_estimator_params, drift_rw_rad_s15) == 32, "atitude_estimator_params.drift_rw_rad_s15: offset");
+ATITUDE_ASSERT(offsetof(atitude_estimator_params, q_scale) == 40, "atitude_estimator_params.q_scale: offset");
+ATITUDE_ASSERT(offsetof(atitude_estimator_params, r_rad2) == 48, "atitude_estimator_params.r_rad2: offset");
+ATITUDE_ASSERT(offsetof(atitude_estimator_params, p0_diag) == 72, "atitude_estimator_params.p0_diag: offset");
+ATITUDE_ASSERT(offsetof(atitude_estimator_params, nis_gate) == 120, "atitude_estimator_params.nis_gate: offset");
+ATITUDE_ASSERT(offsetof(atitude_estimator_params, stale_after_ns) == 128, "atitude_estimator_params.stale_after_ns: offset");
+ATITUDE_ASSERT(offsetof(atitude_estimator_params, trapezoidal) == 136, "atitude_estimator_params.trapezoidal: offset");
+ATITUDE_ASSERT(offsetof(atitude_estimator_params, reacquire_after) == 140, "atitude_estimator_params.reacquire_after: offset");
+ATITUDE_ASSERT(offsetof(atitude_estimator_params, max_coast_steps) == 144, "atitude_estimator_params.max_coast_steps: offset");
+ATITUDE_ASSERT(offsetof(atitude_estimator_params, max_rate_rps) == 152, "atitude_estimator_params.max_rate_rps: offset");
+ATITUDE_ASSERT(offsetof(atitude_estimator_params, max_angle_rad) == 160, "atitude_estimator_params.max_angle_rad: offset");
 
 typedef int (*atitude_init_fn)(void *user, const atitude_ctx *ctx);
 typedef int (*atitude_estimator_step_fn)(void *user, const atitude_gyro *gyro,

@@ -106,15 +106,15 @@ pub struct atitude_ctx {
 }
 
 impl atitude_ctx {
-    fn of(ctx: &Ctx) -> Self {
+    fn of(ctx: &Ctx) -> Result<Self, serde_json::Error> {
         let p = ctx.sc.params();
         let f = FilterSettings::of(&p);
         let e = &p.estimator;
         let base = p.base_step_ns();
         let ctl = ctx.sc.ctl_steps();
-        Self {
+        Ok(Self {
             role: ctx.role.name,
-            params: serde_json::to_value(&p).unwrap_or_default(),
+            params: serde_json::to_value(&p)?,
             estimator: atitude_estimator_params {
                 w0_rps: f.w0_rps,
                 dt_s: f.dt_s,
@@ -136,7 +136,7 @@ impl atitude_ctx {
             control_steps: ctl,
             last_step: ctx.n_steps,
             seed: ctx.sc.seed,
-        }
+        })
     }
 
     fn param(&self, key: &str) -> Option<&serde_json::Value> {
@@ -153,7 +153,7 @@ pub type atitude_init_fn =
 /// messages of the same step (NULL where the step has an empty marker),
 /// and the estimate to fill (zeroed; its header is the library's). 0: the
 /// estimate is published; anything else stops the role with that code.
-pub type atitude_estimator_step_fn = unsafe extern "C" fn(
+pub type atitude_estimator_step_fn = unsafe extern "C-unwind" fn(
     user: *mut c_void,
     gyro: *const Gyro,
     horizon: *const Horizon,
@@ -165,7 +165,7 @@ pub type atitude_estimator_step_fn = unsafe extern "C" fn(
 /// fill (zeroed; its header is the library's). 1: the command is
 /// published (a control instant); 0: nothing at this step; anything else
 /// stops the role, naming the value and the step.
-pub type atitude_controller_step_fn = unsafe extern "C" fn(
+pub type atitude_controller_step_fn = unsafe extern "C-unwind" fn(
     user: *mut c_void,
     estimate: *const Estimate,
     command: *mut Command,
@@ -175,15 +175,18 @@ pub type atitude_controller_step_fn = unsafe extern "C" fn(
 /// fill (zeroed; its header is the library's). 1: the sample is published;
 /// 0: an empty step marker (not one of the sensor's instants); anything
 /// else stops the role.
-pub type atitude_horizon_step_fn =
-    unsafe extern "C" fn(user: *mut c_void, truth: *const Truth, horizon: *mut Horizon) -> c_int;
+pub type atitude_horizon_step_fn = unsafe extern "C-unwind" fn(
+    user: *mut c_void,
+    truth: *const Truth,
+    horizon: *mut Horizon,
+) -> c_int;
 /// As [`atitude_horizon_step_fn`], for the Sun sensor.
 pub type atitude_sun_step_fn =
-    unsafe extern "C" fn(user: *mut c_void, truth: *const Truth, sun: *mut Sun) -> c_int;
+    unsafe extern "C-unwind" fn(user: *mut c_void, truth: *const Truth, sun: *mut Sun) -> c_int;
 /// The gyro block's step: the truth of step k, the measured rate and the
 /// true drift to fill (both zeroed; their headers are the library's). 0:
 /// both are published; anything else stops the role.
-pub type atitude_gyro_step_fn = unsafe extern "C" fn(
+pub type atitude_gyro_step_fn = unsafe extern "C-unwind" fn(
     user: *mut c_void,
     truth: *const Truth,
     gyro: *mut Gyro,
@@ -193,8 +196,34 @@ pub type atitude_gyro_step_fn = unsafe extern "C" fn(
 /// The C text of this API: the part of `include/atitude.h` after the
 /// messages.
 pub fn api() -> String {
-    let size = core::mem::size_of::<atitude_estimator_params>();
-    API.replace("@PARAMS_SIZE@", &size.to_string())
+    use core::mem::offset_of;
+    type P = atitude_estimator_params;
+    let mut checks = format!(
+        "ATITUDE_ASSERT(sizeof(atitude_estimator_params) == {}, \"atitude_estimator_params: size\");",
+        core::mem::size_of::<P>()
+    );
+    for (field, offset) in [
+        ("w0_rps", offset_of!(P, w0_rps)),
+        ("dt_s", offset_of!(P, dt_s)),
+        ("control_period_s", offset_of!(P, control_period_s)),
+        ("arw_rad_sqrt_s", offset_of!(P, arw_rad_sqrt_s)),
+        ("drift_rw_rad_s15", offset_of!(P, drift_rw_rad_s15)),
+        ("q_scale", offset_of!(P, q_scale)),
+        ("r_rad2", offset_of!(P, r_rad2)),
+        ("p0_diag", offset_of!(P, p0_diag)),
+        ("nis_gate", offset_of!(P, nis_gate)),
+        ("stale_after_ns", offset_of!(P, stale_after_ns)),
+        ("trapezoidal", offset_of!(P, trapezoidal)),
+        ("reacquire_after", offset_of!(P, reacquire_after)),
+        ("max_coast_steps", offset_of!(P, max_coast_steps)),
+        ("max_rate_rps", offset_of!(P, max_rate_rps)),
+        ("max_angle_rad", offset_of!(P, max_angle_rad)),
+    ] {
+        checks += &format!(
+            "\nATITUDE_ASSERT(offsetof(atitude_estimator_params, {field}) == {offset}, \"atitude_estimator_params.{field}: offset\");"
+        );
+    }
+    API.replace("@PARAMS_CHECKS@", &checks)
 }
 
 /// [`api`] before the sizes are filled in.
@@ -228,7 +257,7 @@ typedef struct atitude_estimator_params {
     double max_rate_rps;     /* a gyro rate above this is not a measurement */
     double max_angle_rad;    /* an observed angle above this is not one */
 } atitude_estimator_params;
-ATITUDE_ASSERT(sizeof(atitude_estimator_params) == @PARAMS_SIZE@, "atitude_estimator_params: size");
+@PARAMS_CHECKS@
 
 typedef int (*atitude_init_fn)(void *user, const atitude_ctx *ctx);
 typedef int (*atitude_estimator_step_fn)(void *user, const atitude_gyro *gyro,
@@ -288,13 +317,22 @@ void atitude_log(int level, const char *text);
 
 static STARTED: AtomicBool = AtomicBool::new(false);
 
+/// A line on stderr that never panics (a C program may have closed it, or
+/// not ignore SIGPIPE).
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($t)*);
+    }};
+}
+
 /// Say what a call did wrong: in the role's log once it runs, on stderr
 /// before (a call outside a role's run).
 fn complain(text: &str) {
     if tracing::dispatcher::has_been_set() {
         tracing::error!("{text}");
     } else {
-        eprintln!("{text}");
+        say!("{text}");
     }
 }
 
@@ -340,12 +378,12 @@ unsafe fn run(
     let args = match unsafe { strings(argc, argv) } {
         Ok(a) => a,
         Err(why) => {
-            eprintln!("{entry}: {why}");
+            say!("{entry}: {why}");
             return c_int::from(exit::CONFIG);
         }
     };
     if STARTED.swap(true, Ordering::SeqCst) {
-        eprintln!("{entry}: called again after the role's run: a process runs one role, once");
+        say!("{entry}: called again after the role's run: a process runs one role, once");
         return c_int::from(exit::CONFIG);
     }
     let outcome = catch_unwind(AssertUnwindSafe(|| {
@@ -373,8 +411,14 @@ unsafe fn run(
         };
         role::run_with(spec, || {
             let ctx = role::setup(spec, &a)?;
+            // kept for the whole run: a component that (against the rules)
+            // keeps the pointer reads numbers, not freed memory
+            let c = atitude_ctx::of(&ctx).map_err(|e| RoleError::Setup {
+                role: spec.name,
+                what: format!("the scenario's parameters as values: {e}"),
+                source: None,
+            })?;
             if let Some(init) = init {
-                let c = atitude_ctx::of(&ctx);
                 // SAFETY: the component's own function, given its pointer
                 let rc = unsafe { init(user, &c) };
                 if rc != 0 {
@@ -385,13 +429,15 @@ unsafe fn run(
                     });
                 }
             }
-            body(ctx)
+            let out = body(ctx);
+            drop(c);
+            out
         })
     }));
     match outcome {
         Ok(code) => c_int::from(code),
         Err(_) => {
-            eprintln!("{entry}: internal error (a panic in atitude-ffi)");
+            say!("{entry}: internal error (a panic in atitude-ffi)");
             c_int::from(exit::FAILED)
         }
     }
@@ -443,7 +489,7 @@ pub unsafe extern "C" fn atitude_estimator_main(
 ) -> c_int {
     const ENTRY: &str = "atitude_estimator_main";
     let Some(step) = step else {
-        eprintln!("{ENTRY}: the step function is NULL");
+        say!("{ENTRY}: the step function is NULL");
         return c_int::from(exit::CONFIG);
     };
     let spec = Role::Estimator.spec();
@@ -492,7 +538,7 @@ pub unsafe extern "C" fn atitude_controller_main(
 ) -> c_int {
     const ENTRY: &str = "atitude_controller_main";
     let Some(step) = step else {
-        eprintln!("{ENTRY}: the step function is NULL");
+        say!("{ENTRY}: the step function is NULL");
         return c_int::from(exit::CONFIG);
     };
     let spec = Role::Controller.spec();
@@ -544,10 +590,10 @@ unsafe fn sensor<V: atitude_msgs::Message>(
     argv: *const *const c_char,
     init: Option<atitude_init_fn>,
     user: *mut c_void,
-    step: Option<unsafe extern "C" fn(*mut c_void, *const Truth, *mut V) -> c_int>,
+    step: Option<unsafe extern "C-unwind" fn(*mut c_void, *const Truth, *mut V) -> c_int>,
 ) -> c_int {
     let Some(step) = step else {
-        eprintln!("{entry}: the step function is NULL");
+        say!("{entry}: the step function is NULL");
         return c_int::from(exit::CONFIG);
     };
     let spec = role.spec();
@@ -639,7 +685,7 @@ pub unsafe extern "C" fn atitude_gyro_main(
 ) -> c_int {
     const ENTRY: &str = "atitude_gyro_main";
     let Some(step) = step else {
-        eprintln!("{ENTRY}: the step function is NULL");
+        say!("{ENTRY}: the step function is NULL");
         return c_int::from(exit::CONFIG);
     };
     let spec = Role::Gyro.spec();
@@ -929,7 +975,7 @@ pub unsafe extern "C" fn atitude_log(level: c_int, text: *const c_char) {
     let t = unsafe { CStr::from_ptr(text) }.to_string_lossy();
     if !tracing::dispatcher::has_been_set() {
         // before the entry point has set the log up (or without one)
-        eprintln!("{t}");
+        say!("{t}");
         return;
     }
     match level {
@@ -947,6 +993,7 @@ pub fn header() -> String {
          \x20* GENERATED by `ATITUDE_BLESS=1 cargo test --release -p atitude-ffi`; do not edit.\n\
          \x20* Valid C99 and C++17. Layouts, units and frames: docs/icd.md; the API: docs/c-api.md. */\n\
          #ifndef ATITUDE_H\n#define ATITUDE_H\n\n\
+         #include <stddef.h>\n#include <stdint.h>\n\n\
          #ifdef __cplusplus\nextern \"C\" {{\n#endif\n\n{}{}\n\
          #ifdef __cplusplus\n}}\n#endif\n\n#endif /* ATITUDE_H */\n",
         atitude_msgs::c::c_messages(),

@@ -51,27 +51,31 @@ fn comment(text: &str) -> String {
         .join(" ")
 }
 
-/// The message part of `atitude.h`: from `#include <stdint.h>` to the
-/// topic table (no include guard: the caller wraps it).
+/// The message part of `atitude.h`, from the layout checks' macros to the
+/// topic table (no include guard, no `#include`: the caller puts
+/// `<stddef.h>` and `<stdint.h>` before it, outside any `extern "C"`).
 pub fn c_messages() -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
         "/* ---- messages: GENERATED from crates/msgs (atitude_msgs::c::c_messages) ---- */\n\
-         #include <stddef.h>\n\
-         #include <stdint.h>\n\n\
-         /* compile-time checks of the layouts, in C99, C11 and C++ */\n\
+         /* compile-time checks of the layouts, in C99, C11 and C++ (in C99 the\n\
+         \x20* alignment is checked with GNU __alignof__ where the compiler has it) */\n\
          #if defined(__cplusplus)\n\
          #define ATITUDE_ASSERT(c, m) static_assert(c, m)\n\
-         #define ATITUDE_ALIGNOF(t) alignof(t)\n\
+         #define ATITUDE_ASSERT_ALIGN(t, n) static_assert(alignof(t) == (n), #t \": alignment\")\n\
          #elif defined(__STDC_VERSION__) && __STDC_VERSION__ >= 201112L\n\
          #define ATITUDE_ASSERT(c, m) _Static_assert(c, m)\n\
-         #define ATITUDE_ALIGNOF(t) _Alignof(t)\n\
+         #define ATITUDE_ASSERT_ALIGN(t, n) _Static_assert(_Alignof(t) == (n), #t \": alignment\")\n\
          #else\n\
          #define ATITUDE_CAT_(a, b) a##b\n\
          #define ATITUDE_CAT(a, b) ATITUDE_CAT_(a, b)\n\
          #define ATITUDE_ASSERT(c, m) typedef char ATITUDE_CAT(atitude_assert_, __LINE__)[(c) ? 1 : -1]\n\
-         #define ATITUDE_ALIGNOF(t) offsetof(struct {{ char c; t x; }}, x)\n\
+         #if defined(__GNUC__)\n\
+         #define ATITUDE_ASSERT_ALIGN(t, n) ATITUDE_ASSERT(__alignof__(t) == (n), \"\")\n\
+         #else\n\
+         #define ATITUDE_ASSERT_ALIGN(t, n) ATITUDE_ASSERT(1, \"\")\n\
+         #endif\n\
          #endif\n"
     );
     for b in bits::BIT_FIELDS {
@@ -160,7 +164,7 @@ pub fn c_messages() -> String {
         let _ = writeln!(
             s,
             "ATITUDE_ASSERT(sizeof({name}) == {}, \"{name}: size\");\n\
-             ATITUDE_ASSERT(ATITUDE_ALIGNOF({name}) == {}, \"{name}: alignment\");",
+             ATITUDE_ASSERT_ALIGN({name}, {});",
             l.size, l.align
         );
         for f in &body {
