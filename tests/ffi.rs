@@ -2,8 +2,7 @@
 //! header is valid C99, C11 and C++17 and agrees with the Rust layouts as a
 //! C compiler lays them out; the C99 filter of examples/c-estimator flies
 //! the nominal loop bit for bit, replays bit for bit, and rejoins bit for
-//! bit after a SIGKILL; the C++17 law C of examples/cpp-controller flies
-//! and replays bit for bit; noise-free C sensors (horizon, gyro) match the
+//! bit after a SIGKILL; so does the C++17 law C of examples/cpp-controller; noise-free C sensors (horizon, gyro) match the
 //! Rust models with zero noise; a program on the wrong entry point is
 //! refused; a C component that fails (an error code, a NaN, a
 //! crash, a hang) is named with its cause; bad use of the API returns a
@@ -209,10 +208,11 @@ fn the_c_estimator_flies_the_loop_bit_for_bit_and_rejoins_after_a_kill() {
 }
 
 /// The C++17 law C in place of the Rust controller, lockstep, seed 7: the
-/// nominal loop (1000 s) and the gyro-averaging variant
-/// (launch/law-c-averaging.toml, 600 s) give `trajectory.csv` byte for byte
-/// the Rust loop's, and `atitude replay --with` it on the Rust log finds
-/// every command identical.
+/// nominal loop (1000 s), the gyro-averaging variant
+/// (launch/law-c-averaging.toml, 600 s) and the nominal loop with the C++
+/// controller killed at 300 s and restarted give `trajectory.csv` byte for
+/// byte the Rust loop's, and `atitude replay --with` it on the Rust log
+/// finds every command identical.
 #[test]
 fn the_cpp_controller_flies_the_loop_bit_for_bit() {
     let _one = serial();
@@ -221,6 +221,20 @@ fn the_cpp_controller_flies_the_loop_bit_for_bit() {
         return;
     };
     let dir = scratch("ffi-controller");
+    let killed = dir.join("killed.toml");
+    std::fs::write(
+        &killed,
+        format!(
+            "{}\n[[faults]]\nkind = \"kill\"\nrole = \"controller\"\nat_s = 300.0\n",
+            std::fs::read_to_string(root().join("launch/cpp-controller.toml"))
+                .expect("scenario")
+                .replace(
+                    "exec = \"../target/cpp-controller/atitude-cpp-controller\"",
+                    &format!("exec = \"{}\"\non_failure = \"restart\"", cpp.display()),
+                )
+        ),
+    )
+    .expect("scenario");
     let averaging = dir.join("averaging.toml");
     std::fs::write(
         &averaging,
@@ -244,6 +258,8 @@ fn the_cpp_controller_flies_the_loop_bit_for_bit() {
             averaging,
             "600",
         ),
+        // killed at 300 s and restarted: it rejoins from the log
+        ("killed", root().join("launch/nominal.toml"), killed, "1000"),
     ] {
         let args = ["--seed", "7", "--duration", duration];
         let mut trajectories = Vec::new();
@@ -259,6 +275,13 @@ fn the_cpp_controller_flies_the_loop_bit_for_bit() {
                 name == "cpp",
                 "{what}, {name}: the controller that ran:\n{log}"
             );
+            if what == "killed" && name == "cpp" {
+                assert!(
+                    stdout.contains("restarting `controller`")
+                        && log.contains("rejoining the run: replaying the log"),
+                    "{stdout}\n{log}"
+                );
+            }
             trajectories.push(std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv"));
         }
         assert!(
