@@ -307,17 +307,18 @@ fn the_cpp_controller_flies_the_loop_bit_for_bit() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The sensor and relay entry points: a noise-free horizon sensor and a
-/// noise-free gyro block in C (tests/c/horizon.c, gyro.c), each against
-/// the Rust model with the same noise set to zero (horizon: a bias of
-/// 0.02/−0.01°; gyro: a constant drift of 1/−0.5/0.7 °/h), lockstep, seed 7,
-/// 600 s: `trajectory.csv` byte for byte.
+/// The sensor and relay entry points: a noise-free horizon sensor, Sun
+/// sensor and gyro block in C (tests/c/horizon.c, sun.c, gyro.c), each
+/// against the Rust model with the same noise set to zero (horizon: a bias
+/// of 0.02/−0.01°; Sun: over an eclipse, 4000 s; gyro: a constant drift of
+/// 1/−0.5/0.7 °/h), lockstep, seed 7, 600 s: `trajectory.csv` byte for byte.
 #[test]
-fn c_sensors_play_the_horizon_and_the_gyro_bit_for_bit() {
+fn c_sensors_play_the_horizon_the_sun_and_the_gyro_bit_for_bit() {
     let _one = serial();
-    let test = "c_sensors_play_the_horizon_and_the_gyro_bit_for_bit";
-    let (Some(horizon), Some(gyro)) = (
+    let test = "c_sensors_play_the_horizon_the_sun_and_the_gyro_bit_for_bit";
+    let (Some(horizon), Some(sun), Some(gyro)) = (
         program(test, "target/c-tests/atitude-c-horizon"),
+        program(test, "target/c-tests/atitude-c-sun"),
         program(test, "target/c-tests/atitude-c-gyro"),
     ) else {
         return;
@@ -330,6 +331,12 @@ fn c_sensors_play_the_horizon_and_the_gyro_bit_for_bit() {
             &horizon,
             "[horizon]\nnoise_deg = 0.0\nbias_deg = [0.02, -0.01]\n[estimator]\nhorizon_noise_deg = 0.1\n",
             "C horizon: noise-free",
+        ),
+        (
+            "sun",
+            &sun,
+            "[sun]\nnoise_deg = 0.0\neclipse = true\n[estimator]\nsun_noise_deg = 0.2\n",
+            "C sun: noise-free",
         ),
         (
             "gyro",
@@ -349,8 +356,10 @@ fn c_sensors_play_the_horizon_and_the_gyro_bit_for_bit() {
             };
             std::fs::write(&sc, format!("{nominal}\n{keys}{exec}")).expect("scenario");
             let out = dir.join(format!("{role}-{swapped}"));
+            // the Sun's case over an eclipse
+            let duration = if role == "sun" { "4000" } else { "600" };
             let (code, stdout, stderr, pid) =
-                common::run_args(&sc, &out, &["--seed", "7", "--duration", "600"]);
+                common::run_args(&sc, &out, &["--seed", "7", "--duration", duration]);
             assert_eq!(
                 code,
                 Some(0),
@@ -359,6 +368,16 @@ fn c_sensors_play_the_horizon_and_the_gyro_bit_for_bit() {
             nothing_left(pid, &out);
             let log = std::fs::read_to_string(out.join(format!("logs/{role}.log"))).expect("log");
             assert_eq!(log.contains(said), swapped, "{role}: {log}");
+            if role == "sun" && swapped {
+                let valid: Vec<u64> = common::exported(&out.join("flight.mcap"), "sun", &["valid"])
+                    .into_iter()
+                    .map(|r| r[0])
+                    .collect();
+                assert!(
+                    valid.contains(&0) && valid.contains(&1),
+                    "the run has no eclipse and no Sun in view both"
+                );
+            }
             trajectories.push(std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv"));
         }
         assert!(

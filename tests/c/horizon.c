@@ -5,18 +5,12 @@
 #include <math.h>
 
 #include "atitude.h"
+#include "instants.h"
 
 typedef struct horizon {
     uint64_t period_ns, next_ns;
     double bias_rad[2];
 } horizon;
-
-/* the instants every period_ns from 0 (crates/model/src/schedule.rs) */
-static int is_instant(horizon *h, uint64_t t_ns) {
-    uint64_t p = h->period_ns;
-    if (t_ns > h->next_ns || t_ns + p <= h->next_ns) h->next_ns = (t_ns / p + (t_ns % p != 0)) * p;
-    return t_ns == h->next_ns;
-}
 
 static int init(void *user, const atitude_ctx *ctx) {
     horizon *h = (horizon *)user;
@@ -35,7 +29,7 @@ static int init(void *user, const atitude_ctx *ctx) {
 
 static int step(void *user, const atitude_truth *t, atitude_horizon *out) {
     horizon *h = (horizon *)user;
-    if (!is_instant(h, t->header.t_sim_ns)) return 0;
+    if (!is_instant(&h->next_ns, h->period_ns, t->header.t_sim_ns)) return 0;
     /* the Rust model adds a zero noise sample after the bias */
     out->roll_rad = t->angles_bo_rad[0] + h->bias_rad[0] + 0.0;
     out->pitch_rad = t->angles_bo_rad[1] + h->bias_rad[1] + 0.0;
