@@ -163,9 +163,18 @@ fn an_independent_decoder_reads_every_channel_as_the_run_computed_it() {
 
 /// The last simulated second (s) of the truth `atitude export` reads from
 /// `log`.
-fn exported_truth_end_s(log: &Path) -> f64 {
+fn exported_truth_end_ns(log: &Path) -> u64 {
     let rows = exported(log, "truth", &["header_t_sim_ns"]);
-    rows.iter().map(|r| r[0]).max().unwrap_or(0) as f64 * 1e-9
+    rows.iter().map(|r| r[0]).max().unwrap_or(0)
+}
+
+/// The newest truth message the independent reader found in `v`, ns (the
+/// log time as an integer: seconds printed two ways, `ns × 1e-9` and
+/// `ns / 1e9`, differ in the last digit at 308.7 s).
+fn independent_truth_end_ns(v: &Value) -> u64 {
+    v["channels"]["/atitude/truth"]["last_log_time_ns"]
+        .as_u64()
+        .unwrap_or(0)
 }
 
 /// The recorder SIGKILLed at 300 s of a 6000 s lockstep run (a `kill`
@@ -215,12 +224,11 @@ fn a_recorder_killed_at_300_s_leaves_a_log_read_to_299_s() {
         "killed at {logged_s} s"
     );
     let log = out.join("flight.mcap");
-    let ours = exported_truth_end_s(&log);
+    let ours = exported_truth_end_ns(&log);
     let v = independent_read(&log, None);
-    let theirs = v["channels"]["/atitude/truth"]["last_log_time_s"]
-        .as_f64()
-        .unwrap_or(0.0);
-    for (who, end) in [("atitude export", ours), ("the mcap package", theirs)] {
+    let theirs = independent_truth_end_ns(&v);
+    for (who, end_ns) in [("atitude export", ours), ("the mcap package", theirs)] {
+        let end = atitude_model::ns_to_s(end_ns);
         // at most a second (one chunk) before what it had written
         assert!(
             end >= 299.0 && end >= logged_s - 1.0 && end < 6000.0,
@@ -625,14 +633,12 @@ exit $rc"#;
         .expect("a pid");
     nothing_left(pid, &kept);
     let log = kept.join("flight.mcap");
-    let ours = exported_truth_end_s(&log);
+    let ours = exported_truth_end_ns(&log);
     let v = independent_read(&log, None);
-    let theirs = v["channels"]["/atitude/truth"]["last_log_time_s"]
-        .as_f64()
-        .unwrap_or(0.0);
+    let theirs = independent_truth_end_ns(&v);
     assert!(
-        ours > 100.0 && ours < 1000.0,
-        "atitude export reads to {ours} s"
+        (100_000_000_000..1_000_000_000_000).contains(&ours),
+        "atitude export reads to {ours} ns"
     );
     assert_eq!(ours, theirs, "both readers stop at the same message");
     let _ = std::fs::remove_dir_all(&dir);

@@ -50,10 +50,12 @@ def read(path):
                         "schema_encoding": schema.encoding,
                         "message_encoding": channel.message_encoding,
                         "last_log_time_s": 0.0,
+                        "last_log_time_ns": 0,
                     },
                 )
                 c["count"] += 1
                 c["last_log_time_s"] = max(c["last_log_time_s"], message.log_time / 1e9)
+                c["last_log_time_ns"] = max(c["last_log_time_ns"], message.log_time)
                 header = getattr(decoded, "header", None)
                 if header is not None and hasattr(header, "t_sim_ns"):
                     stamped += 1
