@@ -55,6 +55,37 @@ fn program(test: &str, rel: &str) -> Option<PathBuf> {
     .then_some(p)
 }
 
+/// A finished run of `atitude run SCENARIO --out OUT ARGS…`: what it
+/// printed, the log of one of its roles, its `trajectory.csv`.
+struct Flown {
+    stdout: String,
+    log: String,
+    trajectory: Vec<u8>,
+}
+
+/// `atitude run` that must end well and leave nothing behind (`what`
+/// names it in a failure), with the log of `role`.
+fn fly(
+    scenario: &std::path::Path,
+    out: &std::path::Path,
+    args: &[&str],
+    role: &str,
+    what: &str,
+) -> Flown {
+    let (code, stdout, stderr, pid) = common::run_args(scenario, out, args);
+    assert_eq!(code, Some(0), "{what}: {stdout}\n{stderr}");
+    nothing_left(pid, out);
+    let log = std::fs::read_to_string(out.join(format!("logs/{role}.log")))
+        .unwrap_or_else(|e| panic!("{what}: logs/{role}.log: {e}"));
+    let trajectory = std::fs::read(out.join("trajectory.csv"))
+        .unwrap_or_else(|e| panic!("{what}: trajectory.csv: {e}"));
+    Flown {
+        stdout,
+        log,
+        trajectory,
+    }
+}
+
 /// The header compiles as strict C99, C11 and C++17 with every warning an
 /// error, and a program built with it prints each message's size and each
 /// field's offset as the C compiler lays them out: the Rust layouts'.
@@ -154,11 +185,11 @@ fn the_c_estimator_flies_the_loop_bit_for_bit_and_rejoins_after_a_kill() {
         ("c", root().join("launch/c-estimator.toml")),
         ("c-killed", killed),
     ] {
-        let out = dir.join(name);
-        let (code, stdout, stderr, pid) = common::run_args(&scenario, &out, &args);
-        assert_eq!(code, Some(0), "{name}: {stdout}\n{stderr}");
-        nothing_left(pid, &out);
-        let log = std::fs::read_to_string(out.join("logs/estimator.log")).expect("estimator log");
+        let Flown {
+            stdout,
+            log,
+            trajectory,
+        } = fly(&scenario, &dir.join(name), &args, "estimator", name);
         assert_eq!(
             log.contains("C estimator: the 6-state kinematic filter"),
             name != "rust",
@@ -174,7 +205,7 @@ fn the_c_estimator_flies_the_loop_bit_for_bit_and_rejoins_after_a_kill() {
                 "{name}: {log}"
             );
         }
-        trajectories.push(std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv"));
+        trajectories.push(trajectory);
     }
     assert!(
         trajectories[0].len() > 100_000,
@@ -264,12 +295,17 @@ fn the_cpp_controller_flies_the_loop_bit_for_bit() {
         let args = ["--seed", "7", "--duration", duration];
         let mut trajectories = Vec::new();
         for (name, sc) in [("rust", &rust), ("cpp", &cpp_sc)] {
-            let out = dir.join(format!("{what}-{name}"));
-            let (code, stdout, stderr, pid) = common::run_args(sc, &out, &args);
-            assert_eq!(code, Some(0), "{what}, {name}: {stdout}\n{stderr}");
-            nothing_left(pid, &out);
-            let log =
-                std::fs::read_to_string(out.join("logs/controller.log")).expect("controller log");
+            let Flown {
+                stdout,
+                log,
+                trajectory,
+            } = fly(
+                sc,
+                &dir.join(format!("{what}-{name}")),
+                &args,
+                "controller",
+                &format!("{what}, {name}"),
+            );
             assert_eq!(
                 log.contains("C++ controller: law C"),
                 name == "cpp",
@@ -282,7 +318,7 @@ fn the_cpp_controller_flies_the_loop_bit_for_bit() {
                     "{stdout}\n{log}"
                 );
             }
-            trajectories.push(std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv"));
+            trajectories.push(trajectory);
         }
         assert!(
             trajectories[0] == trajectories[1],
@@ -358,15 +394,14 @@ fn c_sensors_play_the_horizon_the_sun_and_the_gyro_bit_for_bit() {
             let out = dir.join(format!("{role}-{swapped}"));
             // the Sun's case over an eclipse
             let duration = if role == "sun" { "4000" } else { "600" };
-            let (code, stdout, stderr, pid) =
-                common::run_args(&sc, &out, &["--seed", "7", "--duration", duration]);
-            assert_eq!(
-                code,
-                Some(0),
-                "{role}, swapped {swapped}: {stdout}\n{stderr}"
+            let flown = fly(
+                &sc,
+                &out,
+                &["--seed", "7", "--duration", duration],
+                role,
+                &format!("{role}, swapped {swapped}"),
             );
-            nothing_left(pid, &out);
-            let log = std::fs::read_to_string(out.join(format!("logs/{role}.log"))).expect("log");
+            let log = flown.log;
             assert_eq!(log.contains(said), swapped, "{role}: {log}");
             if role == "sun" && swapped {
                 let valid: Vec<u64> = common::exported(&out.join("flight.mcap"), "sun", &["valid"])
@@ -378,7 +413,7 @@ fn c_sensors_play_the_horizon_the_sun_and_the_gyro_bit_for_bit() {
                     "the run has no eclipse and no Sun in view both"
                 );
             }
-            trajectories.push(std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv"));
+            trajectories.push(flown.trajectory);
         }
         assert!(
             trajectories[0] == trajectories[1],

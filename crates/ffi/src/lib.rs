@@ -365,15 +365,21 @@ unsafe fn strings(argc: c_int, argv: *const *const c_char) -> Result<Vec<String>
 /// # Safety
 ///
 /// As [`strings`]; `init` is called with `user`.
-unsafe fn run(
+unsafe fn run<F>(
     entry: &str,
     spec: &'static RoleSpec,
     argc: c_int,
     argv: *const *const c_char,
     init: Option<atitude_init_fn>,
+    step: Option<F>,
     user: *mut c_void,
-    body: impl FnOnce(Ctx) -> Result<(), RoleError>,
+    body: impl FnOnce(Ctx, F) -> Result<(), RoleError>,
 ) -> c_int {
+    // refused before anything else: it does not use up the process's run
+    let Some(step) = step else {
+        say!("{entry}: the step function is NULL");
+        return c_int::from(exit::CONFIG);
+    };
     // SAFETY: the caller's contract
     let args = match unsafe { strings(argc, argv) } {
         Ok(a) => a,
@@ -429,7 +435,7 @@ unsafe fn run(
                     });
                 }
             }
-            let out = body(ctx);
+            let out = body(ctx, step);
             drop(c);
             out
         })
@@ -446,6 +452,14 @@ unsafe fn run(
 /// The pointer C is given for an input that may be an empty marker.
 fn ptr<T>(m: Option<&T>) -> *const T {
     m.map_or(std::ptr::null(), |m| m as *const T)
+}
+
+/// The error of a step that returned `rc` for step `k`.
+fn returned(role: &str, rc: c_int, k: u64) -> RunError {
+    component(
+        role,
+        format!("the component's step returned {rc} at step {k}"),
+    )
 }
 
 fn component(role: &str, reason: String) -> RunError {
@@ -488,14 +502,10 @@ pub unsafe extern "C" fn atitude_estimator_main(
     user: *mut c_void,
 ) -> c_int {
     const ENTRY: &str = "atitude_estimator_main";
-    let Some(step) = step else {
-        say!("{ENTRY}: the step function is NULL");
-        return c_int::from(exit::CONFIG);
-    };
     let spec = Role::Estimator.spec();
     // SAFETY: the caller's contract
     unsafe {
-        run(ENTRY, spec, argc, argv, init, user, |ctx| {
+        run(ENTRY, spec, argc, argv, init, step, user, |ctx, step| {
             role::estimator_role_wire(ctx, |g, h, s, header| {
                 let mut e = Estimate::zeroed();
                 // SAFETY: the component's own function; every pointer is
@@ -503,10 +513,7 @@ pub unsafe extern "C" fn atitude_estimator_main(
                 let rc = step(user, g, ptr(h), ptr(s), &mut e);
                 let k = g.header.step;
                 if rc != 0 {
-                    return Err(component(
-                        spec.name,
-                        format!("the component's step returned {rc} at step {k}"),
-                    ));
+                    return Err(returned(spec.name, rc, k));
                 }
                 if let Some(what) = not_finite(&e) {
                     return Err(component(
@@ -537,14 +544,10 @@ pub unsafe extern "C" fn atitude_controller_main(
     user: *mut c_void,
 ) -> c_int {
     const ENTRY: &str = "atitude_controller_main";
-    let Some(step) = step else {
-        say!("{ENTRY}: the step function is NULL");
-        return c_int::from(exit::CONFIG);
-    };
     let spec = Role::Controller.spec();
     // SAFETY: the caller's contract
     unsafe {
-        run(ENTRY, spec, argc, argv, init, user, |ctx| {
+        run(ENTRY, spec, argc, argv, init, step, user, |ctx, step| {
             role::try_relay_role::<Estimate, Output<Ipc, Command>>(ctx, |m, last| {
                 let mut c = Command::zeroed();
                 // SAFETY: the component's own function; both pointers are
@@ -567,10 +570,7 @@ pub unsafe extern "C" fn atitude_controller_main(
                     }
                     0 if last => Ok(Some(role::marker(&m.header, true))),
                     0 => Ok(None),
-                    rc => Err(component(
-                        spec.name,
-                        format!("the component's step returned {rc} at step {k}"),
-                    )),
+                    rc => Err(returned(spec.name, rc, k)),
                 }
             })
         })
@@ -592,14 +592,10 @@ unsafe fn sensor<V: atitude_msgs::Message>(
     user: *mut c_void,
     step: Option<unsafe extern "C-unwind" fn(*mut c_void, *const Truth, *mut V) -> c_int>,
 ) -> c_int {
-    let Some(step) = step else {
-        say!("{entry}: the step function is NULL");
-        return c_int::from(exit::CONFIG);
-    };
     let spec = role.spec();
     // SAFETY: the caller's contract
     unsafe {
-        run(entry, spec, argc, argv, init, user, |ctx| {
+        run(entry, spec, argc, argv, init, step, user, |ctx, step| {
             role::try_relay_role::<Truth, Output<Ipc, V>>(ctx, |m, last| {
                 let mut v = V::zeroed();
                 // SAFETY: the component's own function; both pointers are
@@ -610,13 +606,7 @@ unsafe fn sensor<V: atitude_msgs::Message>(
                         Ok(Some(v))
                     }
                     0 => Ok(Some(role::marker(&m.header, last))),
-                    rc => Err(component(
-                        spec.name,
-                        format!(
-                            "the component's step returned {rc} at step {}",
-                            m.header.step
-                        ),
-                    )),
+                    rc => Err(returned(spec.name, rc, m.header.step)),
                 }
             })
         })
@@ -684,14 +674,10 @@ pub unsafe extern "C" fn atitude_gyro_main(
     user: *mut c_void,
 ) -> c_int {
     const ENTRY: &str = "atitude_gyro_main";
-    let Some(step) = step else {
-        say!("{ENTRY}: the step function is NULL");
-        return c_int::from(exit::CONFIG);
-    };
     let spec = Role::Gyro.spec();
     // SAFETY: the caller's contract
     unsafe {
-        run(ENTRY, spec, argc, argv, init, user, |ctx| {
+        run(ENTRY, spec, argc, argv, init, step, user, |ctx, step| {
             role::try_relay_role::<Truth, (Output<Ipc, Gyro>, Output<Ipc, GyroTruth>)>(
                 ctx,
                 |m, _| {
@@ -700,13 +686,7 @@ pub unsafe extern "C" fn atitude_gyro_main(
                     // is valid for the call
                     let rc = step(user, m, &mut g, &mut gt);
                     if rc != 0 {
-                        return Err(component(
-                            spec.name,
-                            format!(
-                                "the component's step returned {rc} at step {}",
-                                m.header.step
-                            ),
-                        ));
+                        return Err(returned(spec.name, rc, m.header.step));
                     }
                     g.header = role::answer(&m.header);
                     gt.header = g.header;
