@@ -194,3 +194,66 @@ fn a_role_added_as_one_row_and_one_binary_runs_in_the_loop() {
     nothing_left(std::process::id(), &out);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A role of your own, declared in the scenario (`[roles.monitor]` with
+/// `exec` and `reads`), holds the lockstep loop back as the recorder does:
+/// it says how far it has read on `consumed`. Hung (SIGSTOP) at 100 s of a
+/// 6000 s run, the loop waits for it instead of overrunning its queue, and
+/// the run stops naming it and how far it had read. A loop that did not
+/// wait would run on to the end.
+#[test]
+fn a_hung_monitor_holds_the_lockstep_loop_and_is_named() {
+    let exe = root().join("target/release/atitude-monitor");
+    assert!(exe.exists(), "build it: cargo build --release --workspace");
+    let dir = scratch("graph-monitor-hung");
+    std::fs::create_dir_all(&dir).expect("scratch");
+    let nominal = std::fs::read_to_string(root().join("launch/nominal.toml")).expect("nominal");
+    let text = format!(
+        "{nominal}\n[runtime]\ntimeout_s = 3.0\nrun_timeout_s = 60.0\n\n[roles.monitor]\nexec = {exe:?}\nreads = [\"estimate\"]\n\n[[faults]]\nkind = \"hang\"\nrole = \"monitor\"\nat_s = 100.0\n"
+    );
+    let path = dir.join("hung-monitor.toml");
+    std::fs::write(&path, &text).expect("scenario");
+    let sc = atitude_scenario::Scenario::load(&path).expect("a valid scenario");
+    let graph = sc.graph().expect("the scenario's graph");
+    assert_eq!(
+        graph.sinks().map(|r| r.name).collect::<Vec<_>>(),
+        ["monitor"]
+    );
+    let out = dir.join("run");
+    let (code, stdout, stderr, pid) =
+        common::run_args(&path, &out, &["--seed", "7", "--duration", "6000"]);
+    assert_ne!(
+        code,
+        Some(0),
+        "the run went on without the hung monitor: {stdout}"
+    );
+    // "... `monitor` ... had read to step R ...": the launcher's diagnosis,
+    // or the plant's time-out if it struck first
+    assert!(
+        stderr.contains("`monitor`"),
+        "the monitor is not named: {stderr}"
+    );
+    let read: u64 = stderr
+        .split("had read to step ")
+        .nth(1)
+        .and_then(|t| t.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("the monitor and its step are not named: {stderr}"));
+    // the loop stopped within the lag of where the monitor stopped reading
+    let ctl = sc.ctl_steps();
+    let lag = sc.runtime.recorder_lag_periods * ctl;
+    let contents = atitude_runtime::log::read(&out.join("flight.mcap")).expect("the log");
+    let last_truth = contents
+        .records
+        .iter()
+        .filter(|r| r.topic == TopicId::Truth)
+        .map(|r| atitude_runtime::log::Record::header(r).step)
+        .max()
+        .expect("truth was logged");
+    assert!(
+        read >= 1000 && last_truth <= read + lag + ctl,
+        "the monitor read to step {read}, the plant went on to step {last_truth} (lag {lag} steps)"
+    );
+    nothing_left(pid, &out);
+    let _ = std::fs::remove_dir_all(&dir);
+}

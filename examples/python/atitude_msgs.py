@@ -227,6 +227,22 @@ class Progress(ctypes.Structure):
         return "atitude::Progress.v1"
 
 
+class Consumed(ctypes.Structure):
+    """`atitude::Consumed.v1` on `atitude/consumed`, 64 bytes, align 8."""
+
+    _fields_ = [
+        ("header", Header),
+        ("role", ctypes.c_uint8 * 16),  # ascii
+    ]
+
+    TOPIC = "atitude/consumed"
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 type name."""
+        return "atitude::Consumed.v1"
+
+
 # Service settings of every topic (docs/runtime.md §2). `depth_periods`
 # > 0: subscriber buffer = depth_periods·Q + 4, Q = base steps per queue
 # unit (the control period in lockstep); else `fixed_depth`.
@@ -240,13 +256,14 @@ TOPICS = {
     "atitude/command": dict(type=Command, max_publishers=2, max_subscribers=6, history=0, depth_periods=3, fixed_depth=0, event="atitude/command.ev", event_max_notifiers=6, event_max_listeners=8),
     "atitude/ready": dict(type=Ready, max_publishers=12, max_subscribers=12, history=16, depth_periods=0, fixed_depth=16, event="atitude/ready.ev", event_max_notifiers=14, event_max_listeners=14),
     "atitude/progress": dict(type=Progress, max_publishers=12, max_subscribers=12, history=1, depth_periods=0, fixed_depth=4, event="atitude/progress.ev", event_max_notifiers=14, event_max_listeners=14),
+    "atitude/consumed": dict(type=Consumed, max_publishers=12, max_subscribers=4, history=0, depth_periods=3, fixed_depth=0, event="atitude/consumed.ev", event_max_notifiers=14, event_max_listeners=6),
 }
 
 # The loop's roles in start order (docs/icd.md): what each publishes, the
 # inputs that drive it and those it samples, its exit code in `atitude run`.
 ROLES = {
     "recorder": dict(publishes=["atitude/progress", "atitude/ready"], drives=["atitude/truth", "atitude/gyro", "atitude/gyro_truth", "atitude/horizon", "atitude/sun", "atitude/estimate", "atitude/command"], samples=[], restartable=False, exit_code=3),
-    "plant": dict(publishes=["atitude/truth"], drives=["atitude/command"], samples=["atitude/progress", "atitude/ready"], restartable=False, exit_code=4),
+    "plant": dict(publishes=["atitude/truth"], drives=["atitude/command"], samples=["atitude/progress", "atitude/ready", "atitude/consumed"], restartable=False, exit_code=4),
     "gyro": dict(publishes=["atitude/gyro", "atitude/gyro_truth", "atitude/ready"], drives=["atitude/truth"], samples=[], restartable=True, exit_code=5),
     "horizon": dict(publishes=["atitude/horizon", "atitude/ready"], drives=["atitude/truth"], samples=[], restartable=True, exit_code=6),
     "sun": dict(publishes=["atitude/sun", "atitude/ready"], drives=["atitude/truth"], samples=[], restartable=True, exit_code=7),

@@ -214,7 +214,7 @@ pub fn replay(
             }
             TopicId::Estimate => put(&mut est, k, m::Estimate::from_msg(&msg(r)?))?,
             TopicId::Command if !empty => put(&mut cmd, k, m::TorqueCmd::from_msg(&msg(r)?))?,
-            TopicId::Command | TopicId::Ready | TopicId::Progress => {}
+            TopicId::Command | TopicId::Ready | TopicId::Progress | TopicId::Consumed => {}
         }
     }
     let mut left_out = 0;

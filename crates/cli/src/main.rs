@@ -371,12 +371,13 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
             atitude_msgs::graph::VIEWER_ADDR
         )));
     }
-    let with_viewer = LOOP.clone().with(VIEWER);
-    let graph = if a.live.is_some() {
-        &with_viewer
-    } else {
-        &LOOP
+    // the shipped roles and the scenario's own
+    let own = match sc.graph() {
+        Ok(g) => g,
+        Err(e) => return Ok(End::Config(format!("{}: {e}", a.common.scenario.display()))),
     };
+    let with_viewer = own.clone().with(VIEWER);
+    let graph = if a.live.is_some() { &with_viewer } else { &own };
     let here = match atitude_launch::specs::roles_here(graph, &sc, a.host.as_deref()) {
         Ok(r) => r,
         Err(e) => return Ok(End::Config(e.to_string())),
@@ -384,7 +385,7 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
     if let Err(e) = atitude_launch::specs::check_scheduling(&sc, &here) {
         return Ok(End::Config(format!("{}: {e}", a.common.scenario.display())));
     }
-    let primary = LOOP.clock().is_some_and(|c| here.contains(&c));
+    let primary = own.clock().is_some_and(|c| here.contains(&c));
     let dir = a.out.clone().unwrap_or_else(|| match &a.host {
         Some(h) if !primary => Path::new("runs").join(format!("{}-{h}", sc.name)),
         _ => Path::new("runs").join(&sc.name),
@@ -404,7 +405,7 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
         dir.display()
     );
     let opts = atitude_launch::Options {
-        graph: &LOOP,
+        graph: &own,
         host: a.host.as_deref(),
         progress: true,
         live: a.live.as_deref(),
@@ -462,7 +463,7 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
         } => {
             println!(
                 "host `{host}`: done, {processes} processes, {wall_s:.2} s wall; the log, summary and plots are on host `{}`. Process logs: {}",
-                sc.primary_host(&LOOP).unwrap_or_default(),
+                sc.primary_host(&own).unwrap_or_default(),
                 dir.join("logs").display()
             );
             Ok(End::Ok)

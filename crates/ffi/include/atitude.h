@@ -241,6 +241,17 @@ ATITUDE_ASSERT(offsetof(atitude_progress, records) == 48, "atitude_progress.reco
 #define ATITUDE_TYPE_NAME_PROGRESS "atitude::Progress.v1"
 #define ATITUDE_TOPIC_PROGRESS "atitude/progress"
 
+/** `atitude::Consumed.v1` on `atitude/consumed`, 64 bytes, align 8. */
+typedef struct atitude_consumed {
+    atitude_header header;
+    uint8_t role[16]; /* [ascii] Role name, NUL-padded ASCII. */
+} atitude_consumed;
+ATITUDE_ASSERT(sizeof(atitude_consumed) == 64, "atitude_consumed: size");
+ATITUDE_ASSERT_ALIGN(atitude_consumed, 8);
+ATITUDE_ASSERT(offsetof(atitude_consumed, role) == 48, "atitude_consumed.role: offset");
+#define ATITUDE_TYPE_NAME_CONSUMED "atitude::Consumed.v1"
+#define ATITUDE_TOPIC_CONSUMED "atitude/consumed"
+
 /* Service settings of every topic (docs/runtime.md §2). depth_periods > 0:
  * subscriber buffer = depth_periods * Q + 4, Q = base steps per queue unit
  * (the control period in lockstep); else fixed_depth. */
@@ -258,7 +269,7 @@ typedef struct atitude_topic {
     size_t event_max_listeners;
 } atitude_topic;
 
-#define ATITUDE_TOPIC_COUNT 9
+#define ATITUDE_TOPIC_COUNT 10
 static const atitude_topic ATITUDE_TOPICS[ATITUDE_TOPIC_COUNT] = {
     {"atitude/truth", "atitude::Truth.v2", 288, 2, 8, 0, 3, 0, "atitude/truth.ev", 6, 10},
     {"atitude/gyro", "atitude::Gyro.v1", 72, 2, 6, 0, 3, 0, "atitude/gyro.ev", 6, 8},
@@ -269,6 +280,7 @@ static const atitude_topic ATITUDE_TOPICS[ATITUDE_TOPIC_COUNT] = {
     {"atitude/command", "atitude::Command.v2", 104, 2, 6, 0, 3, 0, "atitude/command.ev", 6, 8},
     {"atitude/ready", "atitude::Ready.v1", 72, 12, 12, 16, 0, 16, "atitude/ready.ev", 14, 14},
     {"atitude/progress", "atitude::Progress.v1", 56, 12, 12, 1, 0, 4, "atitude/progress.ev", 14, 14},
+    {"atitude/consumed", "atitude::Consumed.v1", 64, 12, 4, 0, 3, 0, "atitude/consumed.ev", 14, 6},
 };
 
 /* Settings shared by every topic's service. */
@@ -343,6 +355,13 @@ typedef int (*atitude_horizon_step_fn)(void *user, const atitude_truth *truth,
 typedef int (*atitude_sun_step_fn)(void *user, const atitude_truth *truth, atitude_sun *sun);
 typedef int (*atitude_gyro_step_fn)(void *user, const atitude_truth *truth, atitude_gyro *gyro,
                                     atitude_gyro_truth *gyro_truth);
+/* A role of your own (the scenario's [roles.NAME] with `exec` and one
+ * stream in `reads`): every message of that stream, in order. `topic` is
+ * its service name (an ATITUDE_TOPIC_* value), `msg` the whole message
+ * (cast it to the topic's struct), `size` its size in bytes, `last` 1 on
+ * the run's last message. Returns 0, or anything else to stop the role. */
+typedef int (*atitude_monitor_step_fn)(void *user, const char *topic, const void *msg,
+                                       size_t size, int last);
 
 /* Run the estimator role: returns the process exit code (0 done, 1 failed,
  * 2 configuration error, 130 terminated). Once per process. */
@@ -358,6 +377,11 @@ int atitude_sun_main(int argc, char **argv, atitude_init_fn init, atitude_sun_st
                      void *user);
 int atitude_gyro_main(int argc, char **argv, atitude_init_fn init, atitude_gyro_step_fn step,
                       void *user);
+/* Run a role of your own, the one `atitude run` names in $ATITUDE_ROLE;
+ * the same. It publishes no stream: the library says how far it has read,
+ * and the lockstep loop waits for it. */
+int atitude_monitor_main(int argc, char **argv, atitude_init_fn init,
+                         atitude_monitor_step_fn step, void *user);
 /* During init: the run's seed (for a component's own noise streams). */
 int atitude_seed(const atitude_ctx *ctx, uint64_t *seed);
 

@@ -23,7 +23,9 @@
 //! - [`atitude_horizon_main`], [`atitude_sun_main`]: the truth in, a sample
 //!   or an empty step marker out;
 //! - [`atitude_gyro_main`]: the truth in, the measured rate and the true
-//!   drift out.
+//!   drift out;
+//! - [`atitude_monitor_main`]: a role of the scenario's own, one stream in,
+//!   no stream out (the library says how far it has read).
 //!
 //! Not yet here (docs/c-api.md, "Not yet"): an entry point for the clock
 //! (the plant).
@@ -193,6 +195,17 @@ pub type atitude_gyro_step_fn = unsafe extern "C-unwind" fn(
     gyro_truth: *mut GyroTruth,
 ) -> c_int;
 
+/// The step of a role of your own (`atitude_monitor_main`): the topic's
+/// service name, one message of it (`size` bytes), 1 on the run's last.
+/// 0: go on; anything else stops the role.
+pub type atitude_monitor_step_fn = unsafe extern "C-unwind" fn(
+    user: *mut c_void,
+    topic: *const c_char,
+    msg: *const c_void,
+    size: usize,
+    last: c_int,
+) -> c_int;
+
 /// The C text of this API: the part of `include/atitude.h` after the
 /// messages.
 pub fn api() -> String {
@@ -279,6 +292,13 @@ typedef int (*atitude_horizon_step_fn)(void *user, const atitude_truth *truth,
 typedef int (*atitude_sun_step_fn)(void *user, const atitude_truth *truth, atitude_sun *sun);
 typedef int (*atitude_gyro_step_fn)(void *user, const atitude_truth *truth, atitude_gyro *gyro,
                                     atitude_gyro_truth *gyro_truth);
+/* A role of your own (the scenario's [roles.NAME] with `exec` and one
+ * stream in `reads`): every message of that stream, in order. `topic` is
+ * its service name (an ATITUDE_TOPIC_* value), `msg` the whole message
+ * (cast it to the topic's struct), `size` its size in bytes, `last` 1 on
+ * the run's last message. Returns 0, or anything else to stop the role. */
+typedef int (*atitude_monitor_step_fn)(void *user, const char *topic, const void *msg,
+                                       size_t size, int last);
 
 /* Run the estimator role: returns the process exit code (0 done, 1 failed,
  * 2 configuration error, 130 terminated). Once per process. */
@@ -294,6 +314,11 @@ int atitude_sun_main(int argc, char **argv, atitude_init_fn init, atitude_sun_st
                      void *user);
 int atitude_gyro_main(int argc, char **argv, atitude_init_fn init, atitude_gyro_step_fn step,
                       void *user);
+/* Run a role of your own, the one `atitude run` names in $ATITUDE_ROLE;
+ * the same. It publishes no stream: the library says how far it has read,
+ * and the lockstep loop waits for it. */
+int atitude_monitor_main(int argc, char **argv, atitude_init_fn init,
+                         atitude_monitor_step_fn step, void *user);
 /* During init: the run's seed (for a component's own noise streams). */
 int atitude_seed(const atitude_ctx *ctx, uint64_t *seed);
 
@@ -367,7 +392,7 @@ unsafe fn strings(argc: c_int, argv: *const *const c_char) -> Result<Vec<String>
 /// As [`strings`]; `init` is called with `user`.
 unsafe fn run<F>(
     entry: &str,
-    spec: &'static RoleSpec,
+    spec: Option<&'static RoleSpec>,
     argc: c_int,
     argv: *const *const c_char,
     init: Option<atitude_init_fn>,
@@ -397,10 +422,17 @@ unsafe fn run<F>(
         // held by statics, not leaked: a C program's leak checker sees none
         static NAME: OnceLock<String> = OnceLock::new();
         static ABOUT: OnceLock<String> = OnceLock::new();
-        let name = NAME.get_or_init(|| format!("atitude-{}", spec.name));
+        let name = NAME.get_or_init(|| match spec {
+            Some(spec) => format!("atitude-{}", spec.name),
+            None => "atitude-role".into(),
+        });
+        let about = ABOUT.get_or_init(|| match spec {
+            Some(spec) => role::about(spec),
+            None => role::OWN_ABOUT.into(),
+        });
         let cmd = CommonArgs::augment_args(clap::Command::new(name.as_str()))
             .version(env!("CARGO_PKG_VERSION"))
-            .about(ABOUT.get_or_init(|| role::about(spec)).as_str());
+            .about(about.as_str());
         let a = match cmd
             .try_get_matches_from(args)
             .and_then(|m| CommonArgs::from_arg_matches(&m))
@@ -413,6 +445,14 @@ unsafe fn run<F>(
                 } else {
                     exit::DONE
                 };
+            }
+        };
+        // a role of the scenario's own: its row is the scenario's
+        let spec = match spec.map_or_else(|| role::declared(&a), Ok) {
+            Ok(spec) => spec,
+            Err(e) => {
+                say!("{entry}: error: {}", exit::chain(&e));
+                return e.exit_code();
             }
         };
         role::run_with(spec, || {
@@ -505,27 +545,36 @@ pub unsafe extern "C" fn atitude_estimator_main(
     let spec = Role::Estimator.spec();
     // SAFETY: the caller's contract
     unsafe {
-        run(ENTRY, spec, argc, argv, init, step, user, |ctx, step| {
-            role::estimator_role_wire(ctx, |g, h, s, header| {
-                let mut e = Estimate::zeroed();
-                // SAFETY: the component's own function; every pointer is
-                // valid for the call
-                let rc = step(user, g, ptr(h), ptr(s), &mut e);
-                let k = g.header.step;
-                if rc != 0 {
-                    return Err(returned(spec.name, rc, k));
-                }
-                if let Some(what) = not_finite(&e) {
-                    return Err(component(
-                        spec.name,
-                        format!("the component's estimate of step {k} is not finite: {what}"),
-                    ));
-                }
-                e.header = header;
-                Ok(e)
-            })
-            .map(|_| ())
-        })
+        run(
+            ENTRY,
+            Some(spec),
+            argc,
+            argv,
+            init,
+            step,
+            user,
+            |ctx, step| {
+                role::estimator_role_wire(ctx, |g, h, s, header| {
+                    let mut e = Estimate::zeroed();
+                    // SAFETY: the component's own function; every pointer is
+                    // valid for the call
+                    let rc = step(user, g, ptr(h), ptr(s), &mut e);
+                    let k = g.header.step;
+                    if rc != 0 {
+                        return Err(returned(spec.name, rc, k));
+                    }
+                    if let Some(what) = not_finite(&e) {
+                        return Err(component(
+                            spec.name,
+                            format!("the component's estimate of step {k} is not finite: {what}"),
+                        ));
+                    }
+                    e.header = header;
+                    Ok(e)
+                })
+                .map(|_| ())
+            },
+        )
     }
 }
 
@@ -547,33 +596,42 @@ pub unsafe extern "C" fn atitude_controller_main(
     let spec = Role::Controller.spec();
     // SAFETY: the caller's contract
     unsafe {
-        run(ENTRY, spec, argc, argv, init, step, user, |ctx, step| {
-            role::try_relay_role::<Estimate, Output<Ipc, Command>>(ctx, |m, last| {
-                let mut c = Command::zeroed();
-                // SAFETY: the component's own function; both pointers are
-                // valid for the call
-                let rc = step(user, m, &mut c);
-                let k = m.header.step;
-                match rc {
-                    1 => {
-                        if let Some(i) = c.torque_b_nm.iter().position(|x| !x.is_finite()) {
-                            return Err(component(
-                                spec.name,
-                                format!(
-                                    "the component's command of step {k} is not finite: torque_b_nm[{i}] = {}",
-                                    c.torque_b_nm[i]
-                                ),
-                            ));
+        run(
+            ENTRY,
+            Some(spec),
+            argc,
+            argv,
+            init,
+            step,
+            user,
+            |ctx, step| {
+                role::try_relay_role::<Estimate, Output<Ipc, Command>>(ctx, |m, last| {
+                    let mut c = Command::zeroed();
+                    // SAFETY: the component's own function; both pointers are
+                    // valid for the call
+                    let rc = step(user, m, &mut c);
+                    let k = m.header.step;
+                    match rc {
+                        1 => {
+                            if let Some(i) = c.torque_b_nm.iter().position(|x| !x.is_finite()) {
+                                return Err(component(
+                                    spec.name,
+                                    format!(
+                                        "the component's command of step {k} is not finite: torque_b_nm[{i}] = {}",
+                                        c.torque_b_nm[i]
+                                    ),
+                                ));
+                            }
+                            c.header = role::answer(&m.header);
+                            Ok(Some(c))
                         }
-                        c.header = role::answer(&m.header);
-                        Ok(Some(c))
+                        0 if last => Ok(Some(role::marker(&m.header, true))),
+                        0 => Ok(None),
+                        rc => Err(returned(spec.name, rc, k)),
                     }
-                    0 if last => Ok(Some(role::marker(&m.header, true))),
-                    0 => Ok(None),
-                    rc => Err(returned(spec.name, rc, k)),
-                }
-            })
-        })
+                })
+            },
+        )
     }
 }
 
@@ -595,21 +653,30 @@ unsafe fn sensor<V: atitude_msgs::Message>(
     let spec = role.spec();
     // SAFETY: the caller's contract
     unsafe {
-        run(entry, spec, argc, argv, init, step, user, |ctx, step| {
-            role::try_relay_role::<Truth, Output<Ipc, V>>(ctx, |m, last| {
-                let mut v = V::zeroed();
-                // SAFETY: the component's own function; both pointers are
-                // valid for the call
-                match step(user, m, &mut v) {
-                    1 => {
-                        *v.header_mut() = role::answer(&m.header);
-                        Ok(Some(v))
+        run(
+            entry,
+            Some(spec),
+            argc,
+            argv,
+            init,
+            step,
+            user,
+            |ctx, step| {
+                role::try_relay_role::<Truth, Output<Ipc, V>>(ctx, |m, last| {
+                    let mut v = V::zeroed();
+                    // SAFETY: the component's own function; both pointers are
+                    // valid for the call
+                    match step(user, m, &mut v) {
+                        1 => {
+                            *v.header_mut() = role::answer(&m.header);
+                            Ok(Some(v))
+                        }
+                        0 => Ok(Some(role::marker(&m.header, last))),
+                        rc => Err(returned(spec.name, rc, m.header.step)),
                     }
-                    0 => Ok(Some(role::marker(&m.header, last))),
-                    rc => Err(returned(spec.name, rc, m.header.step)),
-                }
-            })
-        })
+                })
+            },
+        )
     }
 }
 
@@ -677,22 +744,84 @@ pub unsafe extern "C" fn atitude_gyro_main(
     let spec = Role::Gyro.spec();
     // SAFETY: the caller's contract
     unsafe {
-        run(ENTRY, spec, argc, argv, init, step, user, |ctx, step| {
-            role::try_relay_role::<Truth, (Output<Ipc, Gyro>, Output<Ipc, GyroTruth>)>(
-                ctx,
-                |m, _| {
-                    let (mut g, mut gt) = (Gyro::zeroed(), GyroTruth::zeroed());
-                    // SAFETY: the component's own function; every pointer
-                    // is valid for the call
-                    let rc = step(user, m, &mut g, &mut gt);
-                    if rc != 0 {
-                        return Err(returned(spec.name, rc, m.header.step));
-                    }
-                    g.header = role::answer(&m.header);
-                    gt.header = g.header;
-                    Ok((g, gt))
-                },
-            )
+        run(
+            ENTRY,
+            Some(spec),
+            argc,
+            argv,
+            init,
+            step,
+            user,
+            |ctx, step| {
+                role::try_relay_role::<Truth, (Output<Ipc, Gyro>, Output<Ipc, GyroTruth>)>(
+                    ctx,
+                    |m, _| {
+                        let (mut g, mut gt) = (Gyro::zeroed(), GyroTruth::zeroed());
+                        // SAFETY: the component's own function; every pointer
+                        // is valid for the call
+                        let rc = step(user, m, &mut g, &mut gt);
+                        if rc != 0 {
+                            return Err(returned(spec.name, rc, m.header.step));
+                        }
+                        g.header = role::answer(&m.header);
+                        gt.header = g.header;
+                        Ok((g, gt))
+                    },
+                )
+            },
+        )
+    }
+}
+
+/// Run a role of the scenario's own (`[roles.NAME]` with `exec` and
+/// `reads`, the name in `$ATITUDE_ROLE`) with a C step function that gets
+/// every message of the one stream it reads. Returns the process's exit
+/// code.
+///
+/// # Safety
+///
+/// As [`atitude_estimator_main`].
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn atitude_monitor_main(
+    argc: c_int,
+    argv: *const *const c_char,
+    init: Option<atitude_init_fn>,
+    step: Option<atitude_monitor_step_fn>,
+    user: *mut c_void,
+) -> c_int {
+    const ENTRY: &str = "atitude_monitor_main";
+    // the service names as C strings, made once
+    static NAMES: OnceLock<Vec<std::ffi::CString>> = OnceLock::new();
+    let names = NAMES.get_or_init(|| {
+        atitude_msgs::TopicId::ALL
+            .iter()
+            .map(|t| std::ffi::CString::new(t.name()).unwrap_or_default())
+            .collect()
+    });
+    // SAFETY: the caller's contract
+    unsafe {
+        run(ENTRY, None, argc, argv, init, step, user, |ctx, step| {
+            let role = ctx.role.name;
+            role::sink_role(ctx, |topic, bytes, last| {
+                let name = names[topic as usize].as_ptr();
+                // SAFETY: the component's own function; the pointers are
+                // valid for the call
+                let rc = step(
+                    user,
+                    name,
+                    bytes.as_ptr().cast(),
+                    bytes.len(),
+                    c_int::from(last),
+                );
+                if rc != 0 {
+                    let k = bytes
+                        .get(..std::mem::size_of::<atitude_msgs::Header>())
+                        .and_then(<atitude_msgs::Header as atitude_msgs::Layout>::from_bytes)
+                        .map_or(0, |h| h.step);
+                    return Err(returned(role, rc, k));
+                }
+                Ok(())
+            })
         })
     }
 }

@@ -6,7 +6,6 @@
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use atitude_msgs::LOOP;
 use atitude_scenario::Scenario;
 use atitude_sim::campaign::{
     Campaign, CampaignState, InProcess, RunOne, RunRow, finish, run_state,
@@ -29,10 +28,11 @@ impl RunOne for MultiProcess {
         if self.interrupted.load(Ordering::Relaxed) {
             return Err("not started: the campaign was interrupted".into());
         }
-        check_scheduling(sc, &sc.roles_on(&LOOP, None)).map_err(|e| e.to_string())?;
+        let graph = sc.graph().map_err(|e| e.to_string())?;
+        check_scheduling(sc, &sc.roles_on(&graph, None)).map_err(|e| e.to_string())?;
         let dir = self.dir.join(format!("run-{index:04}"));
         let opts = Options {
-            graph: &LOOP,
+            graph: &graph,
             host: None,
             progress: false,
             live: None,

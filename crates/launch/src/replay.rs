@@ -301,6 +301,7 @@ fn drive(
             Some(Feed::Progress) => {
                 signals.progress = Some((Output::open(&node, 1)?, sc.n_steps()));
             }
+            Some(Feed::Nothing) => {}
             None => bail!(
                 "role `{}` reads `{t}`, which a replay cannot feed",
                 spec.name

@@ -155,7 +155,7 @@ pub fn run_observed(
     }
     let t0 = Instant::now();
     let deadline = sc.runtime.run_timeout_s.map(Duration::from_secs_f64);
-    let (report, hung_notes, restarts, loop_at) = {
+    let (report, hung_notes, restarts, loop_at, read) = {
         let mut session = Session::new(graph, sc, names, &dom, opts.progress, &mut say);
         let report = supervisor::run(&specs, deadline, Duration::from_secs(2), &mut session);
         session.bar.finish();
@@ -171,6 +171,7 @@ pub fn run_observed(
             std::mem::take(&mut session.hung_notes),
             restarts,
             loop_at,
+            std::mem::take(&mut session.read),
         )
     };
     // the summary and the report are not the loop's: back to every CPU
@@ -224,7 +225,19 @@ pub fn run_observed(
     if let Some((role, e)) = &report.first_failure {
         return Ok(Outcome::Failed {
             role: role.clone(),
-            message: failure(graph, &rd, &report, role, e, &hung_notes, opts.host),
+            message: failure(
+                graph,
+                &rd,
+                &report,
+                (role, e),
+                &hung_notes,
+                opts.host,
+                Sinks {
+                    read: &read,
+                    lag: (sc.clock == Clock::Lockstep)
+                        .then(|| sc.runtime.recorder_lag_periods * sc.ctl_steps()),
+                },
+            ),
         });
     }
     if report.timed_out {
@@ -529,10 +542,10 @@ fn failure(
     graph: &Graph,
     rd: &RunDir,
     report: &Report,
-    role: &str,
-    e: &Exit,
+    (role, e): (&str, &Exit),
     hung_notes: &[(String, String)],
     host: Option<&str>,
+    sinks: Sinks<'_>,
 ) -> String {
     let detail = last_error(&rd.process_log(role)).unwrap_or_default();
     let mut message = match host {
@@ -546,11 +559,56 @@ fn failure(
     if let Some((_, why)) = hung_notes.iter().rev().find(|(r, _)| r == role) {
         message += &format!("\n  {why}; the launcher killed it");
     }
-    if let Some(stall) = stalled(graph, rd, &report.exits, role) {
+    if let Some(stall) = stalled(graph, rd, &report.exits, role)
+        .or_else(|| sink_stalled(graph, rd, &report.exits, role, &sinks))
+    {
         message += &format!("\n  {stall}");
     }
     message += &format!("\n  process logs: {}", rd.logs().display());
     message
+}
+
+/// How far the roles that publish no stream had read ([`Session::read`]),
+/// and the lag the lockstep clock allows them (`None` in realtime, where
+/// nobody waits for them).
+struct Sinks<'a> {
+    read: &'a std::collections::BTreeMap<String, u64>,
+    lag: Option<u64>,
+}
+
+/// Where the lockstep loop stalled when no stream lags (every stream stops
+/// at the same step): at a role that publishes no stream, still running,
+/// that had read less than the clock waits for.
+fn sink_stalled(
+    graph: &Graph,
+    rd: &RunDir,
+    exits: &[(String, Exit)],
+    failed: &str,
+    sinks: &Sinks<'_>,
+) -> Option<String> {
+    let lag = sinks.lag?;
+    let contents = atitude_runtime::log::read(&rd.log()).ok()?;
+    let truth = contents
+        .records
+        .iter()
+        .filter(|r| r.topic == atitude_msgs::TopicId::Truth)
+        .map(|r| Record::header(r).step)
+        .max()?;
+    graph.sinks().find_map(|s| {
+        let alive = exits
+            .iter()
+            .any(|(r, e)| r == s.name && matches!(e, Exit::Stopped(_)));
+        let read = sinks.read.get(s.name).copied();
+        let behind = read.is_none_or(|r| r + lag < truth);
+        (alive && s.name != failed && behind && truth >= lag).then(|| {
+            let had = read.map_or("nothing".to_string(), |r| format!("to step {r}"));
+            format!(
+                "the loop stalled at `{}`: it was still running but had read {had} (its `{}`), and the lockstep loop waits for it at step {truth} (it had stopped answering)",
+                s.name,
+                atitude_msgs::TopicId::Consumed
+            )
+        })
+    })
 }
 
 /// The last error line of a process log.

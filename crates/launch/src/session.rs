@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use atitude_model::faults::{Fault, topic_delays};
 use atitude_msgs::graph::{BRIDGE, Graph, Kind, Rate, Visit};
-use atitude_msgs::{FLAG_FLUSHED, FLAG_LAST, Message, Progress, TopicId};
+use atitude_msgs::{Consumed, FLAG_FLUSHED, FLAG_LAST, Message, Progress, TopicId};
 use atitude_runtime::domain::Domain;
 use atitude_runtime::port::{Check, Input};
 use atitude_runtime::role::Ipc;
@@ -147,6 +147,11 @@ pub struct Session<'s> {
     dom: Domain,
     realtime: bool,
     progress_in: Option<Input<Ipc, Progress>>,
+    /// Lockstep: how far each role that publishes no stream has read.
+    consumed_in: Option<Input<Ipc, Consumed>>,
+    /// The last step each role that publishes no stream said it had read
+    /// (lockstep), for naming one that stalled the loop.
+    pub read: std::collections::BTreeMap<String, u64>,
     taps: Vec<Box<dyn Tap>>,
     watchdog: Watchdog,
     /// After the first last-of-run message, every role has this long to
@@ -193,6 +198,13 @@ impl<'s> Session<'s> {
             .as_ref()
             .and_then(|n| Input::<Ipc, Progress>::open(n, 1, Check::Any).ok());
         let realtime = sc.clock == Clock::Realtime;
+        let consumed_in = match (&node, graph.sinks().next()) {
+            (Some(n), Some(_)) if !realtime => {
+                Input::<Ipc, Consumed>::open(n, atitude_runtime::role::queue_steps(sc), Check::Any)
+                    .ok()
+            }
+            _ => None,
+        };
         let after =
             Duration::from_secs_f64(sc.runtime.timeout_s / 2.0).max(Duration::from_millis(500));
         let (watchdog, delays) = watchdog_for(graph, sc, after);
@@ -252,6 +264,8 @@ impl<'s> Session<'s> {
             dom: dom.clone(),
             realtime,
             progress_in,
+            consumed_in,
+            read: std::collections::BTreeMap::new(),
             taps,
             watchdog,
             exit_within: Duration::from_secs_f64(sc.runtime.timeout_s).max(Duration::from_secs(5))
@@ -279,6 +293,13 @@ impl<'s> Session<'s> {
 
     /// The recorder's progress: the bar, the watchdog, the faults' clock.
     fn follow_progress(&mut self) {
+        if let Some(c) = self.consumed_in.as_mut() {
+            let _ = c.drain();
+            while let Some(m) = c.pop() {
+                let role = atitude_runtime::role::role_text(&m.role);
+                self.read.insert(role, m.header.step);
+            }
+        }
         let Some(p) = self.progress_in.as_mut() else {
             return;
         };

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use atitude_msgs::graph::{BRIDGE, Graph, Kind, RoleSpec};
 use atitude_runtime::domain::{DOMAIN_ENV, Domain};
 use atitude_runtime::role::rejoin::REJOIN_ENV;
-use atitude_runtime::role::{ROLE_ENV, ROLES_ENV};
+use atitude_runtime::role::{ROLE_ENV, ROLES_ENV, SINKS_ENV};
 use atitude_scenario::{Clock, OnFailure, Scenario};
 
 use crate::rundir::RunDir;
@@ -108,9 +108,11 @@ pub fn process_specs(
         ]);
     };
     let awaited: Vec<&str> = graph.awaited().map(|r| r.name).collect();
+    let sinks: Vec<&str> = graph.sinks().map(|r| r.name).collect();
     let env = [
         (DOMAIN_ENV.to_string(), dom.name().to_string()),
         (ROLES_ENV.to_string(), awaited.join(",")),
+        (SINKS_ENV.to_string(), sinks.join(",")),
     ];
     // a role restarted in lockstep rebuilds its state from the log
     let restart_env = match sc.clock {

@@ -14,7 +14,9 @@
 use std::borrow::Cow;
 
 use crate::Message;
-use crate::{Command, Estimate, Gyro, GyroTruth, Header, Horizon, Progress, Ready, Sun, Truth};
+use crate::{
+    Command, Consumed, Estimate, Gyro, GyroTruth, Header, Horizon, Progress, Ready, Sun, Truth,
+};
 
 /// The first part of every topic's service name (`atitude/truth`), and of
 /// the Zenoh keys of a run that spans hosts.
@@ -226,6 +228,11 @@ topics! {
         name: "atitude/progress", rate: Rate::Signal, max_publishers: 12, max_subscribers: 12,
         history: 1, depth: Depth::Fixed(4),
     }
+    /// How far a role that publishes no stream has read (the lockstep clock waits for it).
+    Consumed => Consumed {
+        name: "atitude/consumed", rate: Rate::Signal, max_publishers: 12, max_subscribers: 4,
+        history: 0, depth: Depth::Periods(3),
+    }
 }
 
 impl TopicId {
@@ -405,7 +412,7 @@ roles! {
     /// disturbances, orbit, Sun; owns simulated time.
     Plant {
         name: "plant", kind: Kind::Clock,
-        reads: &[(T::Command, Drives), (T::Progress, Sampled), (T::Ready, Sampled)],
+        reads: &[(T::Command, Drives), (T::Progress, Sampled), (T::Ready, Sampled), (T::Consumed, Sampled)],
         publishes: &[T::Truth],
         restartable: false, exit_code: 4, priority_below: Some(0),
     }
@@ -591,6 +598,15 @@ impl Graph {
             .collect()
     }
 
+    /// The roles that publish no stream but say how far they have read
+    /// (`consumed`): the lockstep clock holds back for each of them, as for
+    /// the recorder.
+    pub fn sinks(&self) -> impl Iterator<Item = &RoleSpec> {
+        self.roles
+            .iter()
+            .filter(|r| r.kind == Kind::Loop && r.publishes_topic(TopicId::Consumed))
+    }
+
     /// The roles the clock waits for at start-up (those that announce).
     pub fn awaited(&self) -> impl Iterator<Item = &RoleSpec> {
         self.roles.iter().filter(|r| r.announces())
@@ -631,7 +647,22 @@ impl Graph {
                     r.name, r.exit_code, BRIDGE.exit_code
                 ));
             }
-            for (t, _) in r.reads {
+            // a role that answers its inputs with no stream of its own
+            // would not hold the lockstep clock back: it would be overrun
+            let stream = |t: TopicId| t.spec().rate != Rate::Signal;
+            if r.kind == Kind::Loop
+                && r.drives().any(stream)
+                && !r.publishes.iter().copied().any(stream)
+                && !r.publishes_topic(TopicId::Consumed)
+            {
+                return Err(format!(
+                    "role `{}` publishes no stream: it must publish `{}`, or the lockstep loop runs ahead of it and overwrites what it has not read",
+                    r.name,
+                    TopicId::Consumed
+                ));
+            }
+            // (nobody may say `consumed`: a graph without sinks)
+            for (t, _) in r.reads.iter().filter(|(t, _)| *t != TopicId::Consumed) {
                 if self.publishers(*t).next().is_none() {
                     return Err(format!(
                         "role `{}` reads `{t}`, which nobody publishes",
@@ -665,6 +696,9 @@ pub enum Feed {
     Announce,
     /// The recorder's progress at the last step: nothing holds the role back.
     Progress,
+    /// Nothing: a replay runs no role that publishes no stream, so nobody
+    /// holds the role back.
+    Nothing,
 }
 
 impl Graph {
@@ -677,6 +711,7 @@ impl Graph {
         match topic {
             TopicId::Ready => Some(Feed::Announce),
             TopicId::Progress => Some(Feed::Progress),
+            TopicId::Consumed => Some(Feed::Nothing),
             _ => None,
         }
     }
@@ -736,9 +771,35 @@ mod tests {
         let code = LOOP.clone().with(RoleSpec {
             exit_code: 10,
             name: "monitor",
-            publishes: &[],
+            publishes: &[TopicId::Consumed],
             ..*Role::Gyro.spec()
         });
         assert!(code.check().unwrap_err().contains("exit code 10 is taken"));
+        // a role that reads the loop and publishes no stream must say how
+        // far it has read, or lockstep overruns it
+        let sink = RoleSpec {
+            exit_code: 11,
+            name: "monitor",
+            publishes: &[TopicId::Ready],
+            ..*Role::Gyro.spec()
+        };
+        let silent = LOOP.clone().with(sink);
+        assert!(
+            silent.check().unwrap_err().starts_with(
+                "role `monitor` publishes no stream: it must publish `atitude/consumed`"
+            ),
+            "{:?}",
+            silent.check()
+        );
+        let said = LOOP.clone().with(RoleSpec {
+            publishes: &[TopicId::Consumed, TopicId::Ready],
+            ..sink
+        });
+        said.check().expect("a sink that says how far it has read");
+        assert_eq!(
+            said.sinks().map(|r| r.name).collect::<Vec<_>>(),
+            ["monitor"]
+        );
+        assert_eq!(LOOP.sinks().count(), 0);
     }
 }

@@ -244,6 +244,16 @@ messages! {
         /// Messages written so far.
         records: u64 => "1",
     }
+
+    /// How far a role that publishes no stream (a monitor) has read: every
+    /// input that drives it, up to `header.step` (topic `consumed`). The
+    /// lockstep clock runs at most `runtime.recorder_lag_periods` ahead of
+    /// it, as of the recorder, so that it loses nothing however late it is
+    /// scheduled.
+    Consumed = "atitude::Consumed.v1" {
+        /// Role name, NUL-padded ASCII.
+        role: [u8; 16] => "ascii",
+    }
 }
 
 // SAFETY: #[repr(C)], five u64 and two u32 (the second explicit padding):
@@ -608,6 +618,7 @@ mod tests {
                 ("Command", 48 + 56),
                 ("Ready", 48 + 24),
                 ("Progress", 56),
+                ("Consumed", 48 + 16),
             ]
         );
         assert_eq!(core::mem::size_of::<Header>(), 48);

@@ -199,3 +199,13 @@ pub fn header(k: u64, t_ns: u64, origin_mono_ns: u64, flags: u32) -> Header {
         ..Header::default()
     }
 }
+
+/// A role name as the NUL-padded field of `ready` and `consumed` (cut at
+/// 16 bytes).
+pub fn role_field(name: &str) -> [u8; 16] {
+    let mut f = [0u8; 16];
+    for (i, b) in name.bytes().take(f.len()).enumerate() {
+        f[i] = b;
+    }
+    f
+}

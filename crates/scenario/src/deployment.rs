@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use atitude_model::faults::Fault;
 use atitude_model::params::ParamError;
 use atitude_msgs::TopicId;
-use atitude_msgs::graph::{BRIDGE, Graph, Kind, RoleSpec};
+use atitude_msgs::graph::{BRIDGE, Graph, Kind, LOOP, Rate, RoleSpec, Use, VIEWER};
 use serde::{Deserialize, Serialize};
 
 use crate::{Scenario, bad};
@@ -18,6 +18,41 @@ use crate::{Scenario, bad};
 /// watchdog names a role silent for max(timeout_s / 2, 0.5 s) and restarts
 /// it, which must come before the readers' own time-out.
 pub const MIN_REALTIME_TIMEOUT_S: f64 = 1.0;
+
+/// The exit code of `atitude run` when the first role a scenario declares
+/// of its own fails; the next one has the next code, and so on.
+pub const OWN_EXIT_CODES: u8 = 20;
+
+/// The graph row of a role a scenario declares ([`Scenario::graph`]). Rows
+/// are made once per name, inputs and exit code, and kept for the process
+/// (a row holds `'static` text, as the shipped ones do).
+fn own_role(name: &str, reads: &[TopicId], exit_code: u8) -> &'static RoleSpec {
+    static MADE: std::sync::Mutex<Vec<&'static RoleSpec>> = std::sync::Mutex::new(Vec::new());
+    let mut made = MADE.lock().unwrap_or_else(|e| e.into_inner());
+    let same = |r: &&&RoleSpec| {
+        r.name == name && r.exit_code == exit_code && r.drives().eq(reads.iter().copied())
+    };
+    if let Some(r) = made.iter().find(same) {
+        return r;
+    }
+    let row: &'static RoleSpec = Box::leak(Box::new(RoleSpec {
+        name: Box::leak(name.to_owned().into_boxed_str()),
+        doc: "A role of the scenario's own (`[roles.NAME]` with `reads`): driven by the streams it reads; publishes how far it has read.",
+        kind: Kind::Loop,
+        reads: Box::leak(
+            reads
+                .iter()
+                .map(|t| (*t, Use::Drives))
+                .collect::<Box<[_]>>(),
+        ),
+        publishes: &[TopicId::Consumed, TopicId::Ready],
+        restartable: true,
+        exit_code,
+        priority_below: None,
+    }));
+    made.push(row);
+    row
+}
 
 /// Which clock drives the loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -108,6 +143,11 @@ pub struct RoleCfg {
     pub on_failure: OnFailure,
     /// With `on_failure = "restart"`: restarts allowed before the run stops.
     pub max_restarts: u32,
+    /// A role of your own (a name that is not a shipped role): the streams
+    /// that drive it, by short name (`["estimate"]`). It publishes no stream:
+    /// it says how far it has read (`consumed`), and the lockstep loop holds
+    /// back for it ([`Scenario::graph`]).
+    pub reads: Vec<String>,
 }
 
 impl Default for RoleCfg {
@@ -117,6 +157,7 @@ impl Default for RoleCfg {
             args: Vec::new(),
             on_failure: OnFailure::Stop,
             max_restarts: 3,
+            reads: Vec::new(),
         }
     }
 }
@@ -260,6 +301,91 @@ impl Scenario {
             .iter()
             .filter(|r| host.is_none() || self.host_of(r.name) == host)
             .collect()
+    }
+
+    /// The loop this scenario runs: the shipped roles ([`LOOP`]), then the
+    /// roles of its own that `[roles.NAME]` declares with `reads` and
+    /// `exec`, in name order, with exit codes from [`OWN_EXIT_CODES`] on.
+    /// Such a role is driven by the streams it reads and publishes no stream:
+    /// it says how far it has read (`consumed`, which holds the lockstep
+    /// clock back for it), and announces itself.
+    pub fn graph(&self) -> Result<Graph, ParamError> {
+        let mut graph = LOOP;
+        for r in self.own_roles()? {
+            graph = graph.with(*r);
+        }
+        graph.check().map_err(|e| bad("roles", String::new(), &e))?;
+        Ok(graph)
+    }
+
+    /// The row of the role of its own that this scenario declares as
+    /// `name`, if it does ([`Scenario::graph`]).
+    pub fn own_role(&self, name: &str) -> Result<Option<&'static RoleSpec>, ParamError> {
+        Ok(self.own_roles()?.into_iter().find(|r| r.name == name))
+    }
+
+    /// The rows of the roles of its own that this scenario declares.
+    fn own_roles(&self) -> Result<Vec<&'static RoleSpec>, ParamError> {
+        let mut rows = Vec::new();
+        let streams: Vec<&str> = TopicId::ALL
+            .iter()
+            .filter(|t| t.spec().rate != Rate::Signal)
+            .map(|t| t.short())
+            .collect();
+        let mut own = 0u8;
+        for (name, cfg) in &self.roles {
+            let key = |k: &str| format!("roles.{name}.{k}");
+            let shipped = LOOP.role(name).is_some() || name == VIEWER.name;
+            if shipped || cfg.reads.is_empty() {
+                if shipped && !cfg.reads.is_empty() {
+                    return Err(bad(
+                        &key("reads"),
+                        format!("{:?}", cfg.reads),
+                        "the inputs of a shipped role are the loop's; `reads` declares a role of your own, under a name of your own",
+                    ));
+                }
+                continue;
+            }
+            if name.is_empty()
+                || name.len() > 16
+                || name == BRIDGE.name
+                || !name
+                    .bytes()
+                    .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_' || b == b'-')
+            {
+                return Err(bad(
+                    &format!("roles.{name}"),
+                    name.clone(),
+                    "a role of your own is named with 1 to 16 of a-z, 0-9, _ and - (the `ready` message carries 16 bytes), and not `bridge`",
+                ));
+            }
+            if cfg.exec.is_none() {
+                return Err(bad(
+                    &key("exec"),
+                    String::new(),
+                    "a role of your own needs its program: `exec = \"path/to/it\"` (relative to the scenario file)",
+                ));
+            }
+            let mut reads = Vec::new();
+            for r in &cfg.reads {
+                match TopicId::from_name(r).filter(|t| t.spec().rate != Rate::Signal) {
+                    Some(t) if !reads.contains(&t) => reads.push(t),
+                    Some(_) => {
+                        return Err(bad(&key("reads"), r.clone(), "named twice"));
+                    }
+                    None => {
+                        return Err(bad(
+                            &key("reads"),
+                            r.clone(),
+                            &format!("not a stream of the loop ({})", streams.join(", ")),
+                        ));
+                    }
+                }
+            }
+            rows.push(own_role(name, &reads, OWN_EXIT_CODES.saturating_add(own)));
+            own = own.saturating_add(1);
+        }
+        Ok(rows)
     }
 
     /// The deployment against `graph`: process faults, `[runtime]`,
@@ -440,7 +566,9 @@ impl Scenario {
                 return Err(bad(
                     &format!("roles.{r}"),
                     r.clone(),
-                    &format!("unknown role; roles are {names}"),
+                    &format!(
+                        "unknown role; roles are {names} (a role of your own names its program and the streams it reads: `exec = \"...\"`, `reads = [\"estimate\"]`)"
+                    ),
                 ));
             };
             if role.on_failure == OnFailure::Restart {
@@ -650,6 +778,64 @@ mod tests {
     use atitude_msgs::{LOOP, Role};
 
     const TWO_HOSTS: &str = "[hosts.sim]\nroles = [\"recorder\", \"plant\", \"gyro\", \"horizon\", \"sun\"]\nlisten = [\"tcp/127.0.0.1:7447\"]\n[hosts.fsw]\nroles = [\"estimator\", \"controller\"]\nconnect = [\"tcp/127.0.0.1:7447\"]\n";
+
+    /// A role of your own: declared by `exec` and `reads`, appended to the
+    /// graph with its exit code, a sink the lockstep clock waits for; and
+    /// each wrong declaration named by its key.
+    #[test]
+    fn a_role_of_your_own_is_declared_in_the_scenario() {
+        let own = "[roles.watch]\nexec = \"watch\"\nreads = [\"estimate\", \"command\"]\n[roles.alarm]\nexec = \"alarm\"\nreads = [\"sun\"]\n";
+        let s = parse(own).unwrap();
+        let g = s.graph().unwrap();
+        assert_eq!(g.roles().len(), LOOP.roles().len() + 2);
+        let watch = g.role("watch").unwrap();
+        assert_eq!(
+            watch.drives().collect::<Vec<_>>(),
+            [TopicId::Estimate, TopicId::Command]
+        );
+        assert_eq!(watch.publishes, [TopicId::Consumed, TopicId::Ready]);
+        // in name order: alarm first
+        assert_eq!(g.role("alarm").unwrap().exit_code, OWN_EXIT_CODES);
+        assert_eq!(watch.exit_code, OWN_EXIT_CODES + 1);
+        assert_eq!(
+            g.sinks().map(|r| r.name).collect::<Vec<_>>(),
+            ["alarm", "watch"]
+        );
+        assert!(g.awaited().any(|r| r.name == "watch"));
+        assert_eq!(
+            s.own_role("watch").unwrap(),
+            Some(s.own_role("watch").unwrap().unwrap())
+        );
+        assert_eq!(s.own_role("gyro").unwrap(), None);
+        // a fault may name it
+        parse(&format!(
+            "{own}[[faults]]\nkind = \"kill\"\nrole = \"watch\"\nat_s = 10.0\n"
+        ))
+        .unwrap();
+        let err = |text: &str| match parse(text) {
+            Err(ScenarioError::Value { source, .. }) => (source.key, source.reason),
+            other => panic!("{other:?}"),
+        };
+        let (key, why) = err("[roles.gyro]\nreads = [\"truth\"]\n");
+        assert_eq!(key, "roles.gyro.reads");
+        assert!(why.contains("shipped role"), "{why}");
+        let (key, why) = err("[roles.watch]\nexec = \"w\"\nreads = [\"ready\"]\n");
+        assert_eq!(key, "roles.watch.reads");
+        assert!(
+            why.starts_with("not a stream of the loop (truth, gyro,"),
+            "{why}"
+        );
+        let (key, _) = err("[roles.watch]\nexec = \"w\"\nreads = [\"sun\", \"sun\"]\n");
+        assert_eq!(key, "roles.watch.reads");
+        let (key, why) = err("[roles.watch]\nreads = [\"sun\"]\n");
+        assert_eq!(key, "roles.watch.exec");
+        assert!(why.contains("needs its program"), "{why}");
+        let (key, _) = err("[roles.Watch]\nexec = \"w\"\nreads = [\"sun\"]\n");
+        assert_eq!(key, "roles.Watch");
+        let (key, why) = err("[roles.watch]\nexec = \"w\"\n");
+        assert_eq!(key, "roles.watch");
+        assert!(why.contains("`reads = [\"estimate\"]`"), "{why}");
+    }
 
     #[test]
     fn the_topics_that_cross_follow_the_roles() {

@@ -22,7 +22,9 @@ pub mod deployment;
 pub mod physics;
 pub mod summary;
 
-pub use deployment::{BridgeCfg, Clock, Crossing, Host, OnFailure, RoleCfg, RuntimeCfg};
+pub use deployment::{
+    BridgeCfg, Clock, Crossing, Host, OWN_EXIT_CODES, OnFailure, RoleCfg, RuntimeCfg,
+};
 pub use physics::OpenLoop;
 pub use summary::SummaryCfg;
 
@@ -149,11 +151,12 @@ impl Scenario {
     }
 
     /// Check every value: the physics and the statistics settings, then
-    /// the deployment against the shipped loop's graph.
+    /// the deployment against the loop's graph (the shipped roles and the
+    /// scenario's own, [`Scenario::graph`]).
     pub fn validate(&self) -> Result<(), ParamError> {
         self.validate_physics()?;
         self.summary.validate()?;
-        self.validate_deployment(&atitude_msgs::LOOP)
+        self.validate_deployment(&self.graph()?)
     }
 
     /// Override the seed, duration.

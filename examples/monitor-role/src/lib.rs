@@ -13,13 +13,14 @@ use atitude_msgs::TopicId;
 use atitude_msgs::graph::{Kind, RoleSpec, Use};
 
 /// The monitor's row of the graph: it reads the estimate, which drives it,
-/// and publishes nothing but its announcement.
+/// and publishes no stream: only how far it has read (`consumed`, which
+/// holds the lockstep clock back for it) and its announcement.
 pub const MONITOR: RoleSpec = RoleSpec {
     name: "monitor",
     doc: "An attitude monitor: counts the steps whose estimated pointing is beyond a limit.",
     kind: Kind::Loop,
     reads: &[(TopicId::Estimate, Use::Drives)],
-    publishes: &[TopicId::Ready],
+    publishes: &[TopicId::Consumed, TopicId::Ready],
     restartable: true,
     exit_code: 11,
     priority_below: None,

@@ -3,23 +3,24 @@
 //! then drives the loop:
 //!
 //! - [`lockstep`]: publish the truth of step k; at control instants wait
-//!   for the command of step k, and for the recorder to be within its lag,
-//!   then integrate to k+1;
+//!   for the command of step k, and for the recorder and every role that
+//!   publishes no stream (a monitor) to be within their lag, then integrate
+//!   to k+1;
 //! - [`realtime`]: tick k at `t0 + k·δt/pace` on CLOCK_MONOTONIC, publish
 //!   the truth, take the latest command (zero-order hold), integrate; never
 //!   wait for anyone.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use atitude_model::plant::PlantModel;
 use atitude_msgs::graph::LOOP;
-use atitude_msgs::{Command, FLAG_EMPTY, FLAG_LAST, Message, Progress, Ready, Truth};
+use atitude_msgs::{Command, Consumed, FLAG_EMPTY, FLAG_LAST, Message, Progress, Ready, Truth};
 use iceoryx2::prelude::*;
 
-use super::{Ctx, Ipc, ROLES_ENV, RoleError, ready_role};
+use super::{Ctx, Ipc, ROLES_ENV, RoleError, SINKS_ENV, ready_role, role_text};
 use crate::convert::{Wire, header};
 use crate::cycle::{Flow, RunError, cycle};
 use crate::monotonic_ns;
@@ -40,6 +41,8 @@ pub fn run(ctx: &Ctx, plant: PlantModel) -> Result<PlantModel, RoleError> {
             progress: ctx.input::<Progress>(Check::Any)?,
             l_cmd: ctx.listener::<Command>()?,
             l_prog: ctx.listener::<Progress>()?,
+            consumed: ctx.input::<Consumed>(Check::Any)?,
+            l_consumed: ctx.listener::<Consumed>()?,
         }))
     };
     match (ctx.rejoin()?, &mut ports) {
@@ -80,6 +83,20 @@ pub fn awaited() -> BTreeSet<String> {
     match std::env::var(ROLES_ENV) {
         Ok(list) if !list.is_empty() => list.split(',').map(str::to_string).collect(),
         _ => LOOP.awaited().map(|r| r.name.to_string()).collect(),
+    }
+}
+
+/// The roles that publish no stream, whose `consumed` the lockstep clock
+/// waits for: those the launcher names in [`SINKS_ENV`], else those of the
+/// shipped loop (none).
+pub fn sinks() -> BTreeSet<String> {
+    match std::env::var(SINKS_ENV) {
+        Ok(list) => list
+            .split(',')
+            .filter(|s| !s.is_empty())
+            .map(str::to_string)
+            .collect(),
+        Err(_) => LOOP.sinks().map(|r| r.name.to_string()).collect(),
     }
 }
 
@@ -154,10 +171,13 @@ struct LockstepPorts {
     progress: Input<Ipc, Progress>,
     l_cmd: iceoryx2::port::listener::Listener<Ipc>,
     l_prog: iceoryx2::port::listener::Listener<Ipc>,
+    consumed: Input<Ipc, Consumed>,
+    l_consumed: iceoryx2::port::listener::Listener<Ipc>,
 }
 
 /// Lockstep: publish truth k; at control instants wait for the command of
-/// step k and for the recorder; integrate to k+1.
+/// step k, for the recorder and for every sink ([`sinks`]); integrate to
+/// k+1.
 fn lockstep(
     ctx: &Ctx,
     mut plant: PlantModel,
@@ -169,6 +189,8 @@ fn lockstep(
         progress: mut progress_in,
         l_cmd,
         l_prog,
+        consumed: mut consumed_in,
+        l_consumed,
     } = ports;
     let n = ctx.n_steps;
     let ctl = ctx.sc.ctl_steps();
@@ -178,12 +200,20 @@ fn lockstep(
     let mut published = false;
     let mut have_cmd = false;
     let mut recorded: Option<u64> = None;
-    cycle(&ctx.cfg, &[&l_cmd, &l_prog], || {
+    // how far each sink has read (none yet: it waits for every one)
+    let mut read: BTreeMap<String, Option<u64>> = sinks().into_iter().map(|r| (r, None)).collect();
+    let done = cycle(&ctx.cfg, &[&l_cmd, &l_prog, &l_consumed], || {
         let mut progressed = false;
         progressed |= cmd_in.drain().map_err(|e| ctx.port(e))? > 0;
         progress_in.drain().map_err(|e| ctx.port(e))?;
         while let Some(pr) = progress_in.pop() {
             recorded = Some(pr.header.step);
+        }
+        consumed_in.drain().map_err(|e| ctx.port(e))?;
+        while let Some(c) = consumed_in.pop() {
+            if let Some(r) = read.get_mut(&role_text(&c.role)) {
+                *r = Some(c.header.step);
+            }
         }
         loop {
             let k = plant.k();
@@ -235,13 +265,46 @@ fn lockstep(
                         progressed,
                     });
                 }
+                if k >= lag && read.values().any(|r| r.is_none_or(|r| r < k - lag)) {
+                    truth_out.flush().map_err(|e| ctx.port(e))?;
+                    return Ok(Flow::Wait {
+                        topic: Consumed::TOPIC,
+                        step: k - lag,
+                        progressed,
+                    });
+                }
             }
             plant.step(&held);
             published = false;
             have_cmd = false;
         }
-    })?;
-    Ok(plant)
+    });
+    match done {
+        // name the sinks that hold the loop, and how far they had read
+        Err(RunError::Timeout {
+            topic,
+            step,
+            waited_s,
+            ..
+        }) if topic == Consumed::TOPIC => {
+            let behind: Vec<String> = read
+                .iter()
+                .filter(|(_, r)| r.is_none_or(|r| r < step))
+                .map(|(name, r)| match r {
+                    Some(r) => format!("`{name}` had read to step {r}"),
+                    None => format!("`{name}` had read nothing"),
+                })
+                .collect();
+            Err(ctx.fail(format!(
+                "the loop waits for the roles that publish no stream to read step {step}, and {} (no `{}` within {waited_s:.1} s: is it alive?)",
+                behind.join(", "),
+                Consumed::TOPIC
+            ))
+            .into())
+        }
+        Err(e) => Err(e.into()),
+        Ok(()) => Ok(plant),
+    }
 }
 
 /// The command in force and where it came from.

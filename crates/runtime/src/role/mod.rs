@@ -25,7 +25,7 @@ use std::time::Duration;
 use atitude_model::faults::topic_delays;
 use atitude_model::params::ParamError;
 use atitude_model::types::Truth as TruthV;
-use atitude_msgs::graph::{Kind, RoleSpec};
+use atitude_msgs::graph::{Kind, LOOP, RoleSpec};
 use atitude_msgs::{Message, Ready, TopicId};
 use atitude_scenario::{Clock, Scenario, ScenarioError};
 use iceoryx2::port::listener::Listener;
@@ -54,6 +54,13 @@ pub type Ipc = ipc::Service;
 /// barrier: the roles of the graph it runs, which may be more than the
 /// shipped loop's.
 pub const ROLES_ENV: &str = "ATITUDE_ROLES";
+
+/// Environment variable in which the launcher names the roles of the run
+/// that publish no stream (comma-separated, [`Graph::sinks`]): the lockstep
+/// clock holds back for how far each has read (`consumed`).
+///
+/// [`Graph::sinks`]: atitude_msgs::graph::Graph::sinks
+pub const SINKS_ENV: &str = "ATITUDE_SINKS";
 
 /// Environment variable in which the launcher tells each process the role
 /// it starts it for: a program that plays another role (a swapped
@@ -200,9 +207,17 @@ pub fn setup(role: &'static RoleSpec, a: &CommonArgs) -> Result<Ctx, RoleError> 
     let delayed = role
         .output()
         .is_some_and(|t| !topic_delays(&sc.faults, t.short()).is_empty());
+    // the recorder waits longest: when the lockstep loop stalls, the role
+    // that waits for the stalled one names it (the recorder only sees the
+    // whole loop stop)
+    let patience = if role.kind == Kind::Recorder {
+        1.5
+    } else {
+        1.0
+    };
     let cfg = CycleCfg {
         role: role.name.to_string(),
-        timeout: Duration::from_secs_f64(rt.timeout_s),
+        timeout: Duration::from_secs_f64(rt.timeout_s * patience),
         spin: Duration::from_micros(sc.spin_us()),
         tick: delayed.then(|| Duration::from_millis(1)),
     };
@@ -268,6 +283,7 @@ impl Ctx {
     /// Open an output of this role, with the scenario's delay faults on its
     /// topic.
     pub fn output<T: Message>(&self) -> Result<Output<Ipc, T>, RunError> {
+        self.named(T::TOPIC, true)?;
         let mut out = Output::open(&self.node, self.queue).map_err(|e| self.port(e))?;
         out.set_delays(topic_delays(&self.sc.faults, T::TOPIC.short()));
         Ok(out)
@@ -277,6 +293,7 @@ impl Ctx {
     /// counts gaps instead of failing on them and accepts a publisher that
     /// starts again (a restarted role rejoining the loop).
     pub fn input<T: Message>(&self, check: Check) -> Result<Input<Ipc, T>, RunError> {
+        self.named(T::TOPIC, false)?;
         let mut input = Input::open(&self.node, self.queue, check).map_err(|e| self.port(e))?;
         if self.realtime() && check != Check::Any {
             input.tolerate_gaps();
@@ -297,7 +314,44 @@ impl Ctx {
 
     /// A listener on `T`'s event.
     pub fn listener<T: Message>(&self) -> Result<Listener<Ipc>, RunError> {
+        self.named(T::TOPIC, false)?;
         Input::<Ipc, T>::listener(&self.node).map_err(|e| self.port(e))
+    }
+
+    /// A port on `topic` is one the role's row of the graph names (what it
+    /// reads, or `publish`es), or the role is refused at start-up, naming
+    /// the topic: a role that opened another would otherwise be found only
+    /// by a time-out. The bridge carries every topic, and any role may read
+    /// the recorder's progress (a restart in lockstep waits for it).
+    fn named(&self, topic: TopicId, publish: bool) -> Result<(), RunError> {
+        let named = if publish {
+            self.role.publishes_topic(topic)
+        } else {
+            self.role.reads_topic(topic) || topic == TopicId::Progress
+        };
+        if named || self.role.kind == Kind::Bridge {
+            return Ok(());
+        }
+        let (verb, list) = if publish {
+            (
+                "publish",
+                self.role
+                    .publishes
+                    .iter()
+                    .map(|t| t.short())
+                    .collect::<Vec<_>>(),
+            )
+        } else {
+            (
+                "read",
+                self.role.reads.iter().map(|(t, _)| t.short()).collect(),
+            )
+        };
+        Err(self.fail(format!(
+            "opens a port to {verb} `{topic}`, which its row of the graph does not name (it may {verb} {}): name the topic in the role's row (a role of your own: `roles.{}.reads`)",
+            if list.is_empty() { "nothing".to_string() } else { list.join(", ") },
+            self.role.name
+        )))
     }
 
     /// Wrap a port error.
@@ -346,17 +400,20 @@ impl Ctx {
 /// The announcement of role `name`.
 pub fn ready_msg(name: &str) -> Ready {
     let mut msg = Ready::zeroed();
-    for (i, b) in name.bytes().take(msg.role.len()).enumerate() {
-        msg.role[i] = b;
-    }
+    msg.role = crate::convert::role_field(name);
     msg.pid = std::process::id();
     msg
 }
 
 /// The role name carried by a Ready message.
 pub fn ready_role(r: &Ready) -> String {
-    let end = r.role.iter().position(|&b| b == 0).unwrap_or(r.role.len());
-    String::from_utf8_lossy(&r.role[..end]).into_owned()
+    role_text(&r.role)
+}
+
+/// A NUL-padded role name field as text.
+pub fn role_text(field: &[u8; 16]) -> String {
+    let end = field.iter().position(|&b| b == 0).unwrap_or(field.len());
+    String::from_utf8_lossy(&field[..end]).into_owned()
 }
 
 /// A truth sample standing for step `k` (base step `step_ns`), for
@@ -382,6 +439,87 @@ pub fn main(spec: &'static RoleSpec, body: impl FnOnce(Ctx) -> Result<(), RoleEr
         .about(&*Box::leak(about(spec).into_boxed_str()));
     let a = CommonArgs::from_arg_matches(&cmd.get_matches()).unwrap_or_else(|e| e.exit());
     main_with(spec, || body(setup(spec, &a)?))
+}
+
+/// The row of the role of the scenario's own that this process plays: the
+/// one the launcher names in [`ROLE_ENV`], declared by the scenario's
+/// `[roles.NAME]` with `exec` and `reads` (docs/swapping.md, "A role of
+/// your own").
+pub fn declared(a: &CommonArgs) -> Result<&'static RoleSpec, RoleError> {
+    let Some(name) = std::env::var_os(ROLE_ENV) else {
+        return Err(RoleError::Usage(format!(
+            "a role of your own learns its name from ${ROLE_ENV}, which `atitude run` sets: declare it in the scenario as [roles.NAME] with `exec` and `reads`, and run the scenario"
+        )));
+    };
+    let name = name.to_string_lossy();
+    let sc = Scenario::load(&a.scenario)?;
+    let own = sc.own_role(&name).map_err(|source| RoleError::Override {
+        file: a.scenario.clone(),
+        source,
+    })?;
+    match own {
+        Some(row) => Ok(row),
+        None if LOOP.role(&name).is_some() => Err(RoleError::Usage(format!(
+            "`{name}` is a role of the shipped loop, not one of your own: a component in its place uses that role's entry point (atitude_{name}_main)"
+        ))),
+        None => Err(RoleError::Usage(format!(
+            "{}: the scenario declares no role `{name}` of your own ([roles.{name}] with `exec` and `reads`)",
+            a.scenario.display()
+        ))),
+    }
+}
+
+/// The `main` of a role of the scenario's own ([`declared`]): the
+/// arguments, the set-up, then `body`.
+pub fn own_main(body: impl FnOnce(Ctx) -> Result<(), RoleError>) -> ExitCode {
+    use clap::{Args, FromArgMatches};
+    let cmd = CommonArgs::augment_args(clap::Command::new("atitude-role"))
+        .version(env!("CARGO_PKG_VERSION"))
+        .about(OWN_ABOUT);
+    let a = CommonArgs::from_arg_matches(&cmd.get_matches()).unwrap_or_else(|e| e.exit());
+    let spec = match declared(&a) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {}", exit::chain(&e));
+            return ExitCode::from(e.exit_code());
+        }
+    };
+    main_with(spec, || body(setup(spec, &a)?))
+}
+
+/// The `--help` text of a role of the scenario's own.
+pub const OWN_ABOUT: &str = "A role of your own in the atitude loop: the scenario's [roles.NAME] names its program (`exec`) and the streams it reads (`reads`); `atitude run` starts it with its name in $ATITUDE_ROLE, in the iceoryx2 domain given by --domain or $ATITUDE_DOMAIN. It reads every message of its input in order and publishes how far it has read.";
+
+/// The loop of a role of the scenario's own ([`declared`]) that reads one
+/// stream: every message of it, in order, as bytes of its topic's type
+/// (`step` gets the topic, the message and whether it is the run's last);
+/// publishes how far it has read (`consumed`). A row that reads more than
+/// one stream is refused.
+pub fn sink_role(
+    ctx: Ctx,
+    step: impl FnMut(TopicId, &[u8], bool) -> Result<(), RunError>,
+) -> Result<(), RoleError> {
+    let reads: Vec<TopicId> = ctx.role.drives().collect();
+    let [topic] = reads[..] else {
+        return Err(RoleError::Setup {
+            role: ctx.role.name,
+            what: format!(
+                "a role of your own reads one stream here, and `roles.{}.reads` names {}",
+                ctx.role.name,
+                reads.len()
+            ),
+            source: None,
+        });
+    };
+    struct V<F>(Ctx, F);
+    impl<F: FnMut(TopicId, &[u8], bool) -> Result<(), RunError>> atitude_msgs::graph::Visit for V<F> {
+        type Out = Result<(), RoleError>;
+        fn visit<T: Message>(self) -> Self::Out {
+            let V(ctx, mut step) = self;
+            relay::try_relay_role::<T, ()>(ctx, |m, last| step(T::TOPIC, m.as_bytes(), last))
+        }
+    }
+    topic.visit(V(ctx, step))
 }
 
 /// The `--help` text of a role: what it does (its graph row), and where.

@@ -3,7 +3,7 @@
 //! controller).
 
 use atitude_model::types::{Estimate as EstimateV, TorqueCmd, Truth as TruthV};
-use atitude_msgs::{Command, Estimate, FLAG_EMPTY, FLAG_LAST, Header, Message, Truth};
+use atitude_msgs::{Command, Consumed, Estimate, FLAG_EMPTY, FLAG_LAST, Header, Message, Truth};
 
 use super::rejoin::{Replay, resuming};
 use super::{Ctx, Ipc, RoleError, placeholder_truth};
@@ -98,6 +98,7 @@ pub fn try_relay_role<I: Message, P: Outputs>(
 ) -> Result<(), RoleError> {
     let mut inp = ctx.reader::<I>()?;
     let mut out = P::open(&ctx)?;
+    let mut read = Read::open(&ctx)?;
     let l = ctx.listener::<I>()?;
     if let Some(r) = ctx.rejoin()? {
         r.feed(&ctx, &mut inp)?;
@@ -115,10 +116,13 @@ pub fn try_relay_role<I: Message, P: Outputs>(
             progressed = true;
             if last {
                 out.flush(&ctx)?;
+                read.say(&ctx, m.header(), true)?;
                 return Ok(Flow::Done);
             }
+            read.say(&ctx, m.header(), false)?;
         }
         out.flush(&ctx)?;
+        read.flush(&ctx)?;
         Ok(Flow::Wait {
             topic: I::TOPIC,
             step: inp.next_step(),
@@ -126,6 +130,67 @@ pub fn try_relay_role<I: Message, P: Outputs>(
         })
     })?;
     Ok(())
+}
+
+/// How far a role that publishes no stream has read (`consumed`, when its
+/// row publishes it): the lockstep clock holds back for it. Said once per
+/// control period (the clock's gates are at control instants, so no more
+/// is needed), and at the last step.
+struct Read {
+    out: Option<Output<Ipc, Consumed>>,
+    role: [u8; 16],
+    ctl: u64,
+    said: Option<u64>,
+    pending: bool,
+}
+
+impl Read {
+    fn open(ctx: &Ctx) -> Result<Self, RunError> {
+        let out = if ctx.role.publishes_topic(Consumed::TOPIC) {
+            Some(ctx.output::<Consumed>()?)
+        } else {
+            None
+        };
+        Ok(Self {
+            out,
+            role: crate::convert::role_field(ctx.role.name),
+            ctl: ctx.sc.ctl_steps().max(1),
+            said: None,
+            pending: false,
+        })
+    }
+
+    /// The role has read every input up to `h.step`.
+    fn say(&mut self, ctx: &Ctx, h: &Header, last: bool) -> Result<(), RunError> {
+        let Some(out) = self.out.as_mut() else {
+            return Ok(());
+        };
+        let k = h.step;
+        let period = |s: u64| s / self.ctl;
+        if !last && self.said.is_some_and(|s| period(s) >= period(k)) {
+            return Ok(());
+        }
+        let mut c = Consumed::zeroed();
+        c.header = header(k, h.t_sim_ns, h.t_origin_mono_ns, h.flags & FLAG_LAST);
+        c.role = self.role;
+        out.publish(c).map_err(|e| ctx.port(e))?;
+        self.said = Some(k);
+        self.pending = true;
+        if last {
+            self.flush(ctx)?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self, ctx: &Ctx) -> Result<(), RunError> {
+        match self.out.as_mut() {
+            Some(out) if self.pending => {
+                self.pending = false;
+                out.flush().map_err(|e| ctx.port(e))
+            }
+            _ => Ok(()),
+        }
+    }
 }
 
 /// The steps a role has seen. A model that draws noise at every step is
