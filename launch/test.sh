@@ -32,6 +32,7 @@ cmake_build() { # SOURCE BUILD [CMAKE ARGS...]
 }
 cmake_build examples/c-estimator target/c-estimator
 cmake_build examples/cpp-controller target/cpp-controller
+cmake_build examples/cpp-monitor target/cpp-monitor
 cmake_build tests/c target/c-tests
 # the same with AddressSanitizer and UndefinedBehaviorSanitizer
 cmake_build tests/c target/c-asan -DATITUDE_SANITIZE=ON

@@ -238,6 +238,101 @@ fn the_c_estimator_flies_the_loop_bit_for_bit_and_rejoins_after_a_kill() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A role that is not in the shipped loop, in C++ (examples/cpp-monitor),
+/// declared in `launch/cpp-monitor.toml` (`[roles.monitor]` with `exec` and
+/// `reads`) and launched by `atitude run` with nothing rebuilt: it reads
+/// every estimate of the run (the lockstep loop waits for it), its counts
+/// and alarms are those of the in-process run's estimates, and the loop
+/// computes the nominal trajectory, bit for bit.
+#[test]
+fn a_cpp_role_of_your_own_is_declared_in_the_scenario_and_reads_every_estimate() {
+    let _one = serial();
+    let test = "a_cpp_role_of_your_own_is_declared_in_the_scenario_and_reads_every_estimate";
+    if program(test, "target/cpp-monitor/atitude-cpp-monitor").is_none() {
+        return;
+    }
+    let dir = scratch("ffi-monitor");
+    let path = root().join("launch/cpp-monitor.toml");
+    let declared = common::scenario("launch/cpp-monitor.toml");
+    let graph = declared.graph().expect("its graph");
+    assert_eq!(
+        graph.sinks().map(|r| r.name).collect::<Vec<_>>(),
+        ["monitor"]
+    );
+    let f = fly(
+        &path,
+        &dir.join("run"),
+        &["--seed", "7", "--duration", "600"],
+        "monitor",
+        "the C++ monitor",
+    );
+    assert!(f.stdout.contains("8 processes"), "{}", f.stdout);
+    // the same run in process, with the monitor's counts as an observer
+    #[derive(Default)]
+    struct Counts {
+        estimates: u64,
+        beyond: u64,
+        alarms: u64,
+        was_beyond: bool,
+    }
+    impl atitude_sim::Observer for Counts {
+        fn on_step(&mut self, rec: &atitude_sim::StepRecord<'_>) {
+            let worst = rec
+                .estimate
+                .angles_rad
+                .iter()
+                .map(|a| a.abs().to_degrees())
+                .fold(0.0, f64::max);
+            let beyond = worst > 1.0;
+            self.estimates += 1;
+            self.beyond += u64::from(beyond);
+            self.alarms += u64::from(beyond != self.was_beyond);
+            self.was_beyond = beyond;
+            let alarm = atitude_msgs::bits::estimate_status::INTEGRITY_ALARM;
+            self.alarms += u64::from(rec.estimate.status & alarm != 0);
+        }
+    }
+    let mut sc = common::scenario("launch/nominal.toml");
+    sc.seed = 7;
+    sc.duration_s = 600.0;
+    let (single, want) = {
+        let mut c = atitude_sim::Components::new(&sc).expect("components");
+        let t = atitude_sim::trajectory::Trajectory::new(Vec::new()).expect("header");
+        let mut obs = (t, Counts::default());
+        atitude_sim::run(&mut c, sc.n_steps(), &mut obs);
+        (obs.0.finish().expect("flush"), obs.1)
+    };
+    assert_eq!(want.estimates, 6001);
+    // the initial errors are 3°: beyond the limit at first, then within it
+    assert!(want.beyond > 0 && want.beyond < 6001 && want.alarms >= 2);
+    let summary = f
+        .log
+        .lines()
+        .find(|l| l.contains("monitor summary"))
+        .unwrap_or_else(|| panic!("no summary in: {}", f.log));
+    assert!(
+        summary.contains(&format!(
+            "estimates={} beyond={} alarms={} ",
+            want.estimates, want.beyond, want.alarms
+        )),
+        "{summary}: the in-process run gives {} estimates, {} beyond, {} alarms",
+        want.estimates,
+        want.beyond,
+        want.alarms
+    );
+    let alarms = f
+        .log
+        .lines()
+        .filter(|l| l.contains(" alarm: ") || l.contains(" alarm cleared: "))
+        .count() as u64;
+    assert_eq!(alarms, want.alarms, "{}", f.log);
+    assert!(
+        f.trajectory == single,
+        "the trajectory changed with the monitor"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The C++17 law C in place of the Rust controller, lockstep, seed 7: the
 /// nominal loop (1000 s), the gyro-averaging variant
 /// (launch/law-c-averaging.toml, 600 s) and the nominal loop with the C++
@@ -513,6 +608,38 @@ fn the_wrong_entry_point_for_the_role_is_refused_at_start_up() {
     // a role that never comes up
     assert!(!stderr.contains("did not come up within"), "{stderr}");
     nothing_left(pid, &out);
+    // the entry point of a role of your own, for a shipped role
+    if let Some(monitor) = program(test, "target/cpp-monitor/atitude-cpp-monitor") {
+        std::fs::write(
+            &sc,
+            format!(
+                "{}\n[roles.gyro]\nexec = \"{}\"\n",
+                std::fs::read_to_string(root().join("launch/nominal.toml")).expect("scenario"),
+                monitor.display()
+            ),
+        )
+        .expect("scenario");
+        let out = dir.join("run-monitor");
+        let (code, stdout, stderr, pid) = common::run_args(&sc, &out, &["--duration", "50"]);
+        assert_ne!(code, Some(0), "{stdout}\n{stderr}");
+        assert!(
+            stderr.contains("role `gyro` failed: exit code 2")
+                && stderr.contains("`gyro` is a role of the shipped loop, not one of your own"),
+            "{stderr}"
+        );
+        nothing_left(pid, &out);
+        // by hand, without the name `atitude run` gives it
+        let o = common::output(
+            Command::new(&monitor)
+                .env_remove("ATITUDE_ROLE")
+                .args(["--scenario"])
+                .arg(root().join("launch/cpp-monitor.toml")),
+            "the C++ monitor by hand",
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains("learns its name from $ATITUDE_ROLE"), "{err}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -206,13 +206,12 @@ fn a_hung_monitor_holds_the_lockstep_loop_and_is_named() {
     let exe = root().join("target/release/atitude-monitor");
     assert!(exe.exists(), "build it: cargo build --release --workspace");
     let dir = scratch("graph-monitor-hung");
-    std::fs::create_dir_all(&dir).expect("scratch");
-    let nominal = std::fs::read_to_string(root().join("launch/nominal.toml")).expect("nominal");
-    let text = format!(
-        "{nominal}\n[runtime]\ntimeout_s = 3.0\nrun_timeout_s = 60.0\n\n[roles.monitor]\nexec = {exe:?}\nreads = [\"estimate\"]\n\n[[faults]]\nkind = \"hang\"\nrole = \"monitor\"\nat_s = 100.0\n"
+    let path = nominal_with(
+        &dir,
+        &format!(
+            "[runtime]\ntimeout_s = 3.0\nrun_timeout_s = 60.0\n\n[roles.monitor]\nexec = {exe:?}\nreads = [\"estimate\"]\n\n[[faults]]\nkind = \"hang\"\nrole = \"monitor\"\nat_s = 100.0\n"
+        ),
     );
-    let path = dir.join("hung-monitor.toml");
-    std::fs::write(&path, &text).expect("scenario");
     let sc = atitude_scenario::Scenario::load(&path).expect("a valid scenario");
     let graph = sc.graph().expect("the scenario's graph");
     assert_eq!(
@@ -256,4 +255,41 @@ fn a_hung_monitor_holds_the_lockstep_loop_and_is_named() {
     );
     nothing_left(pid, &out);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A role that opens a port its row does not name is refused at start-up,
+/// naming the role and the topic: the example monitor (which reads the
+/// estimate) declared in a scenario as reading the Sun sensor.
+#[test]
+fn a_role_that_opens_a_port_its_row_does_not_name_is_refused() {
+    let exe = root().join("target/release/atitude-monitor");
+    assert!(exe.exists(), "build it: cargo build --release --workspace");
+    let dir = scratch("graph-monitor-port");
+    let path = nominal_with(
+        &dir,
+        &format!("[roles.monitor]\nexec = {exe:?}\nreads = [\"sun\"]\n"),
+    );
+    let out = dir.join("run");
+    let (code, stdout, stderr, pid) = common::run_args(&path, &out, &["--duration", "50"]);
+    assert_ne!(code, Some(0), "{stdout}");
+    assert!(
+        stderr.contains("role `monitor` failed")
+            && stderr.contains(
+                "opens a port to read `atitude/estimate`, which its row of the graph does not name (it may read sun)"
+            ),
+        "{stderr}"
+    );
+    // found at start-up, not by the clock's wait for it
+    assert!(!stderr.contains("did not come up within"), "{stderr}");
+    nothing_left(pid, &out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `launch/nominal.toml` and `extra`, as `dir/scenario.toml`.
+fn nominal_with(dir: &std::path::Path, extra: &str) -> std::path::PathBuf {
+    std::fs::create_dir_all(dir).expect("scratch");
+    let nominal = std::fs::read_to_string(root().join("launch/nominal.toml")).expect("nominal");
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, format!("{nominal}\n{extra}")).expect("scenario");
+    path
 }

@@ -199,6 +199,13 @@ pub fn setup(role: &'static RoleSpec, a: &CommonArgs) -> Result<Ctx, RoleError> 
             file: a.scenario.clone(),
             source,
         })?;
+    // a role the scenario declares plays the scenario's row, which the
+    // launcher and the clock go by (a program built with a row of its own
+    // that opens other ports is refused when it opens them)
+    let role = match sc.own_role(role.name) {
+        Ok(Some(own)) => own,
+        _ => role,
+    };
     let domain = Domain::from_arg_or_env(a.domain.as_deref())?;
     let node = domain.node::<Ipc>(role.name)?;
     let rt = &sc.runtime;
