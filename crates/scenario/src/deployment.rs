@@ -832,6 +832,38 @@ mod tests {
         assert!(why.contains("needs its program"), "{why}");
         let (key, _) = err("[roles.Watch]\nexec = \"w\"\nreads = [\"sun\"]\n");
         assert_eq!(key, "roles.Watch");
+        // names: 1 to 16 of a-z 0-9 _ -, and not the bridge's
+        parse("[roles.a_b-1]\nexec = \"w\"\nreads = [\"sun\"]\n").unwrap();
+        parse("[roles.abcdefghijklmnop]\nexec = \"w\"\nreads = [\"sun\"]\n").unwrap();
+        for bad in ["abcdefghijklmnopq", "bridge", "w.x"] {
+            let (key, _) = err(&format!(
+                "[roles.\"{bad}\"]\nexec = \"w\"\nreads = [\"sun\"]\n"
+            ));
+            assert_eq!(key, format!("roles.{bad}"));
+        }
+        // a row is the declaration's: the same name with other inputs or
+        // another exit code is another row
+        let sun = parse("[roles.watch]\nexec = \"w\"\nreads = [\"sun\"]\n").unwrap();
+        let row = sun.own_role("watch").unwrap().unwrap();
+        assert_eq!(row.drives().collect::<Vec<_>>(), [TopicId::Sun]);
+        assert_eq!(row.exit_code, OWN_EXIT_CODES);
+        assert_eq!(
+            s.own_role("watch")
+                .unwrap()
+                .unwrap()
+                .drives()
+                .collect::<Vec<_>>(),
+            [TopicId::Estimate, TopicId::Command]
+        );
+        let second = parse("[roles.a]\nexec = \"a\"\nreads = [\"sun\"]\n[roles.watch]\nexec = \"w\"\nreads = [\"sun\"]\n").unwrap();
+        assert_eq!(
+            second.own_role("watch").unwrap().unwrap().exit_code,
+            OWN_EXIT_CODES + 1
+        );
+        assert_eq!(
+            sun.own_role("watch").unwrap().unwrap().exit_code,
+            OWN_EXIT_CODES
+        );
         let (key, why) = err("[roles.watch]\nexec = \"w\"\n");
         assert_eq!(key, "roles.watch");
         assert!(why.contains("`reads = [\"estimate\"]`"), "{why}");
