@@ -238,6 +238,26 @@ fn measure(dir: &Path, seconds: f64, rate: f64, cfg: Config) -> Row {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary"))
             .expect("json");
     let lat = &s["latency"];
+    // each role's wakes per base tick, from its `loop ended` line (the
+    // plant ticks on its own timer: once per tick)
+    let wakes: Vec<(&str, f64)> = atitude_msgs::graph::LOOP
+        .roles()
+        .iter()
+        .filter(|r| r.kind != atitude_msgs::graph::Kind::Clock)
+        .map(|r| r.name)
+        .filter_map(|r| {
+            let text = std::fs::read_to_string(out.join(format!("logs/{r}.log"))).ok()?;
+            let line = text.lines().rev().find(|l| l.contains("loop ended"))?;
+            let w = line
+                .split("wakes=")
+                .nth(1)?
+                .split_whitespace()
+                .next()?
+                .parse::<f64>()
+                .ok()?;
+            Some((r, w / ticks.max(1) as f64))
+        })
+        .collect();
     let after = baselines(period, n_timer - n_timer / 2, n_chain - n_chain / 2, cfg);
     let drift = format!(
         "baselines before / after the loop, p99 µs: raw chain {:.1} / {:.1}, raw graph {:.1} / {:.1}, raw timer {:.1} / {:.1}",
@@ -373,7 +393,15 @@ fn measure(dir: &Path, seconds: f64, rate: f64, cfg: Config) -> Row {
     }
     println!("{drift}");
     println!(
-        "end-to-end p99 / raw chain p99 = {:.2} (target ≤ 1.5); / raw loop-shaped graph p99 = {:.2}; jitter p99 / raw timer p99 = {:.2} (target ≤ 1.5)",
+        "wakes per base tick: {} (target: 1 each)",
+        wakes
+            .iter()
+            .map(|(r, w)| format!("{r} {w:.2}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    println!(
+        "end-to-end p99 / raw chain p99 = {:.2} (target ≤ 1.5); / raw loop-shaped graph p99 = {:.2} (target ≤ 1.2); jitter p99 / raw timer p99 = {:.2} (target ≤ 1.5)",
         e2e_p99 / c99,
         e2e_p99 / g99,
         jit_p99 / t99
@@ -391,6 +419,11 @@ fn measure(dir: &Path, seconds: f64, rate: f64, cfg: Config) -> Row {
         plant_stalls: plant["stalls"].as_u64().unwrap_or(0),
         timer_misses: tl.late,
         timer_stalls: tl.stalls,
+        estimator_wakes: wakes
+            .iter()
+            .find(|(r, _)| *r == "estimator")
+            .map_or(f64::NAN, |w| w.1),
+        most_wakes: wakes.iter().map(|w| w.1).fold(f64::NAN, f64::max),
         roles_worst: lat["deadline_misses"]
             .as_array()
             .into_iter()
@@ -416,13 +449,18 @@ struct Row {
     timer_misses: u64,
     timer_stalls: u64,
     roles_worst: u64,
+    /// Wakes per base tick: the estimator's, and the most of any role's.
+    estimator_wakes: f64,
+    most_wakes: f64,
 }
 
 /// Every run side by side; `*` marks a ratio above the 1.5 target.
 fn print_rows(rows: &[Row]) {
-    println!("\n=== side by side (µs; ratio > 1.5 marked *) ===");
     println!(
-        "{:>6} {:<10}{:>9}{:>9}{:>9}{:>8}{:>8}{:>9}{:>9}{:>8}{:>14}{:>14}{:>7}",
+        "\n=== side by side (µs; a ratio above its target marked *: 1.5, against the graph 1.2) ==="
+    );
+    println!(
+        "{:>6} {:<10}{:>9}{:>9}{:>9}{:>8}{:>8}{:>9}{:>9}{:>8}{:>14}{:>14}{:>7}{:>11}",
         "Hz",
         "config",
         "e2e p99",
@@ -435,30 +473,33 @@ fn print_rows(rows: &[Row]) {
         "/timer",
         "plant misses",
         "timer misses",
-        "roles"
+        "roles",
+        "wakes/tick"
     );
-    let mark = |r: f64| format!("{r:.2}{}", if r > 1.5 { "*" } else { " " });
+    let mark_at = |r: f64, t: f64| format!("{r:.2}{}", if r > t { "*" } else { " " });
+    let mark = |r: f64| mark_at(r, 1.5);
     for r in rows {
         println!(
-            "{:>6} {:<10}{:>9.1}{:>9.1}{:>9.1}{:>8}{:>8}{:>9.1}{:>9.1}{:>8}{:>14}{:>14}{:>7}",
+            "{:>6} {:<10}{:>9.1}{:>9.1}{:>9.1}{:>8}{:>8}{:>9.1}{:>9.1}{:>8}{:>14}{:>14}{:>7}{:>11}",
             r.rate,
             r.cfg.tag(),
             r.e2e_p99,
             r.chain_p99,
             r.graph_p99,
             mark(r.e2e_p99 / r.chain_p99),
-            mark(r.e2e_p99 / r.graph_p99),
+            mark_at(r.e2e_p99 / r.graph_p99, 1.2),
             r.jitter_p99,
             r.timer_p99,
             mark(r.jitter_p99 / r.timer_p99),
             format!("{} in {}", r.plant_misses, r.plant_stalls),
             format!("{} in {}", r.timer_misses, r.timer_stalls),
-            r.roles_worst
+            r.roles_worst,
+            format!("{:.2}/{:.2}", r.estimator_wakes, r.most_wakes)
         );
     }
     println!(
         "e2e: truth → command received by the plant; chain: raw {}-hop ring; graph: raw loop-shaped graph, {} hops; \
-         misses: late ticks in stalls; roles: most late outputs of one role",
+         misses: late ticks in stalls; roles: most late outputs of one role; wakes/tick: the estimator's, the most of any role's",
         CHAIN.hops(),
         Shape::Loop.hops()
     );

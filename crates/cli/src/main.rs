@@ -410,6 +410,7 @@ fn run(a: RunArgs) -> anyhow::Result<End> {
         progress: true,
         live: a.live.as_deref(),
         report: true,
+        pack: true,
     };
     let outcome =
         atitude_launch::run_observed(&opts, &sc, &dir, &mut (), |line| println!("  {line}"))?;

@@ -21,6 +21,9 @@ pub struct MultiProcess {
     pub dir: PathBuf,
     /// Set on Ctrl-C: the remaining runs are not started.
     pub interrupted: AtomicBool,
+    /// One run at a time: each may place its loop on one CPU
+    /// ([`Options::pack`]).
+    pub pack: bool,
 }
 
 impl RunOne for MultiProcess {
@@ -37,6 +40,7 @@ impl RunOne for MultiProcess {
             progress: false,
             live: None,
             report: false,
+            pack: self.pack,
         };
         match run_observed(&opts, sc, &dir, obs, |_| {}) {
             Ok(Outcome::Ok(_)) => Ok(()),
@@ -146,6 +150,7 @@ pub fn run_runs(sc: &Scenario, plan: &Plan) -> RanState {
             let mp = MultiProcess {
                 dir: dir.clone(),
                 interrupted: AtomicBool::new(false),
+                pack: plan.jobs == 1,
             };
             let c = run_state(sc, range, plan.jobs, &mp, &done);
             (c, mp.interrupted.load(Ordering::Relaxed))

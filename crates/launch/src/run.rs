@@ -13,14 +13,14 @@ use atitude_analysis::latency::LatencyReport;
 use atitude_analysis::runlog;
 use atitude_msgs::graph::{BRIDGE, Graph, Kind, Rate};
 use atitude_runtime::domain::{self, Domain};
-use atitude_runtime::log::Record;
+use atitude_runtime::log::{Compactor, Follower, LogContents, LogError, Record};
 use atitude_scenario::{Clock, Scenario};
 use atitude_sim::harness::Observer;
 use atitude_sim::summary::Summary;
 
 use crate::rundir::RunDir;
 use crate::session::Session;
-use crate::specs::{Moved, off_loop_cpus, process_specs, roles_here};
+use crate::specs::{Moved, off_loop_cpus, packed, process_specs, roles_here};
 use crate::supervisor::{self, Exit, Report};
 use crate::watchdog::{Stride, watched};
 
@@ -67,6 +67,9 @@ pub struct Options<'a> {
     pub live: Option<&'a str>,
     /// Make the run's report (`report.md` and its plots) too.
     pub report: bool,
+    /// Let the launcher place a lockstep loop on one CPU of a small machine
+    /// ([`crate::specs::packed`]); off for loops run side by side.
+    pub pack: bool,
 }
 
 /// Run the loop of `sc` into `dir`; `say` receives one line per event.
@@ -83,6 +86,7 @@ pub fn run(
         progress: true,
         live: None,
         report: false,
+        pack: true,
     };
     run_observed(&opts, sc, dir, &mut (), say)
 }
@@ -135,11 +139,20 @@ pub fn run_observed(
     let here = roles_here(graph, sc, opts.host)?;
     let names: Vec<&'static str> = here.iter().map(|r| r.name).collect();
     let primary = graph.clock().is_some_and(|c| names.contains(&c.name));
+    // the loop's CPUs: the scenario's, or one of a small machine's
+    let packed = packed(sc, &here, opts.pack);
+    if let Some(cpus) = packed.as_ref().and_then(|p| p.runtime.cpus.as_deref()) {
+        say(&format!(
+            "the loop's roles share CPU {}, the recorder and the launcher the others (lockstep on a machine with fewer CPUs than processes: runtime.cpus chooses otherwise)",
+            atitude_runtime::sched::cpu_list(cpus)
+        ));
+    }
+    let placed = packed.as_ref().unwrap_or(sc);
     // the launcher's own thread (its taps, its reaper threads) off the
     // loop's CPUs too, until the processes are gone
-    let moved = off_loop_cpus(sc, &here).as_deref().and_then(Moved::to);
+    let moved = off_loop_cpus(placed, &here).as_deref().and_then(Moved::to);
     let dom = Domain::unique();
-    let specs = process_specs(graph, sc, &here, opts.host, &rd, &dom, opts.live)?;
+    let specs = process_specs(graph, placed, &here, opts.host, &rd, &dom, opts.live)?;
     if let Some(h) = opts.host {
         let c = sc.crossing(graph, h);
         let list = |v: &[atitude_msgs::TopicId]| {
@@ -155,9 +168,16 @@ pub fn run_observed(
     }
     let t0 = Instant::now();
     let deadline = sc.runtime.run_timeout_s.map(Duration::from_secs_f64);
-    let (report, hung_notes, restarts, loop_at, read) = {
+    let ended = std::sync::atomic::AtomicBool::new(false);
+    let (report, hung_notes, restarts, loop_at, read, followed) = std::thread::scope(|s| {
+        // the log read, and compacted, as it grows (the host that runs the
+        // recorder only)
+        let following = (primary && follow_live(sc, specs.len()))
+            .then(|| s.spawn(|| follow(graph, sc, &rd, &ended)));
         let mut session = Session::new(graph, sc, names, &dom, opts.progress, &mut say);
         let report = supervisor::run(&specs, deadline, Duration::from_secs(2), &mut session);
+        ended.store(true, std::sync::atomic::Ordering::Relaxed);
+        let followed = following.and_then(|f| f.join().ok());
         session.bar.finish();
         let restarts: Vec<_> = session
             .restarts
@@ -172,8 +192,9 @@ pub fn run_observed(
             restarts,
             loop_at,
             std::mem::take(&mut session.read),
+            followed,
         )
-    };
+    });
     // the summary and the report are not the loop's: back to every CPU
     drop(moved);
     let removed = dom.remove_all();
@@ -187,9 +208,19 @@ pub fn run_observed(
     }
     // a log the recorder did not finish (it died, or the run was stopped):
     // repaired, and where it ends said
-    let (log_end, logged_records) = match primary {
-        true => repair(graph, sc, &rd, loop_at, &mut say).unzip(),
-        false => (None, None),
+    // the recorder's log, read once: while it grew, or now
+    let (mut log, compactor) = match followed {
+        Some(Followed {
+            contents: Ok(c),
+            compactor,
+        }) => (Some(Ok(c)), compactor),
+        _ if primary => (Some(atitude_runtime::log::read(&rd.log())), None),
+        _ => (None, None),
+    };
+    let unfinished = log.take_if(|l| l.as_ref().is_ok_and(|c| c.tail.is_some()));
+    let (log_end, logged_records) = match unfinished {
+        Some(Ok(contents)) => repair(graph, sc, &rd, loop_at, contents, &mut say).unzip(),
+        _ => (None, None),
     };
     // a run that went well has a finished log, compacted with the rest
     let ended_badly = report.interrupted || report.first_failure.is_some() || report.timed_out;
@@ -258,6 +289,7 @@ pub fn run_observed(
         &restarts,
         extra,
         opts.report,
+        (log, compactor),
         &mut say,
     )?;
     say(&format!(
@@ -306,9 +338,9 @@ fn repair(
     sc: &Scenario,
     rd: &RunDir,
     loop_step: u64,
+    contents: LogContents,
     say: &mut dyn FnMut(&str),
 ) -> Option<(LogEnd, Vec<Record>)> {
-    let contents = atitude_runtime::log::read(&rd.log()).ok()?;
     let tail = contents.tail.clone()?;
     let step_s = atitude_model::ns_to_s(sc.params().base_step_ns());
     let logged_step = atitude_runtime::log::messages::<atitude_msgs::Truth>(&contents.records)
@@ -454,11 +486,16 @@ fn outputs(
     restarts: &[runlog::Restart],
     extra: &mut dyn Observer,
     make_report: bool,
+    (log, compactor): (Option<Result<LogContents, LogError>>, Option<Compacting>),
     say: &mut dyn FnMut(&str),
 ) -> anyhow::Result<Finished> {
     let realtime = sc.clock == Clock::Realtime;
     let t0 = Instant::now();
-    let contents = atitude_runtime::log::read(&rd.log())?;
+    // the log as the run read it (a repaired one is read again)
+    let contents = match log {
+        Some(l) => l?,
+        None => atitude_runtime::log::read(&rd.log())?,
+    };
     tracing::debug!(s = t0.elapsed().as_secs_f64(), "log read");
     if let Some(t) = &contents.tail {
         say(&format!("warning: {}: {t}", rd.log().display()));
@@ -466,10 +503,15 @@ fn outputs(
     let mut left_out = 0;
     let (compacted, done) = std::thread::scope(|s| {
         // the recorder's log compressed, with the derived channels for
-        // viewers
+        // viewers (the rest of it, if that began while the log grew)
         let compacting = s.spawn(|| {
             let t = Instant::now();
-            let r = atitude_runtime::log::compact(&rd.log(), graph, sc.ctl_steps(), &contents);
+            let r = match compactor {
+                Some(Ok(mut c)) => c
+                    .append(&contents.records)
+                    .and_then(|()| c.finish(&contents.recorded)),
+                _ => atitude_runtime::log::compact(&rd.log(), graph, sc.ctl_steps(), &contents),
+            };
             tracing::debug!(s = t.elapsed().as_secs_f64(), "log compacted");
             r
         });
@@ -534,6 +576,69 @@ fn outputs(
         report: report_files,
         logged: contents.records.len(),
     })
+}
+
+/// The recorder's log as [`follow`] read it while it grew: its contents
+/// if it is whole, and its compaction so far.
+struct Followed {
+    contents: Result<LogContents, String>,
+    compactor: Option<Compacting>,
+}
+
+/// A compaction begun while the log grew, or why it stopped.
+type Compacting = Result<Compactor, atitude_runtime::log::WriteError>;
+
+/// Whether to read and compact the log while the loop runs ([`follow`]):
+/// when that takes no CPU from the loop. A realtime loop leaves the CPUs
+/// idle between its ticks; a lockstep loop of `processes` spinning
+/// processes keeps every core of a small machine busy, and there reading
+/// beside it slows it more than it saves after it (docs/runtime.md §16):
+/// only with a core to spare.
+fn follow_live(sc: &Scenario, processes: usize) -> bool {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    sc.clock == Clock::Realtime || cores > processes
+}
+
+/// How often [`follow`] reads what the recorder has appended.
+const FOLLOW_EVERY: Duration = Duration::from_millis(10);
+
+/// Read the recorder's log while the loop runs, and compact it as it grows
+/// ([`Compactor`]), until `ended` (every process has exited); then read
+/// the rest. What follows the run then neither reads the log again nor
+/// compacts all of it.
+fn follow(
+    graph: &Graph,
+    sc: &Scenario,
+    rd: &RunDir,
+    ended: &std::sync::atomic::AtomicBool,
+) -> Followed {
+    let mut f = Follower::new(&rd.log());
+    let mut compactor: Option<Compacting> = None;
+    loop {
+        let end = ended.load(std::sync::atomic::Ordering::Relaxed);
+        f.poll(end);
+        if compactor.is_none() && !f.metadata().is_empty() {
+            compactor = Some(Compactor::new(
+                &rd.log(),
+                graph,
+                sc.ctl_steps(),
+                f.metadata().clone(),
+            ));
+        }
+        if let Some(Ok(c)) = &mut compactor
+            && let Err(e) = c.append(f.records())
+        {
+            compactor = Some(Err(e));
+        }
+        if end {
+            break;
+        }
+        std::thread::sleep(FOLLOW_EVERY);
+    }
+    Followed {
+        contents: f.finish(),
+        compactor,
+    }
 }
 
 /// What to tell a user whose run failed: the role, how, its last error

@@ -239,6 +239,30 @@ pub fn off_loop_cpus(sc: &Scenario, here: &[&RoleSpec]) -> Option<Vec<usize>> {
     (!others.is_empty()).then_some(others)
 }
 
+/// Where the loop's roles run when the scenario does not say
+/// (`runtime.cpus`): in lockstep, on a machine with fewer CPUs than this
+/// host runs processes, all on one CPU, the last the launcher may use, and
+/// the recorder and the launcher on the others. A lockstep loop is one
+/// chain of hops: sharing one CPU, each spinning role yields to the next
+/// one in the chain and finds its input in memory, while a hop between
+/// two CPUs costs an inter-processor wake-up. One orbit of the nominal
+/// loop on 2 CPUs: 9.2–13.4 k simulated s per wall s so, 6.1–7.9 k spread
+/// by the kernel (docs/runtime.md §16). `Some` (the scenario with that
+/// `runtime.cpus`) when it applies; `pack` false leaves it to the kernel
+/// (a campaign running several loops side by side).
+pub fn packed(sc: &Scenario, here: &[&RoleSpec], pack: bool) -> Option<Scenario> {
+    if !pack || sc.clock != Clock::Lockstep || sc.runtime.cpus.is_some() || !runs_loop_roles(here) {
+        return None;
+    }
+    let allowed = atitude_runtime::sched::allowed_cpus().ok()?;
+    let last = *allowed.last()?;
+    (allowed.len() >= 2 && allowed.len() < here.len()).then(|| {
+        let mut sc = sc.clone();
+        sc.runtime.cpus = Some(vec![last]);
+        sc
+    })
+}
+
 /// The calling thread moved to other CPUs for as long as this lives, then
 /// back.
 pub struct Moved(Vec<usize>);
@@ -297,4 +321,45 @@ pub fn check_cpus(sc: &Scenario) -> Result<(), SpecError> {
         cpu_list(&missing),
         got.err().map(|e| format!(" ({e})")).unwrap_or_default()
     )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scenario(text: &str) -> Scenario {
+        Scenario::parse(text, std::path::Path::new("t.toml")).unwrap()
+    }
+
+    #[test]
+    fn a_lockstep_loop_is_packed_on_one_cpu_only_where_cpus_are_fewer_than_processes() {
+        let sc = scenario("seed = 1\n");
+        let graph = sc.graph().unwrap();
+        let here = roles_here(&graph, &sc, None).unwrap();
+        assert_eq!(here.len(), 7);
+        let allowed = atitude_runtime::sched::allowed_cpus().unwrap();
+        let packed_cpus = packed(&sc, &here, true).and_then(|p| p.runtime.cpus);
+        if (2..7).contains(&allowed.len()) {
+            // the last CPU the launcher may use, the rest of the scenario as it was
+            assert_eq!(packed_cpus, Some(vec![*allowed.last().unwrap()]));
+            let p = packed(&sc, &here, true).unwrap();
+            assert_eq!(p.seed, sc.seed);
+        } else {
+            // one CPU: nothing to move the recorder to; many: each role has one
+            assert_eq!(packed_cpus, None, "{allowed:?}");
+        }
+        // never when not asked, in realtime, or when the scenario says
+        assert!(packed(&sc, &here, false).is_none());
+        let rt = scenario("seed = 1\nclock = \"realtime\"\n");
+        assert!(packed(&rt, &roles_here(&graph, &rt, None).unwrap(), true).is_none());
+        let own = scenario("seed = 1\n[runtime]\ncpus = [0]\n");
+        assert!(packed(&own, &roles_here(&graph, &own, None).unwrap(), true).is_none());
+        // a host with the recorder only runs no loop role
+        let recorder: Vec<&RoleSpec> = here
+            .iter()
+            .copied()
+            .filter(|r| r.kind == Kind::Recorder)
+            .collect();
+        assert!(packed(&sc, &recorder, true).is_none());
+    }
 }

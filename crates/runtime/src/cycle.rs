@@ -90,6 +90,27 @@ impl RunError {
     }
 }
 
+/// What a loop did, logged when it ends (`loop ended wakes=… polls=…
+/// cpu_s=…`, which the benches read): the times it blocked on its WaitSet
+/// (each a wake-up by an event, its tick or the time-out), and its polls,
+/// spinning or not; and the process's CPU time so far.
+#[derive(Debug, Clone, Copy, Default)]
+struct Counts {
+    wakes: u64,
+    polls: u64,
+}
+
+/// The CPU time this process has used so far (user and system), s.
+fn cpu_s() -> f64 {
+    // SAFETY: getrusage fills the struct it is given.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } != 0 {
+        return f64::NAN;
+    }
+    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    s(u.ru_utime) + s(u.ru_stime)
+}
+
 /// Run `poll` until it reports [`Flow::Done`], waiting on `listeners`.
 pub fn cycle<S: Service>(
     cfg: &CycleCfg,
@@ -123,9 +144,21 @@ where
         None => None,
     };
     let mut last_progress = Instant::now();
+    // how often the loop blocked and was woken, and polled
+    let mut counts = Counts::default();
+    let done = |c: &Counts| {
+        tracing::info!(
+            wakes = c.wakes,
+            polls = c.polls,
+            cpu_s = cpu_s(),
+            "loop ended"
+        );
+        Ok(())
+    };
     loop {
+        counts.polls += 1;
         let (topic, step) = match poll()? {
-            Flow::Done => return Ok(()),
+            Flow::Done => return done(&counts),
             Flow::Wait {
                 topic,
                 step,
@@ -133,8 +166,10 @@ where
             } => {
                 if progressed {
                     last_progress = Instant::now();
-                    if !cfg.spin.is_zero() && spin(cfg.spin, &mut poll, &mut last_progress)? {
-                        return Ok(());
+                    if !cfg.spin.is_zero()
+                        && spin(cfg.spin, &mut poll, &mut last_progress, &mut counts)?
+                    {
+                        return done(&counts);
                     }
                 }
                 (topic, step)
@@ -150,6 +185,7 @@ where
             });
         }
         let remaining = cfg.timeout - waited;
+        counts.wakes += 1;
         match ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, remaining) {
             Ok(WaitSetRunResult::TerminationRequest) => {
                 return Err(RunError::Terminated {
@@ -173,10 +209,12 @@ fn spin(
     budget: Duration,
     poll: &mut impl FnMut() -> Result<Flow, RunError>,
     last_progress: &mut Instant,
+    counts: &mut Counts,
 ) -> Result<bool, RunError> {
     let mut until = Instant::now() + budget;
     loop {
         std::thread::yield_now();
+        counts.polls += 1;
         match poll()? {
             Flow::Done => return Ok(true),
             Flow::Wait {

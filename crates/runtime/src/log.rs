@@ -304,10 +304,16 @@ impl FlightWriter {
             // message indexes only speed up seeking, and the compaction
             // writes them; without, the recorder has less to do per chunk
             Mode::Live => opts.compression(None).use_chunks(false),
-            // the loop is over: both cores may compress
+            // the loop is over (or has a core to spare: the launcher's
+            // `follow`)
             Mode::Compact => opts
                 .compression(Some(mcap::Compression::Zstd))
                 .compression_level(1)
+                // the summary, trajectory and report take the other core
+                // meanwhile: zstd's worker threads only contend with them
+                // (one orbit: 0.69–0.77 s single-threaded, 0.80–0.92 s with
+                // two workers)
+                .compression_threads(0)
                 .chunk_size(Some(4 << 20)),
         };
         let end = Arc::new(AtomicU64::new(0));
@@ -552,34 +558,82 @@ pub fn compact(
     period_steps: u64,
     contents: &LogContents,
 ) -> Result<(), WriteError> {
-    let tmp = path.with_extension("mcap.compacting");
-    let written = (|| {
-        let mut w = FlightWriter::create(
+    let mut c = Compactor::new(path, graph, period_steps, contents.metadata.clone())?;
+    c.append(&contents.records)?;
+    c.finish(&contents.recorded)
+}
+
+/// [`compact`] record by record, as the records come ([`Follower`]): the
+/// copy is written beside the log, and [`Compactor::finish`] renames it
+/// over the log; dropped unfinished, the copy is removed.
+pub struct Compactor {
+    path: PathBuf,
+    tmp: PathBuf,
+    writer: Option<FlightWriter>,
+    appended: usize,
+}
+
+impl Compactor {
+    /// Start the copy of the log at `path` of a run of `graph` (the
+    /// run's `metadata`, [`METADATA`]).
+    pub fn new(
+        path: &Path,
+        graph: &Graph,
+        period_steps: u64,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<Self, WriteError> {
+        let tmp = path.with_extension("mcap.compacting");
+        let mut c = Self {
+            path: path.to_owned(),
+            tmp: tmp.clone(),
+            writer: None,
+            appended: 0,
+        };
+        c.writer = Some(FlightWriter::create(
             &tmp,
             graph,
             period_steps,
-            contents.metadata.clone(),
+            metadata,
             Mode::Compact,
-        )?;
-        for r in &contents.records {
+        )?);
+        Ok(c)
+    }
+
+    /// Append the records of `records` not yet appended (`records` grows:
+    /// the ones before are those of the calls before).
+    pub fn append(&mut self, records: &[Record]) -> Result<(), WriteError> {
+        let w = self.writer.as_mut().expect("taken only by finish");
+        for r in &records[self.appended.min(records.len())..] {
             w.append_raw(r.topic, r.bytes())?;
         }
-        if !contents.recorded.is_empty() {
-            w.add_metadata(RECORDED, contents.recorded.clone())?;
+        self.appended = records.len();
+        Ok(())
+    }
+
+    /// Finish the copy (with the recorder's counts, [`RECORDED`], if any)
+    /// and rename it over the log.
+    pub fn finish(mut self, recorded: &BTreeMap<String, String>) -> Result<(), WriteError> {
+        let mut w = self.writer.take().expect("finished once");
+        if !recorded.is_empty() {
+            w.add_metadata(RECORDED, recorded.clone())?;
         }
-        w.finish()
-    })();
-    let renamed = written.and_then(|()| {
-        std::fs::rename(&tmp, path).map_err(|source| WriteError::Io {
-            path: path.to_owned(),
+        w.finish()?;
+        std::fs::rename(&self.tmp, &self.path).map_err(|source| WriteError::Io {
+            path: self.path.clone(),
             source,
         })
-    });
-    if renamed.is_err() {
-        // the log as the recorder wrote it stays; the half-written copy goes
-        let _ = std::fs::remove_file(&tmp);
     }
-    renamed
+}
+
+impl Drop for Compactor {
+    fn drop(&mut self) {
+        // unfinished, or not renamed: the log as the recorder wrote it
+        // stays, the half-written copy goes
+        if self.writer.is_some() || self.tmp.exists() {
+            self.writer = None;
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
 }
 
 /// Where [`repair`] keeps the cut original of `log`: `flight.mcap` →
@@ -797,6 +851,173 @@ pub fn read(path: &Path) -> Result<LogContents, LogError> {
     })
 }
 
+/// Reads the recorder's log while the recorder writes it ([`Mode::Live`]),
+/// so that what follows the run need not read it again: every
+/// [`Follower::poll`] takes the whole records appended since the last (a
+/// record the recorder has only half handed to the OS waits for the next
+/// poll). [`Follower::finish`] reads the rest once the recorder has ended,
+/// and gives what [`read`] would have, if the log is whole: it ends in its
+/// footer, with no damaged record and no chunk before it. Any other log
+/// is for [`read`] and [`repair`].
+pub struct Follower {
+    path: PathBuf,
+    file: Option<File>,
+    reader: mcap::sans_io::linear_reader::LinearReader,
+    channels: std::collections::HashMap<u16, TopicId>,
+    contents: LogContents,
+    footer: bool,
+    /// Why the log is not one to follow (a damaged record, a chunk, a read
+    /// error): [`Follower::finish`] then gives nothing.
+    refused: Option<String>,
+}
+
+/// The longest record a [`Follower`] takes.
+const FOLLOW_RECORD_LIMIT: usize = 16 << 20;
+
+/// The most a [`Follower`] reads at a time.
+const FOLLOW_READ: usize = 1 << 20;
+
+impl Follower {
+    /// Follow the log at `path` (which the recorder may not have created
+    /// yet).
+    pub fn new(path: &Path) -> Self {
+        Self {
+            path: path.to_owned(),
+            file: None,
+            // a live log's records are messages of a few hundred bytes and
+            // the summary: a longer one is a damaged length field
+            reader: mcap::sans_io::linear_reader::LinearReader::new_with_options(
+                mcap::sans_io::linear_reader::LinearReaderOptions::default()
+                    .with_record_length_limit(FOLLOW_RECORD_LIMIT),
+            ),
+            channels: std::collections::HashMap::new(),
+            contents: LogContents {
+                records: Vec::new(),
+                tail: None,
+                metadata: BTreeMap::new(),
+                recorded: BTreeMap::new(),
+            },
+            footer: false,
+            refused: None,
+        }
+    }
+
+    /// The records read so far.
+    pub fn records(&self) -> &[Record] {
+        &self.contents.records
+    }
+
+    /// The run's metadata ([`METADATA`]), once read.
+    pub fn metadata(&self) -> &BTreeMap<String, String> {
+        &self.contents.metadata
+    }
+
+    /// Read what was appended since the last call; how many messages of
+    /// the loop it held. At `end` (the recorder has ended), read to the end
+    /// of the file.
+    pub fn poll(&mut self, end: bool) -> usize {
+        use mcap::sans_io::linear_reader::LinearReadEvent;
+        if self.refused.is_some() {
+            return 0;
+        }
+        if self.file.is_none() {
+            match File::open(&self.path) {
+                Ok(f) => self.file = Some(f),
+                Err(e) if !end && e.kind() == io::ErrorKind::NotFound => return 0,
+                Err(e) => {
+                    self.refused = Some(format!("cannot open it: {e}"));
+                    return 0;
+                }
+            }
+        }
+        let before = self.contents.records.len();
+        loop {
+            let event = match self.reader.next_event() {
+                None => break,
+                Some(Err(e)) => {
+                    self.refused = Some(format!("a damaged record ({e})"));
+                    break;
+                }
+                Some(Ok(e)) => e,
+            };
+            match event {
+                LinearReadEvent::ReadRequest(n) => {
+                    let file = self.file.as_mut().expect("opened above");
+                    let room = self.reader.insert(n.min(FOLLOW_READ));
+                    let got = match io::Read::read(file, room) {
+                        Ok(got) => got,
+                        Err(e) => {
+                            self.refused = Some(format!("cannot read it: {e}"));
+                            break;
+                        }
+                    };
+                    // nothing more yet: the rest comes with a later poll
+                    // (0 tells the reader the file has ended)
+                    if got > 0 || end {
+                        self.reader.notify_read(got);
+                    }
+                    if got == 0 && !end {
+                        break;
+                    }
+                }
+                LinearReadEvent::Record { data, opcode } => {
+                    let why = match mcap::parse_record(opcode, data) {
+                        Ok(r) => take(r, &mut self.channels, &mut self.contents, &mut self.footer),
+                        Err(e) => Err(format!("a damaged record ({e})")),
+                    };
+                    if let Err(why) = why {
+                        self.refused = Some(why);
+                        break;
+                    }
+                }
+            }
+        }
+        self.contents.records.len() - before
+    }
+
+    /// What the log holds once the recorder has ended (read to its end),
+    /// as [`read`] gives it; `Err` with why, if the log is not whole (then
+    /// [`read`] it, and [`repair`] it).
+    pub fn finish(mut self) -> Result<LogContents, String> {
+        self.poll(true);
+        match self.refused {
+            Some(why) => Err(why),
+            None if !self.footer => Err("it ends before its footer".into()),
+            None => Ok(self.contents),
+        }
+    }
+}
+
+/// One record of a followed log into `contents`: a message of a logged
+/// channel, the run's metadata, the footer; `Err` for a record a live log
+/// does not hold (a chunk).
+fn take(
+    r: mcap::records::Record<'_>,
+    channels: &mut std::collections::HashMap<u16, TopicId>,
+    contents: &mut LogContents,
+    footer: &mut bool,
+) -> Result<(), String> {
+    use mcap::records::Record as R;
+    match r {
+        R::Channel(c) => {
+            if let Some(t) = topic_of_channel(&c.topic) {
+                channels.insert(c.id, t);
+            }
+        }
+        R::Message { header, data } => {
+            if let (Some(&t), Some(raw)) = (channels.get(&header.channel_id), ros2::raw(&data)) {
+                contents.records.push(Record::raw(t, raw));
+            }
+        }
+        R::Metadata(m) if m.name == METADATA => contents.metadata = m.metadata,
+        R::Metadata(m) if m.name == RECORDED => contents.recorded = m.metadata,
+        R::Footer(_) => *footer = true,
+        R::Chunk { .. } => return Err("it holds a chunk (it is not a live log)".into()),
+        _ => {}
+    }
+    Ok(())
+}
+
 /// Write one CSV per topic into `dir` (`truth.csv`, `gyro.csv`, …): a column
 /// per scalar (`q_bi_0` … for arrays), integers as integers, floats in
 /// shortest round-trip form. Returns the files written with their row counts.
@@ -901,6 +1122,70 @@ mod tests {
             wtr.finish().unwrap();
         }
         n
+    }
+
+    #[test]
+    fn a_log_followed_as_it_grows_reads_as_a_finished_one_and_compacts_the_same() {
+        let dir = scratch("follow");
+        let done = dir.join("done.mcap");
+        assert_eq!(write(&done, 40, false), 120);
+        let whole = read(&done).unwrap();
+        let bytes = std::fs::read(&done).unwrap();
+        // the file grows in pieces that end anywhere, records cut in two
+        // among them; the follower reads each whole record once, in order
+        let path = dir.join("flight.mcap");
+        let mut f = Follower::new(&path);
+        assert_eq!(f.poll(false), 0, "no file yet");
+        let mut file = File::create(&path).unwrap();
+        let mut c = None;
+        let mut seen = Vec::new();
+        for piece in bytes.chunks(777) {
+            file.write_all(piece).unwrap();
+            f.poll(false);
+            seen.push(f.records().len());
+            if c.is_none() && !f.metadata().is_empty() {
+                c = Some(Compactor::new(&path, &LOOP, 10, f.metadata().clone()).unwrap());
+            }
+            if let Some(c) = &mut c {
+                c.append(f.records()).unwrap();
+            }
+        }
+        assert!(seen.windows(2).all(|w| w[0] <= w[1]), "{seen:?}");
+        assert!(
+            seen.iter().filter(|&&n| n > 0 && n < 120).count() > 5,
+            "{seen:?}"
+        );
+        let got = f.finish().unwrap();
+        assert_eq!(got.records, whole.records);
+        assert_eq!(got.metadata, whole.metadata);
+        assert!(got.tail.is_none());
+        // compacted as it grew: what `compact` makes of the whole log
+        c.unwrap().finish(&got.recorded).unwrap();
+        assert!(!path.with_extension("mcap.compacting").exists());
+        let d = read(&path).unwrap();
+        assert!(d.tail.is_none(), "{:?}", d.tail);
+        assert_eq!(d.records, whole.records);
+        compact(&done, &LOOP, 10, &whole).unwrap();
+        let (a, b) = (std::fs::read(&path).unwrap(), std::fs::read(&done).unwrap());
+        assert!(a == b, "{} and {} bytes", a.len(), b.len());
+        // a log without its footer (the recorder died) or with a damaged
+        // record is not followed: it is for `read` and `repair`
+        std::fs::write(&path, &bytes[..bytes.len() - 30]).unwrap();
+        let e = Follower::new(&path).finish().unwrap_err();
+        assert!(e.contains("footer") || e.contains("damaged"), "{e}");
+        let mut cut = bytes[..bytes.len() / 2].to_vec();
+        cut.extend_from_slice(&[0x05, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff]);
+        cut.extend_from_slice(&bytes[bytes.len() / 2..]);
+        std::fs::write(&path, &cut).unwrap();
+        let e = Follower::new(&path).finish().unwrap_err();
+        assert!(e.contains("damaged"), "{e}");
+        // a compaction given up leaves the recorder's log as it was
+        let c = Compactor::new(&path, &LOOP, 10, whole.metadata.clone()).unwrap();
+        assert!(path.with_extension("mcap.compacting").exists());
+        drop(c);
+        assert!(!path.with_extension("mcap.compacting").exists());
+        assert_eq!(std::fs::read(&path).unwrap(), cut);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

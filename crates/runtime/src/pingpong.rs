@@ -648,3 +648,64 @@ mod tests {
         domain.remove_all();
     }
 }
+
+/// What one message costs in one process, without any wait, ns each (the
+/// means over the calls): a publish (loan, write, send), a receive of it
+/// (and the release of the sample), a notify, and a listener's `try_wait`
+/// that takes that one event.
+#[derive(Debug, Clone, Copy)]
+pub struct LocalCosts {
+    pub publish_ns: f64,
+    pub receive_ns: f64,
+    pub notify_ns: f64,
+    pub take_event_ns: f64,
+}
+
+/// [`LocalCosts`] over `n` messages and `n` events.
+pub fn local_costs(domain: &Domain, n: usize) -> Result<LocalCosts, PingError> {
+    let node = domain.node::<ipc::Service>("local")?;
+    let ((publisher, notifier), mut ins) = ports(&node, "local", &["local".to_string()])?;
+    let (subscriber, listener) = ins
+        .pop()
+        .ok_or_else(|| PingError::Protocol("no input port".into()))?;
+    let mut body = [0u64; 31];
+    let (mut publish, mut receive) = (Duration::ZERO, Duration::ZERO);
+    for seq in 0..n as u64 {
+        body[0] = seq;
+        let t0 = Instant::now();
+        publisher
+            .loan_uninit()
+            .map_err(ipc("loan"))?
+            .write_payload(Ping { seq, body })
+            .send()
+            .map_err(ipc("send"))?;
+        let t1 = Instant::now();
+        let got = subscriber.receive().map_err(ipc("receive"))?;
+        let seen = got.as_ref().map(|s| s.payload().seq);
+        drop(got);
+        let t2 = Instant::now();
+        if seen != Some(seq) {
+            return Err(PingError::Protocol(format!(
+                "sent {seq}, received {seen:?}"
+            )));
+        }
+        publish += t1 - t0;
+        receive += t2 - t1;
+    }
+    let (mut notify, mut take) = (Duration::ZERO, Duration::ZERO);
+    for _ in 0..n {
+        let t0 = Instant::now();
+        notifier.notify().map_err(ipc("notify"))?;
+        let t1 = Instant::now();
+        listener.try_wait(|_| {}).map_err(ipc("try_wait"))?;
+        take += t1.elapsed();
+        notify += t1 - t0;
+    }
+    let per = |d: Duration| d.as_nanos() as f64 / n.max(1) as f64;
+    Ok(LocalCosts {
+        publish_ns: per(publish),
+        receive_ns: per(receive),
+        notify_ns: per(notify),
+        take_event_ns: per(take),
+    })
+}
