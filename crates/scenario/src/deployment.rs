@@ -219,6 +219,11 @@ impl Scenario {
         self.roles.get(role).cloned().unwrap_or_default()
     }
 
+    /// Realtime: the wall time between the plant's ticks, δt/pace, ns.
+    pub fn tick_period_ns(&self) -> u64 {
+        (self.params().base_step_ns() as f64 / self.runtime.pace).round() as u64
+    }
+
     /// The spin before blocking, µs: the scenario's, else 50 in lockstep
     /// and 0 in realtime.
     pub fn spin_us(&self) -> u64 {

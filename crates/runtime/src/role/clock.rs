@@ -461,7 +461,7 @@ fn realtime(
     cmds: CommandThread,
 ) -> Result<PlantModel, RoleError> {
     let n = ctx.n_steps;
-    let period = (ctx.sc.params().base_step_ns() as f64 / ctx.sc.runtime.pace).round() as u64;
+    let period = ctx.sc.tick_period_ns();
     let mut held = [0.0; 3];
     let mut applied = Applied::default();
     let (mut late, mut max_late) = (0u64, 0u64);

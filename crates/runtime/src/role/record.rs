@@ -6,7 +6,7 @@
 //! never runs more than a few control periods ahead of what is written.
 
 use std::path::Path;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use atitude_msgs::graph::{LOOP, Rate, Visit};
 use atitude_msgs::{FLAG_FLUSHED, Message, Progress, TopicId};
@@ -152,11 +152,13 @@ pub fn run(ctx: &Ctx, path: &Path) -> Result<(), RoleError> {
     // in realtime the recorder is off the hot path: it drains on a tick
     // instead of waking on every message, and hands what it drained to the
     // OS (at ×50, 5 ms is 0.25 s of simulated time that a crash can lose);
-    // in lockstep it also wakes on a tick, to see that the loop has gone
-    // idle
+    // never more often than the plant ticks (at 100 Hz, pace 1: once per
+    // tick, not twice). In lockstep it also wakes on a tick, to see that
+    // the loop has gone idle
     let (cfg, wake) = if ctx.realtime() {
+        let tick = Duration::from_nanos(ctx.sc.tick_period_ns());
         let cfg = CycleCfg {
-            tick: Some(crate::log::COMMIT_EVERY_WALL),
+            tick: Some(crate::log::COMMIT_EVERY_WALL.max(tick)),
             ..ctx.cfg.clone()
         };
         (cfg, Vec::new())
