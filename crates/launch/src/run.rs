@@ -6,6 +6,7 @@
 
 use std::fs;
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
@@ -110,6 +111,11 @@ pub fn run_observed(
     };
     let rd = RunDir::new(dir);
     fs::create_dir_all(rd.logs()).with_context(|| format!("creating {}", rd.dir.display()))?;
+    // an earlier run's log in the folder is not this run's: nobody reads it
+    // before the recorder has made it anew
+    for old in [rd.log(), rd.log().with_extension("mcap.compacting")] {
+        let _ = fs::remove_file(old);
+    }
     // every event line also goes to events.log, written as it happens
     let mut events_file = fs::File::create(rd.events())
         .with_context(|| format!("creating {}", rd.events().display()))?;
@@ -140,7 +146,7 @@ pub fn run_observed(
     let names: Vec<&'static str> = here.iter().map(|r| r.name).collect();
     let primary = graph.clock().is_some_and(|c| names.contains(&c.name));
     // the loop's CPUs: the scenario's, or one of a small machine's
-    let packed = packed(sc, &here, opts.pack);
+    let packed = packed(sc, &here, opts.pack && opts.host.is_none());
     if let Some(cpus) = packed.as_ref().and_then(|p| p.runtime.cpus.as_deref()) {
         say(&format!(
             "the loop's roles share CPU {}, the recorder and the launcher the others (lockstep on a machine with fewer CPUs than processes: runtime.cpus chooses otherwise)",
@@ -168,15 +174,17 @@ pub fn run_observed(
     }
     let t0 = Instant::now();
     let deadline = sc.runtime.run_timeout_s.map(Duration::from_secs_f64);
-    let ended = std::sync::atomic::AtomicBool::new(false);
+    let ended = AtomicBool::new(false);
     let (report, hung_notes, restarts, loop_at, read, followed) = std::thread::scope(|s| {
         // the log read, and compacted, as it grows (the host that runs the
-        // recorder only)
-        let following = (primary && follow_live(sc, specs.len()))
+        // recorder only), until every process has exited (or this thread
+        // panics: the scope then still ends)
+        let following = (primary && follow_live(sc, specs.len(), opts.pack))
             .then(|| s.spawn(|| follow(graph, sc, &rd, &ended)));
+        let end_following = SetOnDrop(&ended);
         let mut session = Session::new(graph, sc, names, &dom, opts.progress, &mut say);
         let report = supervisor::run(&specs, deadline, Duration::from_secs(2), &mut session);
-        ended.store(true, std::sync::atomic::Ordering::Relaxed);
+        drop(end_following);
         let followed = following.and_then(|f| f.join().ok());
         session.bar.finish();
         let restarts: Vec<_> = session
@@ -214,8 +222,14 @@ pub fn run_observed(
             contents: Ok(c),
             compactor,
         }) => (Some(Ok(c)), compactor),
-        _ if primary => (Some(atitude_runtime::log::read(&rd.log())), None),
-        _ => (None, None),
+        other => {
+            // a compaction begun on a log that is not whole goes first
+            drop(other);
+            match primary {
+                true => (Some(atitude_runtime::log::read(&rd.log())), None),
+                false => (None, None),
+            }
+        }
     };
     let unfinished = log.take_if(|l| l.as_ref().is_ok_and(|c| c.tail.is_some()));
     let (log_end, logged_records) = match unfinished {
@@ -593,10 +607,20 @@ type Compacting = Result<Compactor, atitude_runtime::log::WriteError>;
 /// idle between its ticks; a lockstep loop of `processes` spinning
 /// processes keeps every core of a small machine busy, and there reading
 /// beside it slows it more than it saves after it (docs/runtime.md §16):
-/// only with a core to spare.
-fn follow_live(sc: &Scenario, processes: usize) -> bool {
+/// only with a core to spare, and when this loop runs `alone` (not beside
+/// others of a campaign).
+fn follow_live(sc: &Scenario, processes: usize, alone: bool) -> bool {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    sc.clock == Clock::Realtime || cores > processes
+    sc.clock == Clock::Realtime || (alone && cores > processes)
+}
+
+/// Sets its flag when dropped (the end of the run, for [`follow`]).
+struct SetOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for SetOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Release);
+    }
 }
 
 /// How often [`follow`] reads what the recorder has appended.
@@ -606,16 +630,11 @@ const FOLLOW_EVERY: Duration = Duration::from_millis(10);
 /// ([`Compactor`]), until `ended` (every process has exited); then read
 /// the rest. What follows the run then neither reads the log again nor
 /// compacts all of it.
-fn follow(
-    graph: &Graph,
-    sc: &Scenario,
-    rd: &RunDir,
-    ended: &std::sync::atomic::AtomicBool,
-) -> Followed {
+fn follow(graph: &Graph, sc: &Scenario, rd: &RunDir, ended: &AtomicBool) -> Followed {
     let mut f = Follower::new(&rd.log());
     let mut compactor: Option<Compacting> = None;
     loop {
-        let end = ended.load(std::sync::atomic::Ordering::Relaxed);
+        let end = ended.load(Ordering::Acquire);
         f.poll(end);
         if compactor.is_none() && !f.metadata().is_empty() {
             compactor = Some(Compactor::new(

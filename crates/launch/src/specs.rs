@@ -246,7 +246,7 @@ pub fn off_loop_cpus(sc: &Scenario, here: &[&RoleSpec]) -> Option<Vec<usize>> {
 /// chain of hops: sharing one CPU, each spinning role yields to the next
 /// one in the chain and finds its input in memory, while a hop between
 /// two CPUs costs an inter-processor wake-up. One orbit of the nominal
-/// loop on 2 CPUs: 9.2–13.4 k simulated s per wall s so, 6.1–7.9 k spread
+/// loop on 2 CPUs: 10.0–13.7 k simulated s per wall s so, 5.7–9.3 k spread
 /// by the kernel (docs/runtime.md §16). `Some` (the scenario with that
 /// `runtime.cpus`) when it applies; `pack` false leaves it to the kernel
 /// (a campaign running several loops side by side).

@@ -18,7 +18,8 @@
 //!   loop's messages as they come, unchunked and uncompressed
 //!   ([`Mode::Live`]), and hands them to the OS only at record boundaries,
 //!   in one `write` each ([`Sink`]), at least every [`COMMIT_EVERY_NS`] of
-//!   simulated time and every [`COMMIT_EVERY_WALL`] of wall time: no record
+//!   simulated time and every [`COMMIT_EVERY_WALL`] of wall time (in
+//!   realtime the plant's tick, if that is longer): no record
 //!   whose length is not yet known is ever in the file, so a SIGKILL of any
 //!   process, the recorder included, leaves a file that every stream reader
 //!   (`@mcap/core`'s `McapStreamReader`, the Python `mcap` reader, [`read`])
@@ -583,6 +584,9 @@ impl Compactor {
         metadata: BTreeMap<String, String>,
     ) -> Result<Self, WriteError> {
         let tmp = path.with_extension("mcap.compacting");
+        // a copy left by an earlier compaction (its writer may still hold
+        // it open) is not written into: this one is a new file
+        let _ = std::fs::remove_file(&tmp);
         let mut c = Self {
             path: path.to_owned(),
             tmp: tmp.clone(),
@@ -629,9 +633,11 @@ impl Drop for Compactor {
     fn drop(&mut self) {
         // unfinished, or not renamed: the log as the recorder wrote it
         // stays, the half-written copy goes
+        // (unlinked first: what the writer writes as it is dropped goes
+        // to no file anyone reads)
         if self.writer.is_some() || self.tmp.exists() {
-            self.writer = None;
             let _ = std::fs::remove_file(&self.tmp);
+            self.writer = None;
         }
     }
 }
@@ -866,6 +872,10 @@ pub struct Follower {
     channels: std::collections::HashMap<u16, TopicId>,
     contents: LogContents,
     footer: bool,
+    /// The file followed (its inode) and the bytes read of it: a log
+    /// replaced or truncated while it is read is refused.
+    inode: Option<u64>,
+    read_bytes: u64,
     /// Why the log is not one to follow (a damaged record, a chunk, a read
     /// error): [`Follower::finish`] then gives nothing.
     refused: Option<String>,
@@ -888,7 +898,9 @@ impl Follower {
             // the summary: a longer one is a damaged length field
             reader: mcap::sans_io::linear_reader::LinearReader::new_with_options(
                 mcap::sans_io::linear_reader::LinearReaderOptions::default()
-                    .with_record_length_limit(FOLLOW_RECORD_LIMIT),
+                    .with_record_length_limit(FOLLOW_RECORD_LIMIT)
+                    // a chunk is refused, not unpacked: a live log has none
+                    .with_emit_chunks(true),
             ),
             channels: std::collections::HashMap::new(),
             contents: LogContents {
@@ -898,6 +910,8 @@ impl Follower {
                 recorded: BTreeMap::new(),
             },
             footer: false,
+            inode: None,
+            read_bytes: 0,
             refused: None,
         }
     }
@@ -921,11 +935,27 @@ impl Follower {
             return 0;
         }
         if self.file.is_none() {
+            use std::os::unix::fs::MetadataExt as _;
             match File::open(&self.path) {
-                Ok(f) => self.file = Some(f),
+                Ok(f) => {
+                    self.inode = f.metadata().ok().map(|m| m.ino());
+                    self.file = Some(f);
+                }
                 Err(e) if !end && e.kind() == io::ErrorKind::NotFound => return 0,
                 Err(e) => {
                     self.refused = Some(format!("cannot open it: {e}"));
+                    return 0;
+                }
+            }
+        }
+        // the file at the path, as long as it is: still the one being read
+        {
+            use std::os::unix::fs::MetadataExt as _;
+            let here = std::fs::metadata(&self.path).map(|m| (m.ino(), m.len()));
+            match here {
+                Ok((ino, len)) if Some(ino) == self.inode && len >= self.read_bytes => {}
+                _ => {
+                    self.refused = Some("it was replaced or cut while it was read".into());
                     return 0;
                 }
             }
@@ -943,9 +973,13 @@ impl Follower {
             match event {
                 LinearReadEvent::ReadRequest(n) => {
                     let file = self.file.as_mut().expect("opened above");
-                    let room = self.reader.insert(n.min(FOLLOW_READ));
+                    // what the reader needs, or more (it keeps the rest)
+                    let room = self.reader.insert(n.clamp(FOLLOW_READ / 16, FOLLOW_READ));
                     let got = match io::Read::read(file, room) {
-                        Ok(got) => got,
+                        Ok(got) => {
+                            self.read_bytes += got as u64;
+                            got
+                        }
                         Err(e) => {
                             self.refused = Some(format!("cannot read it: {e}"));
                             break;
@@ -1179,12 +1213,33 @@ mod tests {
         std::fs::write(&path, &cut).unwrap();
         let e = Follower::new(&path).finish().unwrap_err();
         assert!(e.contains("damaged"), "{e}");
+        // a log replaced, or cut, while it is read is refused
+        std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+        let mut f = Follower::new(&path);
+        assert!(f.poll(false) > 0);
+        std::fs::remove_file(&path).unwrap();
+        std::fs::write(&path, &bytes).unwrap();
+        let e = f.finish().unwrap_err();
+        assert!(e.contains("replaced"), "{e}");
+        let mut f = Follower::new(&path);
+        assert!(f.poll(false) > 0);
+        std::fs::write(&path, &bytes[..100]).unwrap();
+        let e = f.finish().unwrap_err();
+        assert!(e.contains("cut"), "{e}");
         // a compaction given up leaves the recorder's log as it was
         let c = Compactor::new(&path, &LOOP, 10, whole.metadata.clone()).unwrap();
         assert!(path.with_extension("mcap.compacting").exists());
         drop(c);
         assert!(!path.with_extension("mcap.compacting").exists());
-        assert_eq!(std::fs::read(&path).unwrap(), cut);
+        assert_eq!(std::fs::read(&path).unwrap(), bytes[..100]);
+        // one left behind, still open, is not written into by the next
+        let stale = Compactor::new(&path, &LOOP, 10, whole.metadata.clone()).unwrap();
+        let mut next = Compactor::new(&path, &LOOP, 10, whole.metadata.clone()).unwrap();
+        next.append(&whole.records).unwrap();
+        next.finish(&whole.recorded).unwrap();
+        drop(stale);
+        assert!(!path.with_extension("mcap.compacting").exists());
+        assert_eq!(read(&path).unwrap().records, whole.records);
         let _ = std::fs::remove_dir_all(&dir);
     }
 
