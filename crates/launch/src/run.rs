@@ -214,8 +214,6 @@ pub fn run_observed(
     {
         say(&line);
     }
-    // a log the recorder did not finish (it died, or the run was stopped):
-    // repaired, and where it ends said
     // the recorder's log, read once: while it grew, or now
     let (mut log, compactor) = match followed {
         Some(Followed {
@@ -231,6 +229,8 @@ pub fn run_observed(
             }
         }
     };
+    // a log the recorder did not finish (it died, or the run was stopped):
+    // repaired, and where it ends said
     let unfinished = log.take_if(|l| l.as_ref().is_ok_and(|c| c.tail.is_some()));
     let (log_end, logged_records) = match unfinished {
         Some(Ok(contents)) => repair(graph, sc, &rd, loop_at, contents, &mut say).unzip(),
