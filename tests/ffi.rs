@@ -681,18 +681,21 @@ fn bad_use_of_the_c_api_returns_a_status_and_says_why() {
     }
 }
 
-/// The C estimator and the API checks built with AddressSanitizer and
-/// UndefinedBehaviorSanitizer (leak detection on, any finding fatal): the
-/// API checks pass, a 300 s lockstep run with the instrumented estimator
-/// ends well with its trajectory the Rust loop's, and neither says a word
-/// of a sanitizer finding.
+/// The C estimator, the C++ controller and monitor, and the API checks
+/// built with AddressSanitizer and UndefinedBehaviorSanitizer (leak
+/// detection on, any finding fatal): the API checks pass, a 300 s lockstep
+/// run with the three instrumented components ends well with its trajectory
+/// the Rust loop's and the monitor's summary logged, and none of them says
+/// a word of a sanitizer finding.
 #[test]
 fn the_c_programs_run_clean_under_address_and_undefined_behaviour_sanitizers() {
     let _one = serial();
     let test = "the_c_programs_run_clean_under_address_and_undefined_behaviour_sanitizers";
-    let (Some(api), Some(est)) = (
+    let (Some(api), Some(est), Some(ctl), Some(mon)) = (
         program(test, "target/c-asan/atitude-c-faulty"),
         program(test, "target/c-asan/atitude-c-estimator"),
+        program(test, "target/c-asan/atitude-cpp-controller"),
+        program(test, "target/c-asan/atitude-cpp-monitor"),
     ) else {
         return;
     };
@@ -720,6 +723,11 @@ fn the_c_programs_run_clean_under_address_and_undefined_behaviour_sanitizers() {
             .replace(
                 "exec = \"../target/c-estimator/atitude-c-estimator\"",
                 &format!("exec = \"{}\"", est.display()),
+            )
+            + &format!(
+                "\n[roles.controller]\nexec = \"{}\"\n\n[roles.monitor]\nexec = \"{}\"\nreads = [\"estimate\"]\n",
+                ctl.display(),
+                mon.display()
             ),
     )
     .expect("scenario");
@@ -749,6 +757,16 @@ fn the_c_programs_run_clean_under_address_and_undefined_behaviour_sanitizers() {
             String::from_utf8_lossy(&o.stderr)
         );
         assert!(!finding(&log), "{name}: {log}");
+        if name == "c" {
+            for role in ["controller", "monitor"] {
+                let log = std::fs::read_to_string(out.join(format!("logs/{role}.log")))
+                    .unwrap_or_else(|e| panic!("{role}.log: {e}"));
+                assert!(!finding(&log), "{role}: {log}");
+                if role == "monitor" {
+                    assert!(log.contains("monitor summary estimates="), "{log}");
+                }
+            }
+        }
         nothing_left(pid, &out);
         trajectories.push(std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv"));
     }

@@ -1,9 +1,9 @@
 # The C programs of tests/ffi.rs: cmake -S tests/c -B target/c-tests && cmake --build target/c-tests
 # (launch/test.sh does it, after `cargo build --release -p atitude-ffi`).
-# -DATITUDE_SANITIZE=ON builds them, and the C estimator, with AddressSanitizer
-# and UndefinedBehaviorSanitizer.
+# -DATITUDE_SANITIZE=ON builds them, the C estimator, and the C++ controller
+# and monitor, with AddressSanitizer and UndefinedBehaviorSanitizer.
 cmake_minimum_required(VERSION 3.16)
-project(atitude_c_tests C)
+project(atitude_c_tests C CXX)
 find_package(atitude 0.1 CONFIG REQUIRED HINTS "${CMAKE_CURRENT_LIST_DIR}/../../crates/ffi/cmake")
 option(ATITUDE_SANITIZE "build with ASan and UBSan" OFF)
 set(flags -O2 -ffp-contract=off -fno-fast-math -Wall -Wextra -pedantic -Werror)
@@ -23,3 +23,12 @@ foreach(t faulty horizon sun gyro estimator)
   endif()
   target_link_libraries(atitude-c-${t} PRIVATE atitude::atitude)
 endforeach()
+if(ATITUDE_SANITIZE)
+  foreach(t controller monitor)
+    add_executable(atitude-cpp-${t} ${CMAKE_CURRENT_LIST_DIR}/../../examples/cpp-${t}/${t}.cpp)
+    set_target_properties(atitude-cpp-${t} PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON CXX_EXTENSIONS OFF)
+    target_compile_options(atitude-cpp-${t} PRIVATE ${flags})
+    target_link_options(atitude-cpp-${t} PRIVATE -fsanitize=address,undefined)
+    target_link_libraries(atitude-cpp-${t} PRIVATE atitude::atitude)
+  endforeach()
+endif()
