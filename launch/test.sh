@@ -31,6 +31,7 @@ cmake_build() { # SOURCE BUILD [CMAKE ARGS...]
   fi
 }
 cmake_build examples/c-estimator target/c-estimator
+cmake_build examples/c-plant target/c-plant
 cmake_build examples/cpp-controller target/cpp-controller
 cmake_build examples/cpp-monitor target/cpp-monitor
 cmake_build tests/c target/c-tests

@@ -13,7 +13,7 @@
 
 mod common;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use common::{atitude, nothing_left, root, scratch};
@@ -84,6 +84,77 @@ fn fly(
         log,
         trajectory,
     }
+}
+
+/// `launch/c-<role>.toml` (the program `c` under `[roles.<role>]`) and the
+/// same scenario with the role killed at 300 s and restarted, against
+/// `launch/nominal.toml`, lockstep, seed 7, 1000 s: the role's log says
+/// `banner` in the C runs only, the killed one restarts and rejoins from
+/// the log, and all three `trajectory.csv` are the same bytes.
+fn swapped_is_bit_for_bit_and_rejoins(c: &Path, role: &str, banner: &str, dir: &Path) {
+    let name = c
+        .file_name()
+        .expect("a program")
+        .to_string_lossy()
+        .into_owned();
+    let scenario = root().join(format!("launch/c-{role}.toml"));
+    let text = std::fs::read_to_string(&scenario).expect("scenario");
+    let exec = format!("exec = \"../target/c-{role}/{name}\"");
+    assert!(text.contains(&exec), "{}: {exec}", scenario.display());
+    let killed = dir.join("killed.toml");
+    std::fs::write(
+        &killed,
+        format!(
+            "{}\n[[faults]]\nkind = \"kill\"\nrole = \"{role}\"\nat_s = 300.0\n",
+            text.replace(
+                &exec,
+                &format!("exec = \"{}\"\non_failure = \"restart\"", c.display())
+            )
+        ),
+    )
+    .expect("scenario");
+    let args = ["--seed", "7", "--duration", "1000"];
+    let mut trajectories = Vec::new();
+    for (what, scenario) in [
+        ("rust", root().join("launch/nominal.toml")),
+        ("c", scenario),
+        ("c-killed", killed),
+    ] {
+        let Flown {
+            stdout,
+            log,
+            trajectory,
+        } = fly(&scenario, &dir.join(what), &args, role, what);
+        assert_eq!(
+            log.contains(banner),
+            what != "rust",
+            "{what}: the {role} that ran:\n{log}"
+        );
+        if what == "c-killed" {
+            assert!(
+                stdout.contains(&format!("restarting `{role}`")),
+                "{what}: {stdout}"
+            );
+            assert!(
+                log.contains("rejoining the run: replaying the log"),
+                "{what}: {log}"
+            );
+        }
+        trajectories.push(trajectory);
+    }
+    assert!(
+        trajectories[0].len() > 100_000,
+        "{} bytes",
+        trajectories[0].len()
+    );
+    assert!(
+        trajectories[1] == trajectories[0],
+        "the C {role}'s trajectory differs from the Rust {role}'s"
+    );
+    assert!(
+        trajectories[2] == trajectories[0],
+        "the trajectory of the C {role} killed at 300 s differs"
+    );
 }
 
 /// The header compiles as strict C99, C11 and C++17 with every warning an
@@ -164,61 +235,11 @@ fn the_c_estimator_flies_the_loop_bit_for_bit_and_rejoins_after_a_kill() {
         return;
     };
     let dir = scratch("ffi-estimator");
-    let args = ["--seed", "7", "--duration", "1000"];
-    let mut trajectories = Vec::new();
-    let killed = dir.join("killed.toml");
-    std::fs::write(
-        &killed,
-        format!(
-            "{}\n[[faults]]\nkind = \"kill\"\nrole = \"estimator\"\nat_s = 300.0\n",
-            std::fs::read_to_string(root().join("launch/c-estimator.toml"))
-                .expect("scenario")
-                .replace(
-                    "exec = \"../target/c-estimator/atitude-c-estimator\"",
-                    &format!("exec = \"{}\"\non_failure = \"restart\"", c.display()),
-                )
-        ),
-    )
-    .expect("scenario");
-    for (name, scenario) in [
-        ("rust", root().join("launch/nominal.toml")),
-        ("c", root().join("launch/c-estimator.toml")),
-        ("c-killed", killed),
-    ] {
-        let Flown {
-            stdout,
-            log,
-            trajectory,
-        } = fly(&scenario, &dir.join(name), &args, "estimator", name);
-        assert_eq!(
-            log.contains("C estimator: the 6-state kinematic filter"),
-            name != "rust",
-            "{name}: the estimator that ran:\n{log}"
-        );
-        if name == "c-killed" {
-            assert!(
-                stdout.contains("restarting `estimator`"),
-                "{name}: {stdout}"
-            );
-            assert!(
-                log.contains("rejoining the run: replaying the log"),
-                "{name}: {log}"
-            );
-        }
-        trajectories.push(trajectory);
-    }
-    assert!(
-        trajectories[0].len() > 100_000,
-        "{} bytes",
-        trajectories[0].len()
-    );
-    assert!(
-        trajectories[1] == trajectories[0],
-        "the C estimator's trajectory differs from the Rust estimator's"
-    );
-    assert!(
-        trajectories[2] == trajectories[0],
-        "the trajectory of the C estimator killed at 300 s differs"
+    swapped_is_bit_for_bit_and_rejoins(
+        &c,
+        "estimator",
+        "C estimator: the 6-state kinematic filter",
+        &dir,
     );
     let o = common::output(
         atitude()
@@ -234,6 +255,80 @@ fn the_c_estimator_flies_the_loop_bit_for_bit_and_rejoins_after_a_kill() {
         o.status.success() && said.contains("10001 published: identical"),
         "{said}\n{}",
         String::from_utf8_lossy(&o.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The plant in C99 (examples/c-plant, `launch/c-plant.toml`), the clock of
+/// the loop: with seed 7 over 1000 s its `trajectory.csv` is byte for byte
+/// the Rust plant's; killed at 300 s and restarted, it rejoins from the log
+/// (the plant integrates again from step 0 on the logged commands) and the
+/// trajectory is still the same bytes; and in realtime (×50, 60 s) it ticks
+/// every base step of the run, each truth step once and in order.
+#[test]
+fn the_c_plant_flies_the_loop_bit_for_bit_rejoins_after_a_kill_and_ticks_in_realtime() {
+    let _one = serial();
+    let test = "the_c_plant_flies_the_loop_bit_for_bit_rejoins_after_a_kill_and_ticks_in_realtime";
+    let Some(c) = program(test, "target/c-plant/atitude-c-plant") else {
+        return;
+    };
+    let dir = scratch("ffi-plant");
+    swapped_is_bit_for_bit_and_rejoins(
+        &c,
+        "plant",
+        "C plant: the truth dynamics of examples/c-plant",
+        &dir,
+    );
+    let scenario = std::fs::read_to_string(root().join("launch/c-plant.toml")).expect("scenario");
+    let exec = "exec = \"../target/c-plant/atitude-c-plant\"";
+    // realtime: the C plant owns the clock; 60 s at ×50 is 601 base steps
+    let realtime = dir.join("realtime.toml");
+    std::fs::write(
+        &realtime,
+        format!(
+            "clock = \"realtime\"\n{}\n[runtime]\npace = 50.0\n",
+            scenario.replace(exec, &format!("exec = \"{}\"", c.display()))
+        ),
+    )
+    .expect("scenario");
+    let Flown { trajectory, .. } = fly(
+        &realtime,
+        &dir.join("realtime"),
+        &["--seed", "7", "--duration", "60"],
+        "plant",
+        "realtime",
+    );
+    // what the recorder says it lost (overwritten in its queues before it
+    // read them: possible in realtime on a busy machine), all streams
+    let recorder =
+        std::fs::read_to_string(dir.join("realtime/logs/recorder.log")).expect("recorder.log");
+    let lost: usize = recorder
+        .lines()
+        .find(|l| l.contains("log complete"))
+        .and_then(|l| l.split(" lost=").nth(1))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no `log complete ... lost=N` in recorder.log:\n{recorder}"));
+    let text = String::from_utf8_lossy(&trajectory);
+    let steps: Vec<u64> = text
+        .lines()
+        .skip(1)
+        .map(|l| {
+            l.split(',')
+                .next()
+                .and_then(|t| t.parse::<f64>().ok())
+                .expect("t_s")
+        })
+        .map(|t| (t * 10.0).round() as u64)
+        .collect();
+    assert!(
+        steps.first() == Some(&0)
+            && steps.last() == Some(&600)
+            && steps.windows(2).all(|w| w[0] < w[1])
+            && steps.len() + lost >= 601,
+        "realtime: the base steps 0..=600 of 60 s at δt = 0.1 s, each once and in order, \
+         all but the {lost} message(s) the recorder lost: {} rows",
+        steps.len()
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -532,6 +627,11 @@ fn a_failing_c_component_is_named_with_its_cause() {
     let dir = scratch("ffi-faults");
     let nominal = std::fs::read_to_string(root().join("launch/nominal.toml")).expect("scenario");
     for (mode, cause) in [
+        ("plant-error", "the component's step returned 7 at step 50"),
+        (
+            "plant-nan",
+            "the component's truth of step 50 is not finite: omega_bi_b_rps[2] = NaN",
+        ),
         ("error", "the component's step returned 7 at step 50"),
         (
             "nan",
@@ -545,11 +645,16 @@ fn a_failing_c_component_is_named_with_its_cause() {
             "the loop stalled at `estimator`: it was still running but published nothing",
         ),
     ] {
+        let role = if mode.starts_with("plant-") {
+            "plant"
+        } else {
+            "estimator"
+        };
         let scenario = dir.join(format!("{mode}.toml"));
         std::fs::write(
             &scenario,
             format!(
-                "{nominal}\n[roles.estimator]\nexec = \"{}\"\nargs = [\"{mode}\", \"50\"]\n",
+                "{nominal}\n[roles.{role}]\nexec = \"{}\"\nargs = [\"{mode}\", \"50\"]\n",
                 faulty.display()
             ),
         )
@@ -559,14 +664,14 @@ fn a_failing_c_component_is_named_with_its_cause() {
         assert_ne!(code, Some(0), "{mode}: {stdout}\n{stderr}");
         if mode != "hang" {
             assert!(
-                stderr.contains("role `estimator` failed"),
+                stderr.contains(&format!("role `{role}` failed")),
                 "{mode}: {stderr}"
             );
         }
-        let log = std::fs::read_to_string(out.join("logs/estimator.log")).unwrap_or_default();
+        let log = std::fs::read_to_string(out.join(format!("logs/{role}.log"))).unwrap_or_default();
         assert!(
             stderr.contains(cause) || log.contains(cause),
-            "{mode}: `{cause}` in neither\n{stderr}\nestimator.log:\n{log}"
+            "{mode}: `{cause}` in neither\n{stderr}\n{role}.log:\n{log}"
         );
         nothing_left(pid, &out);
     }
@@ -667,11 +772,13 @@ fn bad_use_of_the_c_api_returns_a_status_and_says_why() {
         .lines()
         .filter(|l| l.starts_with("ok: ") || l.starts_with("FAILED: "))
         .collect();
-    assert_eq!(checks.len(), 9, "{out}");
+    assert_eq!(checks.len(), 11, "{out}");
     assert!(checks.iter().all(|l| l.starts_with("ok: ")), "{out}");
     for said in [
         "atitude_param_f64: a NULL argument",
         "atitude_estimator_main: the step function is NULL",
+        "atitude_plant_main: the step function is NULL",
+        "atitude_plant_params_get: a NULL argument",
         "atitude_estimator_main: argv is NULL",
         "atitude_estimator_main: called again after the role's run",
         "atitude_controller_main: called again after the role's run",
@@ -681,19 +788,20 @@ fn bad_use_of_the_c_api_returns_a_status_and_says_why() {
     }
 }
 
-/// The C estimator, the C++ controller and monitor, and the API checks
-/// built with AddressSanitizer and UndefinedBehaviorSanitizer (leak
+/// The C estimator and plant, the C++ controller and monitor, and the API
+/// checks built with AddressSanitizer and UndefinedBehaviorSanitizer (leak
 /// detection on, any finding fatal): the API checks pass, a 300 s lockstep
-/// run with the three instrumented components ends well with its trajectory
+/// run with the four instrumented components ends well with its trajectory
 /// the Rust loop's and the monitor's summary logged, and none of them says
 /// a word of a sanitizer finding.
 #[test]
 fn the_c_programs_run_clean_under_address_and_undefined_behaviour_sanitizers() {
     let _one = serial();
     let test = "the_c_programs_run_clean_under_address_and_undefined_behaviour_sanitizers";
-    let (Some(api), Some(est), Some(ctl), Some(mon)) = (
+    let (Some(api), Some(est), Some(plant), Some(ctl), Some(mon)) = (
         program(test, "target/c-asan/atitude-c-faulty"),
         program(test, "target/c-asan/atitude-c-estimator"),
+        program(test, "target/c-asan/atitude-c-plant"),
         program(test, "target/c-asan/atitude-cpp-controller"),
         program(test, "target/c-asan/atitude-cpp-monitor"),
     ) else {
@@ -725,7 +833,8 @@ fn the_c_programs_run_clean_under_address_and_undefined_behaviour_sanitizers() {
                 &format!("exec = \"{}\"", est.display()),
             )
             + &format!(
-                "\n[roles.controller]\nexec = \"{}\"\n\n[roles.monitor]\nexec = \"{}\"\nreads = [\"estimate\"]\n",
+                "\n[roles.plant]\nexec = \"{}\"\n\n[roles.controller]\nexec = \"{}\"\n\n[roles.monitor]\nexec = \"{}\"\nreads = [\"estimate\"]\n",
+                plant.display(),
                 ctl.display(),
                 mon.display()
             ),
@@ -758,7 +867,7 @@ fn the_c_programs_run_clean_under_address_and_undefined_behaviour_sanitizers() {
         );
         assert!(!finding(&log), "{name}: {log}");
         if name == "c" {
-            for role in ["controller", "monitor"] {
+            for role in ["plant", "controller", "monitor"] {
                 let log = std::fs::read_to_string(out.join(format!("logs/{role}.log")))
                     .unwrap_or_else(|e| panic!("{role}.log: {e}"));
                 assert!(!finding(&log), "{role}: {log}");

@@ -1,6 +1,6 @@
 # The C programs of tests/ffi.rs: cmake -S tests/c -B target/c-tests && cmake --build target/c-tests
 # (launch/test.sh does it, after `cargo build --release -p atitude-ffi`).
-# -DATITUDE_SANITIZE=ON builds them, the C estimator, and the C++ controller
+# -DATITUDE_SANITIZE=ON builds them, the C estimator and plant, and the C++ controller
 # and monitor, with AddressSanitizer and UndefinedBehaviorSanitizer.
 cmake_minimum_required(VERSION 3.16)
 project(atitude_c_tests C CXX)
@@ -10,9 +10,9 @@ set(flags -O2 -ffp-contract=off -fno-fast-math -Wall -Wextra -pedantic -Werror)
 if(ATITUDE_SANITIZE)
   list(APPEND flags -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
 endif()
-foreach(t faulty horizon sun gyro estimator)
-  if(t STREQUAL "estimator")
-    add_executable(atitude-c-${t} ${CMAKE_CURRENT_LIST_DIR}/../../examples/c-estimator/estimator.c)
+foreach(t faulty horizon sun gyro estimator plant)
+  if(t STREQUAL "estimator" OR t STREQUAL "plant")
+    add_executable(atitude-c-${t} ${CMAKE_CURRENT_LIST_DIR}/../../examples/c-${t}/${t}.c)
   else()
     add_executable(atitude-c-${t} ${t}.c)
   endif()

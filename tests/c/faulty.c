@@ -4,6 +4,9 @@
  *   nan N     its estimate has a NaN pitch;
  *   segv N    it dies of SIGSEGV;
  *   hang N    its step never returns.
+ * As a plant (a still body, no dynamics), until step N, then
+ *   plant-error N  its step returns 7;
+ *   plant-nan N    its truth has a NaN yaw rate.
  * `api` checks the API's answers to bad use (NULL pointers, a missing step
  * function, a second run) and prints one line per check; exit 0 if all hold.
  * Usage: atitude-c-faulty MODE [N] --scenario ... (the role's arguments). */
@@ -39,6 +42,17 @@ static int step(void *user, const atitude_gyro *g, const atitude_horizon *h, con
     return 0;
 }
 
+static int plant_step(void *user, uint64_t k, const double torque_b_nm[3], atitude_truth *t) {
+    const fault *f = (const fault *)user;
+    (void)torque_b_nm;
+    t->q_bi[0] = 1.0;
+    t->sun_b[2] = 1.0;
+    if (k < f->at) return 0;
+    if (strcmp(f->mode, "plant-error") == 0) return 7;
+    if (strcmp(f->mode, "plant-nan") == 0) t->omega_bi_b_rps[2] = nan("");
+    return 0;
+}
+
 static int command(void *user, const atitude_estimate *e, atitude_command *c) {
     (void)user;
     (void)e;
@@ -57,10 +71,13 @@ static int api(int argc, char **argv) {
     double x = 0.0;
     uint64_t k = 0;
     atitude_estimator_params p;
+    atitude_plant_params pp;
     check(atitude_param_f64(NULL, "estimator.q_scale", &x) == ATITUDE_ERR_NULL,
           "atitude_param_f64 with a NULL ctx returns ATITUDE_ERR_NULL");
     check(atitude_estimator_params_get(NULL, &p) == ATITUDE_ERR_NULL,
           "atitude_estimator_params_get with a NULL ctx returns ATITUDE_ERR_NULL");
+    check(atitude_plant_params_get(NULL, &pp) == ATITUDE_ERR_NULL,
+          "atitude_plant_params_get with a NULL ctx returns ATITUDE_ERR_NULL");
     check(atitude_timing(NULL, &k, NULL, NULL) == ATITUDE_ERR_NULL,
           "atitude_timing with a NULL ctx returns ATITUDE_ERR_NULL");
     atitude_log(2, NULL); /* returns; what it says on stderr is checked by tests/ffi.rs */
@@ -68,6 +85,8 @@ static int api(int argc, char **argv) {
           "atitude_estimator_main without a step function returns 2");
     check(atitude_controller_main(0, NULL, NULL, NULL, NULL) == 2,
           "atitude_controller_main without a step function returns 2");
+    check(atitude_plant_main(argc, argv, NULL, NULL, NULL) == 2,
+          "atitude_plant_main without a step function returns 2");
     check(atitude_estimator_main(argc, NULL, NULL, step, NULL) == 2,
           "atitude_estimator_main with a NULL argv returns 2");
     {
@@ -92,11 +111,13 @@ int main(int argc, char **argv) {
         return api(argc - 1, argv + 1);
     }
     if (argc < 3) {
-        fprintf(stderr, "usage: %s error|nan|segv|hang N --scenario FILE ...\n", argv[0]);
+        fprintf(stderr, "usage: %s error|nan|segv|hang|plant-error|plant-nan N --scenario FILE ...\n", argv[0]);
         return 2;
     }
     f.mode = argv[1];
     f.at = strtoull(argv[2], NULL, 10);
     argv[2] = argv[0];
+    if (strncmp(f.mode, "plant-", 6) == 0)
+        return atitude_plant_main(argc - 2, argv + 2, NULL, plant_step, &f);
     return atitude_estimator_main(argc - 2, argv + 2, NULL, step, &f);
 }

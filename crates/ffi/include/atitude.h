@@ -335,6 +335,49 @@ ATITUDE_ASSERT(offsetof(atitude_estimator_params, max_coast_steps) == 144, "atit
 ATITUDE_ASSERT(offsetof(atitude_estimator_params, max_rate_rps) == 152, "atitude_estimator_params.max_rate_rps: offset");
 ATITUDE_ASSERT(offsetof(atitude_estimator_params, max_angle_rad) == 160, "atitude_estimator_params.max_angle_rad: offset");
 
+/* The plant's numbers as the scenario resolves them, SI units, and its
+ * initial state: a C plant integrates as the Rust one does, from the same
+ * state (docs/c-api.md, "A plant in C"). */
+typedef struct atitude_plant_params {
+    double w0_rps;            /* orbit rate w0, rad/s */
+    uint64_t step_ns;         /* the base step, ns */
+    uint32_t substeps;        /* RK4 sub-steps per base step */
+    uint32_t gravity_gradient; /* 1: gravity gradient modelled */
+    double gg_gain_rps2;      /* 3 w0^2, rad^2/s^2 */
+    double inertia_kgm2[9];   /* true inertia, row-major, kg m^2 */
+    double inertia_inv_per_kgm2[9]; /* its inverse, row-major */
+    double dist_const_b_nm[3]; /* constant environmental torque, B, N m */
+    double dist_amp_nm;       /* amplitude of the orbit-periodic torque, N m */
+    double max_torque_nm;     /* torque limit per wheel, N m */
+    double max_momentum_nms;  /* momentum limit per wheel, N m s */
+    double sun_i[3];          /* unit vector to the Sun, I */
+    uint32_t eclipse;         /* 1: eclipses modelled */
+    uint32_t _pad;            /* 0 */
+    double shadow_sin;        /* R_earth / r */
+    double q_bi[4];           /* initial attitude, Hamilton, scalar first */
+    double omega_bi_b_rps[3]; /* initial body rate relative to I, B, rad/s */
+    double h_wheel_b_nms[3];  /* initial wheel momenta, B, N m s */
+} atitude_plant_params;
+ATITUDE_ASSERT(sizeof(atitude_plant_params) == 344, "atitude_plant_params: size");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, w0_rps) == 0, "atitude_plant_params.w0_rps: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, step_ns) == 8, "atitude_plant_params.step_ns: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, substeps) == 16, "atitude_plant_params.substeps: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, gravity_gradient) == 20, "atitude_plant_params.gravity_gradient: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, gg_gain_rps2) == 24, "atitude_plant_params.gg_gain_rps2: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, inertia_kgm2) == 32, "atitude_plant_params.inertia_kgm2: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, inertia_inv_per_kgm2) == 104, "atitude_plant_params.inertia_inv_per_kgm2: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, dist_const_b_nm) == 176, "atitude_plant_params.dist_const_b_nm: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, dist_amp_nm) == 200, "atitude_plant_params.dist_amp_nm: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, max_torque_nm) == 208, "atitude_plant_params.max_torque_nm: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, max_momentum_nms) == 216, "atitude_plant_params.max_momentum_nms: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, sun_i) == 224, "atitude_plant_params.sun_i: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, eclipse) == 248, "atitude_plant_params.eclipse: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, _pad) == 252, "atitude_plant_params._pad: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, shadow_sin) == 256, "atitude_plant_params.shadow_sin: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, q_bi) == 264, "atitude_plant_params.q_bi: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, omega_bi_b_rps) == 296, "atitude_plant_params.omega_bi_b_rps: offset");
+ATITUDE_ASSERT(offsetof(atitude_plant_params, h_wheel_b_nms) == 320, "atitude_plant_params.h_wheel_b_nms: offset");
+
 typedef int (*atitude_init_fn)(void *user, const atitude_ctx *ctx);
 typedef int (*atitude_estimator_step_fn)(void *user, const atitude_gyro *gyro,
                                          const atitude_horizon *horizon, const atitude_sun *sun,
@@ -355,6 +398,15 @@ typedef int (*atitude_horizon_step_fn)(void *user, const atitude_truth *truth,
 typedef int (*atitude_sun_step_fn)(void *user, const atitude_truth *truth, atitude_sun *sun);
 typedef int (*atitude_gyro_step_fn)(void *user, const atitude_truth *truth, atitude_gyro *gyro,
                                     atitude_gyro_truth *gyro_truth);
+/* The plant's step: fill the truth of base step `step` (the message is
+ * zeroed; its header, tick and command fields are the library's). At step
+ * 0 the plant is at its initial state and `torque_b_nm` is zero; at step
+ * k > 0 it integrates from step k - 1 over the base step holding the body
+ * torque `torque_b_nm` (N m, as commanded: the plant applies its own
+ * limits, and says what it applied in torque_applied_b_nm). Returns 0, or
+ * anything else to stop the role. */
+typedef int (*atitude_plant_step_fn)(void *user, uint64_t step, const double torque_b_nm[3],
+                                     atitude_truth *truth);
 /* A role of your own (the scenario's [roles.NAME] with `exec` and one
  * stream in `reads`): every message of that stream, in order. `topic` is
  * its service name (an ATITUDE_TOPIC_* value), `msg` the whole message
@@ -377,6 +429,10 @@ int atitude_sun_main(int argc, char **argv, atitude_init_fn init, atitude_sun_st
                      void *user);
 int atitude_gyro_main(int argc, char **argv, atitude_init_fn init, atitude_gyro_step_fn step,
                       void *user);
+/* Run the plant, the clock of the loop: the barrier at start-up, then
+ * lockstep or realtime as the scenario says; the same. */
+int atitude_plant_main(int argc, char **argv, atitude_init_fn init, atitude_plant_step_fn step,
+                       void *user);
 /* Run a role of your own, the one `atitude run` names in $ATITUDE_ROLE;
  * the same. It publishes no stream: the library says how far it has read,
  * and the lockstep loop waits for it. */
@@ -387,6 +443,8 @@ int atitude_seed(const atitude_ctx *ctx, uint64_t *seed);
 
 /* During init: the estimator's numbers. */
 int atitude_estimator_params_get(const atitude_ctx *ctx, atitude_estimator_params *out);
+/* During init: the plant's numbers and initial state. */
+int atitude_plant_params_get(const atitude_ctx *ctx, atitude_plant_params *out);
 /* During init: a number of the scenario by its key ("estimator.q_scale"),
  * resolved as the Rust roles read it (defaults applied); a boolean reads as
  * 1 or 0; a key without a value (an optional one left out) is ATITUDE_ERR_TYPE. */

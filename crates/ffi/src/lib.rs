@@ -25,10 +25,9 @@
 //! - [`atitude_gyro_main`]: the truth in, the measured rate and the true
 //!   drift out;
 //! - [`atitude_monitor_main`]: a role of the scenario's own, one stream in,
-//!   no stream out (the library says how far it has read).
-//!
-//! Not yet here (docs/c-api.md, "Not yet"): an entry point for the clock
-//! (the plant).
+//!   no stream out (the library says how far it has read);
+//! - [`atitude_plant_main`]: the clock, the plant's step in C: the barrier,
+//!   then lockstep or realtime, commands in, the truth out.
 
 #![allow(non_camel_case_types)]
 
@@ -40,6 +39,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use atitude_model::estimator::{
     FilterSettings, MAX_ANGLE_RAD, MAX_COAST_STEPS, MAX_RATE_RPS, REACQUIRE_AFTER,
 };
+use atitude_model::plant::{PlantModel, PlantSettings};
+use atitude_model::rng::stream;
 use atitude_msgs::graph::RoleSpec;
 use atitude_msgs::{Command, Estimate, Gyro, GyroTruth, Horizon, Role, Sun, Truth};
 use atitude_runtime::cycle::RunError;
@@ -96,11 +97,82 @@ pub struct atitude_estimator_params {
     pub max_angle_rad: f64,
 }
 
+/// The plant's numbers as the scenario resolves them, and its initial
+/// state ([`PlantSettings`]): a C plant integrates with the same ones as the
+/// Rust plant, from the same state.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct atitude_plant_params {
+    /// Orbit rate w0, rad/s.
+    pub w0_rps: f64,
+    /// The base step, ns.
+    pub step_ns: u64,
+    /// RK4 sub-steps per base step.
+    pub substeps: u32,
+    /// 1: gravity gradient modelled.
+    pub gravity_gradient: u32,
+    /// `3 w0²`, rad²/s².
+    pub gg_gain_rps2: f64,
+    /// True inertia, row-major, kg m².
+    pub inertia_kgm2: [f64; 9],
+    /// Its inverse, row-major, 1/(kg m²).
+    pub inertia_inv_per_kgm2: [f64; 9],
+    /// Constant environmental torque, in B, N m.
+    pub dist_const_b_nm: [f64; 3],
+    /// Amplitude of the orbit-periodic environmental torque, N m.
+    pub dist_amp_nm: f64,
+    /// Torque limit per wheel, N m.
+    pub max_torque_nm: f64,
+    /// Momentum limit per wheel, N m s.
+    pub max_momentum_nms: f64,
+    /// Unit vector to the Sun, in I.
+    pub sun_i: [f64; 3],
+    /// 1: eclipses modelled.
+    pub eclipse: u32,
+    /// Explicit padding, 0.
+    pub _pad: u32,
+    /// `R_earth / r`, the sine of the shadow cone's half-angle.
+    pub shadow_sin: f64,
+    /// Initial attitude, Hamilton, scalar first.
+    pub q_bi: [f64; 4],
+    /// Initial body rate relative to I, in B, rad/s.
+    pub omega_bi_b_rps: [f64; 3],
+    /// Initial wheel momenta, in B, N m s.
+    pub h_wheel_b_nms: [f64; 3],
+}
+
+impl From<PlantSettings> for atitude_plant_params {
+    fn from(s: PlantSettings) -> Self {
+        let flat = |m: [[f64; 3]; 3]| std::array::from_fn(|i| m[i / 3][i % 3]);
+        Self {
+            w0_rps: s.w0_rps,
+            step_ns: s.step_ns,
+            substeps: s.substeps,
+            gravity_gradient: u32::from(s.gravity_gradient),
+            gg_gain_rps2: s.gg_gain_rps2,
+            inertia_kgm2: flat(s.inertia_kgm2),
+            inertia_inv_per_kgm2: flat(s.inertia_inv_per_kgm2),
+            dist_const_b_nm: s.dist_const_b_nm,
+            dist_amp_nm: s.dist_amp_nm,
+            max_torque_nm: s.max_torque_nm,
+            max_momentum_nms: s.max_momentum_nms,
+            sun_i: s.sun_i,
+            eclipse: u32::from(s.eclipse),
+            _pad: 0,
+            shadow_sin: s.shadow_sin,
+            q_bi: s.q_bi,
+            omega_bi_b_rps: s.omega_bi_b_rps,
+            h_wheel_b_nms: s.h_wheel_b_nms,
+        }
+    }
+}
+
 /// The run, as a C component sees it during `init`.
 pub struct atitude_ctx {
     role: &'static str,
     params: serde_json::Value,
     estimator: atitude_estimator_params,
+    plant: atitude_plant_params,
     base_step_ns: u64,
     control_steps: u64,
     last_step: u64,
@@ -134,6 +206,9 @@ impl atitude_ctx {
                 max_rate_rps: MAX_RATE_RPS,
                 max_angle_rad: MAX_ANGLE_RAD,
             },
+            plant: PlantModel::new(&p, &mut stream(ctx.sc.seed, "plant"))
+                .settings()
+                .into(),
             base_step_ns: base,
             control_steps: ctl,
             last_step: ctx.n_steps,
@@ -195,6 +270,19 @@ pub type atitude_gyro_step_fn = unsafe extern "C-unwind" fn(
     gyro_truth: *mut GyroTruth,
 ) -> c_int;
 
+/// The plant's step: the truth of base step `step` to fill (zeroed; its
+/// header and command fields are the library's). At step 0 the plant is at
+/// its initial state and `torque_b_nm` is zero; at step k > 0 it integrates
+/// from step k − 1 over the base step with the body torque `torque_b_nm`
+/// (N m, as commanded: the plant applies its own limits) held. 0: the truth
+/// is published; anything else stops the role.
+pub type atitude_plant_step_fn = unsafe extern "C-unwind" fn(
+    user: *mut c_void,
+    step: u64,
+    torque_b_nm: *const f64,
+    truth: *mut Truth,
+) -> c_int;
+
 /// The step of a role of your own (`atitude_monitor_main`): the topic's
 /// service name, one message of it (`size` bytes), 1 on the run's last.
 /// 0: go on; anything else stops the role.
@@ -209,34 +297,73 @@ pub type atitude_monitor_step_fn = unsafe extern "C-unwind" fn(
 /// The C text of this API: the part of `include/atitude.h` after the
 /// messages.
 pub fn api() -> String {
-    use core::mem::offset_of;
-    type P = atitude_estimator_params;
-    let mut checks = format!(
-        "ATITUDE_ASSERT(sizeof(atitude_estimator_params) == {}, \"atitude_estimator_params: size\");",
-        core::mem::size_of::<P>()
-    );
-    for (field, offset) in [
-        ("w0_rps", offset_of!(P, w0_rps)),
-        ("dt_s", offset_of!(P, dt_s)),
-        ("control_period_s", offset_of!(P, control_period_s)),
-        ("arw_rad_sqrt_s", offset_of!(P, arw_rad_sqrt_s)),
-        ("drift_rw_rad_s15", offset_of!(P, drift_rw_rad_s15)),
-        ("q_scale", offset_of!(P, q_scale)),
-        ("r_rad2", offset_of!(P, r_rad2)),
-        ("p0_diag", offset_of!(P, p0_diag)),
-        ("nis_gate", offset_of!(P, nis_gate)),
-        ("stale_after_ns", offset_of!(P, stale_after_ns)),
-        ("trapezoidal", offset_of!(P, trapezoidal)),
-        ("reacquire_after", offset_of!(P, reacquire_after)),
-        ("max_coast_steps", offset_of!(P, max_coast_steps)),
-        ("max_rate_rps", offset_of!(P, max_rate_rps)),
-        ("max_angle_rad", offset_of!(P, max_angle_rad)),
-    ] {
-        checks += &format!(
-            "\nATITUDE_ASSERT(offsetof(atitude_estimator_params, {field}) == {offset}, \"atitude_estimator_params.{field}: offset\");"
-        );
+    use core::mem::{offset_of, size_of};
+    /// The `ATITUDE_ASSERT`s of a struct's size and of each field's offset.
+    macro_rules! checks {
+        ($t:ty, $name:literal, [$($f:ident),* $(,)?]) => {{
+            let mut c = format!(
+                "ATITUDE_ASSERT(sizeof({0}) == {1}, \"{0}: size\");",
+                $name,
+                size_of::<$t>()
+            );
+            $(
+                c += &format!(
+                    "\nATITUDE_ASSERT(offsetof({0}, {1}) == {2}, \"{0}.{1}: offset\");",
+                    $name,
+                    stringify!($f),
+                    offset_of!($t, $f)
+                );
+            )*
+            c
+        }};
     }
-    API.replace("@PARAMS_CHECKS@", &checks)
+    let params = checks!(
+        atitude_estimator_params,
+        "atitude_estimator_params",
+        [
+            w0_rps,
+            dt_s,
+            control_period_s,
+            arw_rad_sqrt_s,
+            drift_rw_rad_s15,
+            q_scale,
+            r_rad2,
+            p0_diag,
+            nis_gate,
+            stale_after_ns,
+            trapezoidal,
+            reacquire_after,
+            max_coast_steps,
+            max_rate_rps,
+            max_angle_rad,
+        ]
+    );
+    let plant = checks!(
+        atitude_plant_params,
+        "atitude_plant_params",
+        [
+            w0_rps,
+            step_ns,
+            substeps,
+            gravity_gradient,
+            gg_gain_rps2,
+            inertia_kgm2,
+            inertia_inv_per_kgm2,
+            dist_const_b_nm,
+            dist_amp_nm,
+            max_torque_nm,
+            max_momentum_nms,
+            sun_i,
+            eclipse,
+            _pad,
+            shadow_sin,
+            q_bi,
+            omega_bi_b_rps,
+            h_wheel_b_nms,
+        ]
+    );
+    API.replace("@PARAMS_CHECKS@", &params)
+        .replace("@PLANT_CHECKS@", &plant)
 }
 
 /// [`api`] before the sizes are filled in.
@@ -272,6 +399,31 @@ typedef struct atitude_estimator_params {
 } atitude_estimator_params;
 @PARAMS_CHECKS@
 
+/* The plant's numbers as the scenario resolves them, SI units, and its
+ * initial state: a C plant integrates as the Rust one does, from the same
+ * state (docs/c-api.md, "A plant in C"). */
+typedef struct atitude_plant_params {
+    double w0_rps;            /* orbit rate w0, rad/s */
+    uint64_t step_ns;         /* the base step, ns */
+    uint32_t substeps;        /* RK4 sub-steps per base step */
+    uint32_t gravity_gradient; /* 1: gravity gradient modelled */
+    double gg_gain_rps2;      /* 3 w0^2, rad^2/s^2 */
+    double inertia_kgm2[9];   /* true inertia, row-major, kg m^2 */
+    double inertia_inv_per_kgm2[9]; /* its inverse, row-major */
+    double dist_const_b_nm[3]; /* constant environmental torque, B, N m */
+    double dist_amp_nm;       /* amplitude of the orbit-periodic torque, N m */
+    double max_torque_nm;     /* torque limit per wheel, N m */
+    double max_momentum_nms;  /* momentum limit per wheel, N m s */
+    double sun_i[3];          /* unit vector to the Sun, I */
+    uint32_t eclipse;         /* 1: eclipses modelled */
+    uint32_t _pad;            /* 0 */
+    double shadow_sin;        /* R_earth / r */
+    double q_bi[4];           /* initial attitude, Hamilton, scalar first */
+    double omega_bi_b_rps[3]; /* initial body rate relative to I, B, rad/s */
+    double h_wheel_b_nms[3];  /* initial wheel momenta, B, N m s */
+} atitude_plant_params;
+@PLANT_CHECKS@
+
 typedef int (*atitude_init_fn)(void *user, const atitude_ctx *ctx);
 typedef int (*atitude_estimator_step_fn)(void *user, const atitude_gyro *gyro,
                                          const atitude_horizon *horizon, const atitude_sun *sun,
@@ -292,6 +444,15 @@ typedef int (*atitude_horizon_step_fn)(void *user, const atitude_truth *truth,
 typedef int (*atitude_sun_step_fn)(void *user, const atitude_truth *truth, atitude_sun *sun);
 typedef int (*atitude_gyro_step_fn)(void *user, const atitude_truth *truth, atitude_gyro *gyro,
                                     atitude_gyro_truth *gyro_truth);
+/* The plant's step: fill the truth of base step `step` (the message is
+ * zeroed; its header, tick and command fields are the library's). At step
+ * 0 the plant is at its initial state and `torque_b_nm` is zero; at step
+ * k > 0 it integrates from step k - 1 over the base step holding the body
+ * torque `torque_b_nm` (N m, as commanded: the plant applies its own
+ * limits, and says what it applied in torque_applied_b_nm). Returns 0, or
+ * anything else to stop the role. */
+typedef int (*atitude_plant_step_fn)(void *user, uint64_t step, const double torque_b_nm[3],
+                                     atitude_truth *truth);
 /* A role of your own (the scenario's [roles.NAME] with `exec` and one
  * stream in `reads`): every message of that stream, in order. `topic` is
  * its service name (an ATITUDE_TOPIC_* value), `msg` the whole message
@@ -314,6 +475,10 @@ int atitude_sun_main(int argc, char **argv, atitude_init_fn init, atitude_sun_st
                      void *user);
 int atitude_gyro_main(int argc, char **argv, atitude_init_fn init, atitude_gyro_step_fn step,
                       void *user);
+/* Run the plant, the clock of the loop: the barrier at start-up, then
+ * lockstep or realtime as the scenario says; the same. */
+int atitude_plant_main(int argc, char **argv, atitude_init_fn init, atitude_plant_step_fn step,
+                       void *user);
 /* Run a role of your own, the one `atitude run` names in $ATITUDE_ROLE;
  * the same. It publishes no stream: the library says how far it has read,
  * and the lockstep loop waits for it. */
@@ -324,6 +489,8 @@ int atitude_seed(const atitude_ctx *ctx, uint64_t *seed);
 
 /* During init: the estimator's numbers. */
 int atitude_estimator_params_get(const atitude_ctx *ctx, atitude_estimator_params *out);
+/* During init: the plant's numbers and initial state. */
+int atitude_plant_params_get(const atitude_ctx *ctx, atitude_plant_params *out);
 /* During init: a number of the scenario by its key ("estimator.q_scale"),
  * resolved as the Rust roles read it (defaults applied); a boolean reads as
  * 1 or 0; a key without a value (an optional one left out) is ATITUDE_ERR_TYPE. */
@@ -826,6 +993,151 @@ pub unsafe extern "C" fn atitude_monitor_main(
     }
 }
 
+/// A plant whose step is a C function ([`atitude_plant_step_fn`]): the
+/// truth of the step it is at, as C filled it.
+struct CPlant {
+    step: atitude_plant_step_fn,
+    user: *mut c_void,
+    step_ns: u64,
+    k: u64,
+    truth: Truth,
+}
+
+impl CPlant {
+    /// Call the C step for step `k` holding `torque_b_nm`, and check what
+    /// it wrote.
+    fn call(&mut self, k: u64, torque_b_nm: &[f64; 3]) -> Result<(), RunError> {
+        const ROLE: &str = "plant";
+        let mut t = Truth::zeroed();
+        // SAFETY: the component's own function; both pointers are valid for
+        // the call
+        let rc = unsafe { (self.step)(self.user, k, torque_b_nm.as_ptr(), &mut t) };
+        if rc != 0 {
+            return Err(returned(ROLE, rc, k));
+        }
+        if let Some(what) = truth_not_finite(&t) {
+            return Err(component(
+                ROLE,
+                format!("the component's truth of step {k} is not finite: {what}"),
+            ));
+        }
+        if t.in_eclipse > 1 {
+            return Err(component(
+                ROLE,
+                format!(
+                    "the component's truth of step {k} has in_eclipse = {} (0 or 1)",
+                    t.in_eclipse
+                ),
+            ));
+        }
+        self.k = k;
+        self.truth = t;
+        Ok(())
+    }
+}
+
+impl role::clock::Plant for CPlant {
+    fn k(&self) -> u64 {
+        self.k
+    }
+    fn t_ns(&self) -> u64 {
+        self.k * self.step_ns
+    }
+    fn truth_msg(&self, h: atitude_msgs::Header) -> Truth {
+        // the clock's fields are the clock's, whatever C wrote in them
+        Truth {
+            header: h,
+            tick_mono_ns: 0,
+            cmd_step: 0,
+            cmd_recv_mono_ns: 0,
+            cmd_origin_mono_ns: 0,
+            _pad: 0,
+            ..self.truth
+        }
+    }
+    fn advance(&mut self, torque_b_nm: &[f64; 3]) -> Result<(), RunError> {
+        self.call(self.k + 1, torque_b_nm)
+    }
+}
+
+/// The first field of a truth message that is not a finite number, if any.
+fn truth_not_finite(t: &Truth) -> Option<String> {
+    let groups: [(&str, &[f64]); 8] = [
+        ("q_bi", &t.q_bi),
+        ("omega_bi_b_rps", &t.omega_bi_b_rps),
+        ("omega_bo_b_rps", &t.omega_bo_b_rps),
+        ("angles_bo_rad", &t.angles_bo_rad),
+        ("h_wheel_b_nms", &t.h_wheel_b_nms),
+        ("sun_b", &t.sun_b),
+        ("torque_dist_b_nm", &t.torque_dist_b_nm),
+        ("torque_applied_b_nm", &t.torque_applied_b_nm),
+    ];
+    groups.iter().find_map(|(name, v)| {
+        v.iter()
+            .position(|x| !x.is_finite())
+            .map(|i| format!("{name}[{i}] = {}", v[i]))
+    })
+}
+
+/// Run the plant (the clock) with a C step function. Returns the process's
+/// exit code.
+///
+/// # Safety
+///
+/// As [`atitude_estimator_main`].
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn atitude_plant_main(
+    argc: c_int,
+    argv: *const *const c_char,
+    init: Option<atitude_init_fn>,
+    step: Option<atitude_plant_step_fn>,
+    user: *mut c_void,
+) -> c_int {
+    const ENTRY: &str = "atitude_plant_main";
+    // SAFETY: the caller's contract
+    unsafe {
+        run(
+            ENTRY,
+            Some(Role::Plant.spec()),
+            argc,
+            argv,
+            init,
+            step,
+            user,
+            |ctx, step| {
+                let mut plant = CPlant {
+                    step,
+                    user,
+                    step_ns: ctx.sc.params().base_step_ns(),
+                    k: 0,
+                    truth: Truth::zeroed(),
+                };
+                plant.call(0, &[0.0; 3])?;
+                role::clock::run(&ctx, plant).map(|_| ())
+            },
+        )
+    }
+}
+
+/// The plant's numbers and initial state, during `init`.
+///
+/// # Safety
+///
+/// As [`atitude_estimator_params_get`].
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn atitude_plant_params_get(
+    ctx: *const atitude_ctx,
+    out: *mut atitude_plant_params,
+) -> c_int {
+    // SAFETY: the caller's contract
+    let (Some(c), Some(out)) = (unsafe { ctx.as_ref() }, unsafe { out.as_mut() }) else {
+        complain("atitude_plant_params_get: a NULL argument");
+        return ATITUDE_ERR_NULL;
+    };
+    *out = c.plant;
+    ATITUDE_OK
+}
+
 /// The run's seed, during `init`.
 ///
 /// # Safety
@@ -1158,6 +1470,7 @@ mod tests {
             role: "estimator",
             params: serde_json::json!({"estimator": {"q_scale": 1.5, "r": [1.0, 2.0]}, "s": "x"}),
             estimator: atitude_estimator_params::default(),
+            plant: atitude_plant_params::default(),
             base_step_ns: 100_000_000,
             control_steps: 10,
             last_step: 9,

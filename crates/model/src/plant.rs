@@ -27,6 +27,48 @@ pub struct Limits {
     pub not_finite: u32,
 }
 
+/// Everything the plant integrates with, resolved from the scenario, and its
+/// state at the current step: what a plant written elsewhere (in C,
+/// `atitude_plant_params` of crates/ffi) needs to do the same IEEE
+/// operations as [`PlantModel::step`] and [`PlantModel::truth`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantSettings {
+    /// Orbit rate w0, rad/s.
+    pub w0_rps: f64,
+    /// The base step, ns.
+    pub step_ns: u64,
+    /// RK4 sub-steps per base step.
+    pub substeps: u32,
+    /// Gravity gradient modelled.
+    pub gravity_gradient: bool,
+    /// `3 w0²`, rad²/s².
+    pub gg_gain_rps2: f64,
+    /// True inertia, row by row, kg m².
+    pub inertia_kgm2: [[f64; 3]; 3],
+    /// Its inverse, row by row, 1/(kg m²).
+    pub inertia_inv_per_kgm2: [[f64; 3]; 3],
+    /// Constant environmental torque, in B, N m.
+    pub dist_const_b_nm: [f64; 3],
+    /// Amplitude of the orbit-periodic environmental torque, N m.
+    pub dist_amp_nm: f64,
+    /// Torque limit per wheel, N m.
+    pub max_torque_nm: f64,
+    /// Momentum limit per wheel, N m s.
+    pub max_momentum_nms: f64,
+    /// Unit vector to the Sun, in I.
+    pub sun_i: [f64; 3],
+    /// Eclipses modelled.
+    pub eclipse: bool,
+    /// `R_earth / r`: the sine of the shadow cone's half-angle.
+    pub shadow_sin: f64,
+    /// Attitude at the current step.
+    pub q_bi: Quat,
+    /// Body rate relative to I at the current step, in B, rad/s.
+    pub omega_bi_b_rps: [f64; 3],
+    /// Wheel momenta at the current step, in B, N m s.
+    pub h_wheel_b_nms: [f64; 3],
+}
+
 /// The truth plant.
 #[derive(Debug, Clone)]
 pub struct PlantModel {
@@ -133,6 +175,30 @@ impl PlantModel {
         self.q_bi = rot::quat_normalize(&q_bi);
         self.omega = Vector3::from(omega_bi_b_rps);
         self.h = Vector3::from(h_wheel_b_nms);
+    }
+
+    /// What the plant integrates with, and its state now.
+    pub fn settings(&self) -> PlantSettings {
+        let rows = |m: &Matrix3<f64>| std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)]));
+        PlantSettings {
+            w0_rps: self.w0,
+            step_ns: self.step_ns,
+            substeps: self.substeps,
+            gravity_gradient: self.gg,
+            gg_gain_rps2: self.gg_gain,
+            inertia_kgm2: rows(&self.inertia),
+            inertia_inv_per_kgm2: rows(&self.inertia_inv),
+            dist_const_b_nm: self.dist_const.into(),
+            dist_amp_nm: self.dist_amp,
+            max_torque_nm: self.tau_max,
+            max_momentum_nms: self.h_max,
+            sun_i: self.sun_i.into(),
+            eclipse: self.eclipse,
+            shadow_sin: self.shadow_sin,
+            q_bi: self.q_bi,
+            omega_bi_b_rps: self.omega.into(),
+            h_wheel_b_nms: self.h.into(),
+        }
     }
 
     /// Orbit rate, rad/s.
@@ -369,6 +435,51 @@ mod tests {
         p.disturbance.gravity_gradient = false;
         p.disturbance.scale = 0.0;
         p
+    }
+
+    /// The settings a plant written elsewhere integrates with are this
+    /// plant's, and its state is the state now.
+    #[test]
+    fn settings_are_the_plants_numbers_and_its_state_now() {
+        let mut p = Params::default();
+        p.sun.eclipse = true;
+        p.plant.substeps = 3;
+        let mut plant = PlantModel::new(&p, &mut stream(5, "plant"));
+        plant.step(&[1e-4, -2e-4, 3e-4]);
+        let s = plant.settings();
+        let t = plant.truth();
+        assert_eq!(s.step_ns, p.base_step_ns());
+        assert_eq!(s.substeps, 3);
+        assert!(s.gravity_gradient && s.eclipse);
+        assert_eq!(s.w0_rps, p.orbit.w0_rps());
+        assert_eq!(s.gg_gain_rps2, 3.0 * s.w0_rps * s.w0_rps);
+        assert_eq!(s.max_torque_nm, p.spacecraft.max_torque_nm);
+        assert_eq!(s.max_momentum_nms, p.spacecraft.max_momentum_nms);
+        assert_eq!(s.shadow_sin, R_EARTH_M / p.orbit.radius_m());
+        assert_eq!(
+            s.dist_amp_nm,
+            p.disturbance.amplitude_nm * p.disturbance.scale
+        );
+        for i in 0..3 {
+            assert_eq!(
+                s.dist_const_b_nm[i],
+                p.disturbance.constant_nm[i] * p.disturbance.scale
+            );
+            for j in 0..3 {
+                assert_eq!(s.inertia_kgm2[i][j], plant.inertia()[(i, j)]);
+                // the inverse, row by row: I⁻¹ I = 1
+                let one: f64 = (0..3)
+                    .map(|k| s.inertia_inv_per_kgm2[i][k] * s.inertia_kgm2[k][j])
+                    .sum();
+                assert!((one - f64::from(u8::from(i == j))).abs() < 1e-12, "{one}");
+            }
+        }
+        let phi = p.sun.sun_phase_deg * DEG;
+        assert_eq!(s.sun_i, [phi.sin(), 0.0, phi.cos()]);
+        assert_eq!(s.q_bi, t.q_bi);
+        assert_eq!(s.omega_bi_b_rps, t.omega_bi_b_rps);
+        assert_eq!(s.h_wheel_b_nms, t.h_wheel_b_nms);
+        assert!(s.h_wheel_b_nms.iter().any(|h| *h != 0.0));
     }
 
     #[test]

@@ -17,7 +17,9 @@ use std::time::Duration;
 
 use atitude_model::plant::PlantModel;
 use atitude_msgs::graph::LOOP;
-use atitude_msgs::{Command, Consumed, FLAG_EMPTY, FLAG_LAST, Message, Progress, Ready, Truth};
+use atitude_msgs::{
+    Command, Consumed, FLAG_EMPTY, FLAG_LAST, Header, Message, Progress, Ready, Truth,
+};
 use iceoryx2::prelude::*;
 
 use super::{Ctx, Ipc, ROLES_ENV, RoleError, SINKS_ENV, ready_role, role_text};
@@ -26,9 +28,39 @@ use crate::cycle::{Flow, RunError, cycle};
 use crate::monotonic_ns;
 use crate::port::{Cause, Check, Input, Output};
 
+/// What the clock drives: the truth dynamics, one base step at a time
+/// ([`PlantModel`], or a plant written in C, crates/ffi).
+pub trait Plant {
+    /// The base step the plant is at.
+    fn k(&self) -> u64;
+    /// The simulated time of that step, ns.
+    fn t_ns(&self) -> u64;
+    /// The truth of that step, with header `h` (the clock sets the tick and
+    /// command fields after).
+    fn truth_msg(&self, h: Header) -> Truth;
+    /// Integrate one base step holding the body torque `torque_b_nm`.
+    fn advance(&mut self, torque_b_nm: &[f64; 3]) -> Result<(), RunError>;
+}
+
+impl Plant for PlantModel {
+    fn k(&self) -> u64 {
+        PlantModel::k(self)
+    }
+    fn t_ns(&self) -> u64 {
+        PlantModel::t_ns(self)
+    }
+    fn truth_msg(&self, h: Header) -> Truth {
+        self.truth().to_msg(h)
+    }
+    fn advance(&mut self, torque_b_nm: &[f64; 3]) -> Result<(), RunError> {
+        self.step(torque_b_nm);
+        Ok(())
+    }
+}
+
 /// Run the clock role with `plant`: the barrier, then the loop of the
 /// scenario's clock. Returns the plant at the end of the run.
-pub fn run(ctx: &Ctx, plant: PlantModel) -> Result<PlantModel, RoleError> {
+pub fn run<P: Plant>(ctx: &Ctx, plant: P) -> Result<P, RoleError> {
     let mut truth_out = ctx.output::<Truth>()?;
     let mut ready_in = ctx.input::<Ready>(Check::Any)?;
     let l_ready = ctx.listener::<Ready>()?;
@@ -65,7 +97,7 @@ pub fn run(ctx: &Ctx, plant: PlantModel) -> Result<PlantModel, RoleError> {
     tracing::info!(
         steps = ctx.n_steps + 1,
         wall_s = wall,
-        sim_s_per_wall_s = atitude_model::ns_to_s(plant.t_ns()) / wall,
+        sim_s_per_wall_s = atitude_model::ns_to_s(Plant::t_ns(&plant)) / wall,
         "loop finished"
     );
     Ok(plant)
@@ -178,12 +210,12 @@ struct LockstepPorts {
 /// Lockstep: publish truth k; at control instants wait for the command of
 /// step k, for the recorder and for every sink ([`sinks`]); integrate to
 /// k+1.
-fn lockstep(
+fn lockstep<P: Plant>(
     ctx: &Ctx,
-    mut plant: PlantModel,
+    mut plant: P,
     mut truth_out: Output<Ipc, Truth>,
     ports: LockstepPorts,
-) -> Result<PlantModel, RoleError> {
+) -> Result<P, RoleError> {
     let LockstepPorts {
         cmd: mut cmd_in,
         progress: mut progress_in,
@@ -274,7 +306,7 @@ fn lockstep(
                     });
                 }
             }
-            plant.step(&held);
+            plant.advance(&held)?;
             published = false;
             have_cmd = false;
         }
@@ -335,9 +367,8 @@ impl Applied {
     }
 
     /// The truth message of the plant's current step.
-    fn stamp(&self, plant: &PlantModel, k: u64, flags: u32, tick_ns: u64) -> Truth {
-        let t = plant.truth();
-        let mut m = t.to_msg(header(k, t.t_ns, monotonic_ns(), flags));
+    fn stamp(&self, plant: &impl Plant, k: u64, flags: u32, tick_ns: u64) -> Truth {
+        let mut m = plant.truth_msg(header(k, plant.t_ns(), monotonic_ns(), flags));
         m.tick_mono_ns = tick_ns;
         m.cmd_step = self.step;
         m.cmd_recv_mono_ns = self.recv_ns;
@@ -454,12 +485,12 @@ impl CommandThread {
 /// [`WATCHDOG_GRACE_STEPS`] base steps (its controller, or the estimator
 /// before it, is down or late) is replaced by zero torque until a fresh one
 /// comes.
-fn realtime(
+fn realtime<P: Plant>(
     ctx: &Ctx,
-    mut plant: PlantModel,
+    mut plant: P,
     mut truth_out: Output<Ipc, Truth>,
     cmds: CommandThread,
-) -> Result<PlantModel, RoleError> {
+) -> Result<P, RoleError> {
     let n = ctx.n_steps;
     let period = ctx.sc.tick_period_ns();
     let mut held = [0.0; 3];
@@ -517,7 +548,10 @@ fn realtime(
             stale_ticks += 1;
             held = [0.0; 3];
         }
-        plant.step(&held);
+        if let Err(e) = plant.advance(&held) {
+            let _ = cmds.finish(ctx);
+            return Err(e.into());
+        }
     }
     cmds.finish(ctx)?;
     tracing::info!(
