@@ -128,8 +128,6 @@ impl Kf {
         self.p += self.qd;
     }
 
-    /// Update with the observed components of `y` (roll, pitch, yaw, rad),
-    /// Joseph form `P⁺ = (I − KH) P⁻ (I − KH)ᵀ + K R Kᵀ`.
     /// ν²/S of a scalar observation `y_rad` of angle `i` (χ²₁ for a
     /// consistent filter).
     pub fn innovation_test(&self, i: usize, y_rad: f64) -> f64 {
@@ -154,6 +152,8 @@ impl Kf {
         }
     }
 
+    /// Update with the observed components of `y` (roll, pitch, yaw, rad),
+    /// Joseph form `P⁺ = (I − KH) P⁻ (I − KH)ᵀ + K R Kᵀ`.
     pub fn update(&mut self, y_rad: [f64; 3], observed: [bool; 3]) -> Update {
         let mut out = Update::default();
         // H has a zero row for an unobserved axis, so that axis decouples:
@@ -249,6 +249,34 @@ mod tests {
         }
         let p = phi6 * p0 * phi6.transpose() + d.qd(3e-6, 4e-9) * 2.0;
         close(&kf.p, &p, "P⁻");
+    }
+
+    /// The gate's statistic ν²/(P_ii + R_i), the re-acquisition inflation
+    /// (P_ii += ν², so that ν²/P_ii ≤ 1 after) and the integrity alarm's
+    /// inflation (the given variances on the six diagonals, nothing else),
+    /// each against its formula.
+    #[test]
+    fn the_gate_statistic_and_the_inflations_follow_their_formulas() {
+        let (mut kf, _) = filter();
+        let y = 0.031;
+        let (x1, p11, r1) = (kf.x[1], kf.p[(1, 1)], 2e-6);
+        let nu = y - x1;
+        assert_eq!(kf.innovation_test(1, y), nu * nu / (p11 + r1));
+        assert!(kf.innovation_test(1, y) > 1.0, "a gated observation");
+        let before = kf.p;
+        kf.inflate(1, y);
+        assert_eq!(kf.p[(1, 1)], p11 + nu * nu);
+        assert!(nu * nu / kf.p[(1, 1)] <= 1.0);
+        let mut p = before;
+        p[(1, 1)] = kf.p[(1, 1)];
+        assert_eq!(kf.p, p, "inflate changes P_11 only");
+        let (a, d) = ([1e-6, 2e-6, 3e-6], [4e-12, 5e-12, 6e-12]);
+        kf.inflate_by(a, d);
+        for i in 0..3 {
+            p[(i, i)] += a[i];
+            p[(3 + i, 3 + i)] += d[i];
+        }
+        assert_eq!(kf.p, p, "inflate_by adds to the six diagonals only");
     }
 
     /// The batch Joseph update equals the observations processed one at a
