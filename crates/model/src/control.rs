@@ -496,6 +496,208 @@ mod tests {
         );
     }
 
+    /// Each cause of a jump is named, the statuses of a nominal run name
+    /// none, and a filter's first initialisation is not a restart.
+    #[test]
+    fn a_jump_is_named_by_its_cause_and_a_nominal_stream_has_none() {
+        let est = |k: u64, st: u32| Estimate {
+            k,
+            status: st,
+            ..Estimate::default()
+        };
+        let used = status::INITIALISED | status::HORIZON_USED;
+        // nominal: not initialised, then initialised, every step, with the
+        // horizon used and a sensor rejected now and then
+        let mut seen = Seen::default();
+        for (k, st) in [
+            (0, 0),
+            (1, status::INITIALISED),
+            (2, used),
+            (3, used | status::SUN_REJECTED),
+            (4, used),
+        ] {
+            assert_eq!(seen.jump(&est(k, st)), None, "step {k}, status {st:#x}");
+        }
+        for (st, want) in [
+            (used | status::INTEGRITY_ALARM, "integrity alarm"),
+            (used | status::GYRO_MISSING, "gyro samples missed"),
+            (used | status::REACQUIRED, "a sensor back after an outage"),
+        ] {
+            let mut s = seen;
+            assert_eq!(s.jump(&est(5, st)), Some(want), "status {st:#x}");
+            assert_eq!(s.jump(&est(6, used)), None, "after {want}");
+        }
+        // the horizon used again after it went stale, and not before
+        let mut s = seen;
+        assert_eq!(
+            s.jump(&est(5, status::INITIALISED | status::HORIZON_STALE)),
+            None
+        );
+        assert_eq!(
+            s.jump(&est(6, used)),
+            Some("horizon used again after it went stale")
+        );
+        // started again: initialised, not, initialised
+        let mut s = seen;
+        assert_eq!(s.jump(&est(5, 0)), None);
+        assert_eq!(
+            s.jump(&est(6, status::INITIALISED)),
+            Some("filter started again")
+        );
+        // steps missed, and a controller that starts mid-run
+        let mut s = seen;
+        assert_eq!(s.jump(&est(7, used)), Some("estimates missed"));
+        let mut s = Seen::default();
+        assert_eq!(s.jump(&est(40, used)), Some("controller started mid-run"));
+    }
+
+    /// Commands at control instants only (Δt = 2 s over a 0.1 s base step:
+    /// every 20th estimate); with gyro averaging the rate is the mean of the
+    /// period's samples plus the ramp of the held torque, `K u (Δt − δt)/2`
+    /// (method.md §5.7); saturated axes are clamped and flagged by their
+    /// bit; a non-finite or uninitialised estimate gives zero torque in
+    /// safe mode.
+    #[test]
+    fn commands_come_at_control_instants_with_the_averaged_rate_clamped_and_flagged() {
+        let mut p = Params::default();
+        p.controller.period_s = 2.0;
+        p.controller.gyro_averaging = true;
+        let base_ns = p.base_step_ns();
+        assert_eq!(base_ns, 100_000_000, "the test's base step");
+        let mut c = ControllerModel::new(&p);
+        let law = c.law().clone();
+        let z = Vector3::new(1e-3, -2e-3, 5e-4);
+        let est = |k: u64, w: Vector3<f64>| Estimate {
+            k,
+            t_ns: k * base_ns,
+            angles_rad: z.into(),
+            rate_cal_b_rps: w.into(),
+            status: status::INITIALISED,
+            ..Estimate::default()
+        };
+        let rate = |k: u64| law.d + Vector3::new(1e-5, -2e-5, 3e-5) * (k % 7) as f64;
+        let mut last_u = Vector3::zeros();
+        let mut commands = 0;
+        for k in 0..=60u64 {
+            let cmd = c.on_estimate(&est(k, rate(k)));
+            assert_eq!(cmd.is_some(), k % 20 == 0, "step {k}");
+            let Some(cmd) = cmd else { continue };
+            commands += 1;
+            let omega = if k == 0 {
+                rate(0)
+            } else {
+                let mean = (k - 19..=k).map(rate).sum::<Vector3<f64>>() / 20.0;
+                mean + c.k_nom() * last_u * (0.5 * (2.0 - 0.1))
+            };
+            let want = law.torque(&z, &omega);
+            for i in 0..3 {
+                assert!(
+                    (cmd.torque_unsat_b_nm[i] - want[i]).abs() <= 1e-12 * want[i].abs(),
+                    "step {k} axis {i}: {} vs {}",
+                    cmd.torque_unsat_b_nm[i],
+                    want[i]
+                );
+            }
+            assert_eq!(cmd.status, 0);
+            last_u = Vector3::from(cmd.torque_b_nm);
+        }
+        assert_eq!(commands, 4);
+        // saturation: roll far off, the other axes at rest
+        let tau = p.spacecraft.max_torque_nm;
+        let mut c = ControllerModel::new(&p);
+        let mut e = est(0, law.d);
+        e.angles_rad = [0.3, 0.0, 0.0];
+        let cmd = c.on_estimate(&e).expect("an instant");
+        assert!(cmd.torque_unsat_b_nm[0].abs() > tau, "{cmd:?}");
+        assert_eq!(cmd.torque_b_nm[0], tau * cmd.torque_unsat_b_nm[0].signum());
+        assert_eq!(cmd.saturated, 0b001, "{cmd:?}");
+        let mut e = est(20, law.d);
+        e.angles_rad = [0.0, 0.0, -0.3];
+        let cmd = c.on_estimate(&e).expect("an instant");
+        assert_eq!(cmd.saturated, 0b100, "{cmd:?}");
+        // safe mode
+        for (what, angles, st) in [
+            ("NaN", [0.0, f64::NAN, 0.0], status::INITIALISED),
+            ("uninitialised", [1e-3, 0.0, 0.0], 0),
+        ] {
+            let mut c = ControllerModel::new(&p);
+            let mut e = est(0, law.d);
+            e.angles_rad = angles;
+            e.status = st;
+            let cmd = c.on_estimate(&e).expect("an instant");
+            assert_eq!(cmd.torque_b_nm, [0.0; 3], "{what}");
+            assert_eq!(cmd.status, crate::types::cmd_status::SAFE, "{what}");
+            assert_eq!(cmd.saturated, 0, "{what}");
+        }
+    }
+
+    /// The bounded correction at Δt = 2 s, engaged: it steers to `Z_next =
+    /// Ẑ + ż Δt` at the rate `D − F1 Z_next + ż` with `ż = clamp((Z_ref −
+    /// Ẑ)/τ, ±v)`; it gives way to the nominal law for an error beyond
+    /// `recovery_max_deg` that the estimate is sure of (3√P below it), and
+    /// not for one it is not; it ends when every √P is back within its bound
+    /// and every angle is within v Δt of Z_ref, and not before.
+    #[test]
+    fn the_bounded_correction_steers_at_a_bounded_rate_and_ends_when_settled() {
+        let mut p = Params::default();
+        p.controller.period_s = 2.0;
+        let mut c = ControllerModel::new(&p);
+        let law = c.law().clone();
+        let (v, tau_s, dt) = (
+            Vector3::from(p.controller.recovery_rate_deg_s) * DEG,
+            p.controller.recovery_time_s,
+            2.0,
+        );
+        let est = |z: Vector3<f64>, var: f64| {
+            let mut e = Estimate {
+                angles_rad: z.into(),
+                rate_cal_b_rps: law.d.into(),
+                status: status::INITIALISED,
+                ..Estimate::default()
+            };
+            for i in 0..6 {
+                e.p_row_major[i * 7] = var;
+            }
+            e
+        };
+        let omega = law.d + Vector3::new(1e-6, 0.0, -1e-6);
+        let sure = (0.001 * DEG).powi(2);
+        // a small error, one axis beyond v τ (clamped) and one inside
+        let z_hat = Vector3::new(0.1, -0.01, 0.0) * DEG;
+        c.recovering = true;
+        let u = c.bounded(&est(z_hat, sure), &omega).expect("engaged");
+        let z_dot = Vector3::from_fn(|i, _| ((-z_hat[i]) / tau_s).clamp(-v[i], v[i]));
+        assert_eq!(z_dot[0], -v[0], "roll is clamped");
+        assert!(z_dot[1].abs() < v[1], "pitch is not");
+        let z_next = z_hat + z_dot * dt;
+        let want = law.torque_to(&z_next, &law.rate_for(&z_next, &z_dot), &z_hat, &omega);
+        assert!((u - want).amax() <= 1e-12 * want.amax(), "{u} vs {want}");
+        assert!(c.recovering());
+        // beyond recovery_max_deg (0.5°): the nominal law if the estimate is
+        // sure of it, the correction if it is not
+        let far = Vector3::new(0.0, 0.8, 0.0) * DEG;
+        assert!(c.bounded(&est(far, sure), &omega).is_none());
+        assert!(c.recovering(), "the correction resumes inside the bound");
+        let unsure = (0.3 * DEG).powi(2);
+        assert!(c.bounded(&est(far, unsure), &omega).is_some());
+        // settled: √P within its bound and the angles within v Δt
+        let near = v * (0.9 * dt);
+        let settled_var = (0.5 * p.controller.recovery_sigma_deg[0] * DEG).powi(2);
+        assert!(
+            c.bounded(&est(near, unsure), &omega).is_some(),
+            "√P too large"
+        );
+        assert!(
+            c.bounded(&est(v * (1.1 * dt), settled_var), &omega)
+                .is_some(),
+            "still more than v Δt to go"
+        );
+        assert!(c.recovering());
+        assert!(c.bounded(&est(near, settled_var), &omega).is_none());
+        assert!(!c.recovering(), "ended");
+        assert!(c.bounded(&est(z_hat, sure), &omega).is_none(), "off");
+    }
+
     /// An estimate for the kinematic runs below: the angles, the rate, the
     /// angles' variance and the status bits at step `k` (one per second).
     fn estimate(k: u64, z: Vector3<f64>, w: Vector3<f64>, var_rad2: f64, st: u32) -> Estimate {
