@@ -537,13 +537,20 @@ mod tests {
             s.jump(&est(6, used)),
             Some("horizon used again after it went stale")
         );
-        // started again: initialised, not, initialised
+        // started again: initialised, not (twice), initialised
         let mut s = seen;
         assert_eq!(s.jump(&est(5, 0)), None);
+        assert_eq!(s.jump(&est(6, 0)), None);
         assert_eq!(
-            s.jump(&est(6, status::INITIALISED)),
+            s.jump(&est(7, status::INITIALISED)),
             Some("filter started again")
         );
+        // stale and still not used: no jump yet
+        let mut s = seen;
+        let stale = status::INITIALISED | status::HORIZON_STALE;
+        assert_eq!(s.jump(&est(5, stale)), None);
+        assert_eq!(s.jump(&est(6, stale)), None);
+        assert_eq!(s.jump(&est(7, status::HORIZON_STALE)), None);
         // steps missed, and a controller that starts mid-run
         let mut s = seen;
         assert_eq!(s.jump(&est(7, used)), Some("estimates missed"));
@@ -562,6 +569,9 @@ mod tests {
         let mut p = Params::default();
         p.controller.period_s = 2.0;
         p.controller.gyro_averaging = true;
+        // the nominal law throughout (the steps missed below would engage
+        // the bounded correction)
+        p.controller.recovery = false;
         let base_ns = p.base_step_ns();
         assert_eq!(base_ns, 100_000_000, "the test's base step");
         let mut c = ControllerModel::new(&p);
@@ -602,6 +612,25 @@ mod tests {
             last_u = Vector3::from(cmd.torque_b_nm);
         }
         assert_eq!(commands, 4);
+        // one sample since the last instant (the period's others lost, in
+        // realtime): the rate is that sample, with no ramp added
+        let k = 80;
+        let cmd = c.on_estimate(&est(k, rate(k))).expect("an instant");
+        assert_ne!(last_u, Vector3::zeros());
+        assert_eq!(
+            Vector3::from(cmd.torque_unsat_b_nm),
+            law.torque(&z, &rate(k))
+        );
+        // without averaging, the rate of the instant itself
+        p.controller.gyro_averaging = false;
+        let mut c = ControllerModel::new(&p);
+        for k in 0..=20u64 {
+            if let Some(cmd) = c.on_estimate(&est(k, rate(k))) {
+                let want = law.torque(&z, &rate(k));
+                assert_eq!(Vector3::from(cmd.torque_unsat_b_nm), want, "step {k}");
+            }
+        }
+        p.controller.gyro_averaging = true;
         // saturation: roll far off, the other axes at rest
         let tau = p.spacecraft.max_torque_nm;
         let mut c = ControllerModel::new(&p);
@@ -648,6 +677,8 @@ mod tests {
             p.controller.recovery_time_s,
             2.0,
         );
+        // the angles' variances differ from axis to axis (pitch's is `var`,
+        // roll's and yaw's below it), and the drifts' are far larger
         let est = |z: Vector3<f64>, var: f64| {
             let mut e = Estimate {
                 angles_rad: z.into(),
@@ -655,8 +686,8 @@ mod tests {
                 status: status::INITIALISED,
                 ..Estimate::default()
             };
-            for i in 0..6 {
-                e.p_row_major[i * 7] = var;
+            for (i, scale) in [0.5, 1.0, 0.25, 1e6, 1e6, 1e6].iter().enumerate() {
+                e.p_row_major[i * 7] = var * scale;
             }
             e
         };
@@ -680,12 +711,27 @@ mod tests {
         assert!(c.recovering(), "the correction resumes inside the bound");
         let unsure = (0.3 * DEG).powi(2);
         assert!(c.bounded(&est(far, unsure), &omega).is_some());
+        // the bounds themselves: exactly recovery_max_deg away is not beyond
+        // it, and an error exactly 3√P is not one the estimate is sure of
+        let max = p.controller.recovery_max_deg * DEG;
+        let at_max = Vector3::new(0.0, -max, 0.0);
+        assert!(c.bounded(&est(at_max, sure), &omega).is_some());
+        let sigma = 0.2 * DEG;
+        let three = Vector3::new(0.0, -(3.0 * sigma), 0.0);
+        assert!(3.0 * sigma > max);
+        assert!(c.bounded(&est(three, sigma * sigma), &omega).is_some());
         // settled: √P within its bound and the angles within v Δt
         let near = v * (0.9 * dt);
         let settled_var = (0.5 * p.controller.recovery_sigma_deg[0] * DEG).powi(2);
         assert!(
             c.bounded(&est(near, unsure), &omega).is_some(),
             "√P too large"
+        );
+        let mut yaw_unsure = est(near, settled_var);
+        yaw_unsure.p_row_major[14] = unsure;
+        assert!(
+            c.bounded(&yaw_unsure, &omega).is_some(),
+            "yaw's √P too large"
         );
         assert!(
             c.bounded(&est(v * (1.1 * dt), settled_var), &omega)
@@ -696,6 +742,16 @@ mod tests {
         assert!(c.bounded(&est(near, settled_var), &omega).is_none());
         assert!(!c.recovering(), "ended");
         assert!(c.bounded(&est(z_hat, sure), &omega).is_none(), "off");
+        // each event begins a correction, and is counted
+        let mut c = ControllerModel::new(&p);
+        for k in [0, 20, 40] {
+            let mut e = est(z_hat, sure);
+            e.k = k;
+            e.t_ns = k * p.base_step_ns();
+            e.status |= if k == 0 { 0 } else { status::INTEGRITY_ALARM };
+            c.on_estimate(&e);
+        }
+        assert_eq!(c.jumps().0, 2, "{:?}", c.jumps());
     }
 
     /// An estimate for the kinematic runs below: the angles, the rate, the
