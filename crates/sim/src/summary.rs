@@ -733,9 +733,382 @@ mod tests {
         assert_eq!(nearest_rank(&mut v, 0.5), 3.0);
     }
 
+    use atitude_model::types::{Estimate, GyroSample, GyroTruth, TorqueCmd, Truth};
+
+    /// One step of a synthetic run: the truth, the true drift, the
+    /// estimate and the command (control instants only).
+    type Step = (Truth, GyroTruth, Estimate, Option<TorqueCmd>);
+
+    /// A synthetic run of 1200 s at 10 Hz whose every value the summary
+    /// reads varies from step to step (a deterministic hash of the step and
+    /// `seed`): angles that settle after about 200 s, rates, wheel momenta,
+    /// estimation errors, covariances (one not positive definite at an
+    /// update), updates with their NIS every 10 steps, rejected inputs,
+    /// two integrity alarms, commands every 10 steps (some saturated, the
+    /// first ones in safe mode).
+    fn synthetic(seed: u64) -> Vec<Step> {
+        let u = |k: u64, j: u64| {
+            let mut h = (k ^ (seed << 32)).wrapping_mul(0x9e37_79b9_7f4a_7c15)
+                ^ j.wrapping_mul(0xd1b5_4a32_d192_ed03);
+            h ^= h >> 29;
+            h = h.wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            h ^= h >> 32;
+            (h >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        (0..=12_000u64)
+            .map(|k| {
+                let t_ns = k * 100_000_000;
+                let settle = if k < 2000 + 10 * seed { 1.0 } else { 0.04 };
+                let truth = Truth {
+                    k,
+                    t_ns,
+                    angles_bo_rad: std::array::from_fn(|i| {
+                        settle * [0.9, 1.6, 0.4][i] * u(k, i as u64) * DEG
+                    }),
+                    omega_bo_b_rps: std::array::from_fn(|i| {
+                        [1e-3, 2e-3, 4e-3][i] * u(k, 3 + i as u64) * DEG
+                    }),
+                    h_wheel_b_nms: std::array::from_fn(|i| 0.4 * u(k, 6 + i as u64)),
+                    ..Truth::default()
+                };
+                let gt = GyroTruth {
+                    k,
+                    t_ns,
+                    drift_b_rps: std::array::from_fn(|i| u(k, 9 + i as u64) * DEG_PER_H),
+                };
+                let mut p = [0.0; 36];
+                for i in 0..6 {
+                    let sigma = if i < 3 { 0.01 * DEG } else { 0.2 * DEG_PER_H };
+                    p[i * 7] = (sigma * (1.2 + 0.5 * u(k, 12 + i as u64))).powi(2);
+                }
+                // a correlation of 0.3 between roll and the x drift
+                p[3] = 0.3 * (p[0] * p[21]).sqrt();
+                p[18] = p[3];
+                let update = k % 10 == 0;
+                if k == 6000 {
+                    p[14] = -p[14];
+                }
+                let mut st = status::INITIALISED;
+                for (n, bit) in [
+                    (97, status::GYRO_REJECTED),
+                    (89, status::HORIZON_REJECTED),
+                    (83, status::SUN_REJECTED),
+                ] {
+                    if k % n == 1 {
+                        st |= bit;
+                    }
+                }
+                if k == 5000 + seed || k == 9000 {
+                    st |= status::INTEGRITY_ALARM;
+                }
+                let e = Estimate {
+                    k,
+                    t_ns,
+                    angles_rad: std::array::from_fn(|i| {
+                        truth.angles_bo_rad[i] + 0.015 * DEG * u(k, 18 + i as u64)
+                    }),
+                    drift_b_rps: std::array::from_fn(|i| {
+                        gt.drift_b_rps[i] + 0.3 * DEG_PER_H * u(k, 21 + i as u64)
+                    }),
+                    p_row_major: p,
+                    n_obs: if update { 2 + (k / 10 % 2) as u32 } else { 0 },
+                    nis: if update { 2.5 + 2.0 * u(k, 24) } else { 0.0 },
+                    status: st,
+                    ..Estimate::default()
+                };
+                let c = (k % 10 == 0).then(|| TorqueCmd {
+                    k,
+                    t_ns,
+                    saturated: if k % 70 == 0 { 0b010 } else { 0 },
+                    status: if k < 50 { cmd_status::SAFE } else { 0 },
+                    ..TorqueCmd::default()
+                });
+                (truth, gt, e, c)
+            })
+            .collect()
+    }
+
+    fn accumulate(cfg: &SummaryCfg, run: &[Step]) -> Accumulator {
+        let mut acc = Accumulator::new(cfg, run.len());
+        let g = GyroSample::default();
+        for (truth, gt, e, c) in run {
+            acc.on_step(&StepRecord {
+                truth,
+                gyro: &g,
+                gyro_truth: gt,
+                horizon: None,
+                sun: None,
+                estimate: e,
+                command: c.as_ref(),
+            });
+        }
+        acc
+    }
+
+    /// The summary of `runs` pooled, computed straight from the definitions
+    /// of the module's header, with sorting for the percentile and
+    /// nalgebra's inverse for the NEES: the reference the accumulator is
+    /// checked against.
+    fn reference(cfg: &SummaryCfg, runs: &[Vec<Step>]) -> Summary {
+        let (start, end) = (
+            cfg.steady_state_start_s,
+            cfg.steady_state_end_s.unwrap_or(f64::INFINITY),
+        );
+        let all = || runs.iter().flatten();
+        let window = || {
+            all().filter(|s| {
+                let t = atitude_model::ns_to_s(s.0.t_ns);
+                t >= start && t <= end
+            })
+        };
+        let n = window().count();
+        let p997 = |mut v: Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[(0.997 * v.len() as f64).ceil() as usize - 1]
+        };
+        let stat = |f: &dyn Fn(&Step) -> f64| {
+            let v: Vec<f64> = window().map(|s| f(s).abs() / DEG).collect();
+            let rms = (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+            let max = v.iter().copied().fold(0.0, f64::max);
+            (rms, p997(v), max)
+        };
+        let mut sm = Summary {
+            runs: runs.len() as u64,
+            steady_state_start_s: start,
+            steady_state_end_s: cfg.steady_state_end_s,
+            steady_state_samples: n as u64,
+            pointing_limit_deg: cfg.pointing_limit_deg,
+            rate_limit_deg_s: cfg.rate_limit_deg_s,
+            pointing_rms_deg: [0.0; 3],
+            pointing_p997_deg: [0.0; 3],
+            pointing_max_deg: [0.0; 3],
+            rate_rms_deg_s: [0.0; 3],
+            rate_p997_deg_s: [0.0; 3],
+            rate_max_deg_s: [0.0; 3],
+            pointing_ok: [false; 3],
+            rate_ok: [false; 3],
+            requirements_met: false,
+            requirements: Verdict::NotJudged,
+            settling_threshold_deg: cfg.settling_threshold_deg,
+            settling_s: None,
+            saturated_fraction: 0.0,
+            max_wheel_momentum_nms: 0.0,
+            inputs_rejected: [0; 3],
+            safe_mode_commands: 0,
+            integrity_alarms: 0,
+            first_integrity_alarm_s: None,
+            estimation_error_rms_deg: [0.0; 3],
+            within_1sigma_fraction: [0.0; 3],
+            within_3sigma_fraction: [0.0; 3],
+            sqrt_p_angles_deg: [0.0; 3],
+            sqrt_p_drifts_deg_h: [0.0; 3],
+            drift_error_end_deg_h: [0.0; 3],
+            drift_error_rms_1000s_deg_h: None,
+            nees_mean: 0.0,
+            nees_epochs: 0,
+            nis_mean: 0.0,
+            nis_mean_dof: 0.0,
+        };
+        for i in 0..3 {
+            (
+                sm.pointing_rms_deg[i],
+                sm.pointing_p997_deg[i],
+                sm.pointing_max_deg[i],
+            ) = stat(&|s: &Step| s.0.angles_bo_rad[i]);
+            (
+                sm.rate_rms_deg_s[i],
+                sm.rate_p997_deg_s[i],
+                sm.rate_max_deg_s[i],
+            ) = stat(&|s: &Step| s.0.omega_bo_b_rps[i]);
+            sm.pointing_ok[i] = sm.pointing_p997_deg[i] <= cfg.pointing_limit_deg[i];
+            sm.rate_ok[i] = sm.rate_p997_deg_s[i] <= cfg.rate_limit_deg_s[i];
+            let err2 = |s: &Step| (s.2.angles_rad[i] - s.0.angles_bo_rad[i]).powi(2);
+            sm.estimation_error_rms_deg[i] =
+                (window().map(err2).sum::<f64>() / n as f64).sqrt() / DEG;
+            let within = |k2: f64| {
+                window()
+                    .filter(|s| err2(s) <= k2 * s.2.p_row_major[i * 7])
+                    .count() as f64
+                    / n as f64
+            };
+            sm.within_1sigma_fraction[i] = within(1.0);
+            sm.within_3sigma_fraction[i] = within(9.0);
+        }
+        let ok = sm.pointing_ok.iter().chain(&sm.rate_ok).all(|b| *b);
+        sm.requirements_met = n > 0 && ok;
+        sm.requirements = match (n > 0, ok) {
+            (false, _) => Verdict::NotJudged,
+            (true, true) => Verdict::Met,
+            (true, false) => Verdict::NotMet,
+        };
+        // settling: the worst run's step after its last sample at or above
+        // the threshold
+        let thr = cfg.settling_threshold_deg * DEG;
+        sm.settling_s = runs
+            .iter()
+            .map(|r| {
+                r.iter()
+                    .rposition(|s| s.0.angles_bo_rad.iter().any(|a| a.abs() >= thr))
+                    .map_or(0.0, |j| atitude_model::ns_to_s(r[j + 1].0.t_ns))
+            })
+            .reduce(f64::max);
+        let ctl: Vec<&TorqueCmd> = window().filter_map(|s| s.3.as_ref()).collect();
+        sm.saturated_fraction =
+            ctl.iter().filter(|c| c.saturated != 0).count() as f64 / ctl.len() as f64;
+        sm.max_wheel_momentum_nms = all()
+            .flat_map(|s| s.0.h_wheel_b_nms)
+            .map(f64::abs)
+            .fold(0.0, f64::max);
+        for (i, bit) in [
+            status::GYRO_REJECTED,
+            status::HORIZON_REJECTED,
+            status::SUN_REJECTED,
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            sm.inputs_rejected[i] = all().filter(|s| s.2.status & bit != 0).count() as u64;
+        }
+        sm.safe_mode_commands = all()
+            .filter(|s| s.3.is_some_and(|c| c.status & cmd_status::SAFE != 0))
+            .count() as u64;
+        let alarms: Vec<f64> = all()
+            .filter(|s| s.2.status & status::INTEGRITY_ALARM != 0)
+            .map(|s| atitude_model::ns_to_s(s.0.t_ns))
+            .collect();
+        sm.integrity_alarms = alarms.len() as u64;
+        sm.first_integrity_alarm_s = alarms.iter().copied().reduce(f64::min);
+        // the end of each run: the worst per component
+        for r in runs {
+            let last = r.last().expect("a step");
+            for i in 0..3 {
+                let d = ((last.2.drift_b_rps[i] - last.1.drift_b_rps[i]) / DEG_PER_H).abs();
+                sm.drift_error_end_deg_h[i] = sm.drift_error_end_deg_h[i].max(d);
+                let a = last.2.p_row_major[i * 7].sqrt() / DEG;
+                sm.sqrt_p_angles_deg[i] = sm.sqrt_p_angles_deg[i].max(a);
+                let b = last.2.p_row_major[(3 + i) * 7].sqrt() / DEG_PER_H;
+                sm.sqrt_p_drifts_deg_h[i] = sm.sqrt_p_drifts_deg_h[i].max(b);
+            }
+        }
+        let at_1000: Vec<&Step> = all().filter(|s| s.0.t_ns == 1000 * NS_PER_S).collect();
+        sm.drift_error_rms_1000s_deg_h = (!at_1000.is_empty()).then(|| {
+            std::array::from_fn(|i| {
+                (at_1000
+                    .iter()
+                    .map(|s| ((s.2.drift_b_rps[i] - s.1.drift_b_rps[i]) / DEG_PER_H).powi(2))
+                    .sum::<f64>()
+                    / at_1000.len() as f64)
+                    .sqrt()
+            })
+        });
+        let (mut nees, mut nis, mut dof, mut epochs) = (0.0, 0.0, 0u64, 0u64);
+        for s in window().filter(|s| s.2.n_obs > 0) {
+            let p = nalgebra::Matrix6::from_row_slice(&s.2.p_row_major);
+            if p.clone().cholesky().is_none() {
+                continue;
+            }
+            let x = nalgebra::Vector6::from_fn(|i, _| {
+                if i < 3 {
+                    s.2.angles_rad[i] - s.0.angles_bo_rad[i]
+                } else {
+                    s.2.drift_b_rps[i - 3] - s.1.drift_b_rps[i - 3]
+                }
+            });
+            nees += (x.transpose() * p.try_inverse().expect("SPD") * x)[0];
+            nis += s.2.nis;
+            dof += u64::from(s.2.n_obs);
+            epochs += 1;
+        }
+        sm.nees_epochs = epochs;
+        sm.nees_mean = nees / epochs as f64;
+        sm.nis_mean = nis / epochs as f64;
+        sm.nis_mean_dof = dof as f64 / epochs as f64;
+        sm
+    }
+
+    /// Every figure `a` and `b` give agrees to 1e-9 relative (the NEES is
+    /// summed by another factorisation), every count and flag exactly.
+    fn agree(a: &Summary, b: &Summary) {
+        let ja = serde_json::to_value(a).expect("json");
+        let jb = serde_json::to_value(b).expect("json");
+        fn walk(path: &str, x: &serde_json::Value, y: &serde_json::Value) {
+            use serde_json::Value;
+            match (x, y) {
+                (Value::Number(p), Value::Number(q)) => {
+                    let (p, q) = (p.as_f64().expect("f64"), q.as_f64().expect("f64"));
+                    assert!(
+                        (p - q).abs() <= 1e-9 * p.abs().max(q.abs()),
+                        "{path}: {p} vs {q}"
+                    );
+                }
+                (Value::Array(p), Value::Array(q)) => {
+                    assert_eq!(p.len(), q.len(), "{path}");
+                    for (i, (p, q)) in p.iter().zip(q).enumerate() {
+                        walk(&format!("{path}[{i}]"), p, q);
+                    }
+                }
+                (Value::Object(p), Value::Object(q)) => {
+                    assert_eq!(p.len(), q.len(), "{path}");
+                    for (k, v) in p {
+                        walk(&format!("{path}.{k}"), v, &q[k]);
+                    }
+                }
+                (p, q) => assert_eq!(p, q, "{path}"),
+            }
+        }
+        walk("summary", &ja, &jb);
+    }
+
+    /// Every figure of the summary of a run, and of two runs pooled
+    /// (`merge`), against the same figures computed straight from their
+    /// definitions. The window is 500 s to 1100 s of 1200 s; the limits
+    /// pass roll and the rates and fail pitch and yaw's pointing, so both
+    /// verdicts of each axis are exercised.
+    #[test]
+    fn every_figure_of_a_run_and_of_a_pool_is_its_definition() {
+        let cfg = SummaryCfg {
+            steady_state_start_s: 500.0,
+            steady_state_end_s: Some(1100.0),
+            pointing_limit_deg: [0.05, 0.05, 0.01],
+            rate_limit_deg_s: [3e-3, 3e-3, 5e-3],
+            settling_threshold_deg: 0.1,
+        };
+        let (a, b) = (synthetic(1), synthetic(2));
+        let one = accumulate(&cfg, &a).summary();
+        let want = reference(&cfg, std::slice::from_ref(&a));
+        agree(&one, &want);
+        // the synthetic run exercises what it should
+        assert_eq!(one.pointing_ok, [true, false, false], "{one:?}");
+        assert_eq!(one.rate_ok, [true; 3], "{one:?}");
+        assert_eq!(one.requirements, Verdict::NotMet);
+        assert_eq!(one.nees_epochs, 600, "one update in 10 steps, 1 refused");
+        assert!(one.settling_s.is_some_and(|t| t > 200.0), "{one:?}");
+        assert!(one.inputs_rejected.iter().all(|n| *n > 100), "{one:?}");
+        assert_eq!(one.integrity_alarms, 2);
+        assert!(one.saturated_fraction > 0.1 && one.safe_mode_commands == 5);
+        let mut pool = accumulate(&cfg, &a);
+        pool.merge(&accumulate(&cfg, &b));
+        let pooled = pool.summary();
+        agree(&pooled, &reference(&cfg, &[a.clone(), b]));
+        assert_eq!(pooled.runs, 2);
+        // and without an end to the window, judged to the end of the run
+        let open = SummaryCfg {
+            steady_state_end_s: None,
+            pointing_limit_deg: [1.0; 3],
+            ..cfg
+        };
+        let s = accumulate(&open, &a).summary();
+        agree(&s, &reference(&open, std::slice::from_ref(&a)));
+        assert_eq!(s.requirements, Verdict::Met);
+        assert!(s.requirements_met);
+        let text = s.to_string();
+        assert_eq!(text.matches(": pass").count(), 2, "{text}");
+        assert!(!text.contains("FAIL"), "{text}");
+        assert!(one.to_string().contains("FAIL"), "{one}");
+    }
+
     /// A synthetic run of 10 Hz truth samples whose |angles| are `angle_deg(t)`.
     fn feed(acc: &mut Accumulator, steps: u64, angle_deg: impl Fn(f64) -> [f64; 3]) {
-        use atitude_model::types::{Estimate, GyroSample, GyroTruth, Truth};
         for k in 0..=steps {
             let t_ns = k * 100_000_000;
             let t = atitude_model::ns_to_s(t_ns);
