@@ -18,6 +18,9 @@ use serde::{Deserialize, Serialize};
 
 /// Digits of 32 bits held in `i64`s: an add changes a digit by less than
 /// 2³², so 2³⁰ adds can pass before the carries must be propagated.
+/// (Propagating them sooner changes no value, only the time taken: the
+/// mutants of `RENORMALISE_EVERY`, of `pending` and of its test in `add`
+/// are equivalent.)
 const DIGIT: u32 = 32;
 const RENORMALISE_EVERY: u32 = 1 << 30;
 
@@ -51,7 +54,8 @@ impl ExactSum {
         let bits = x.to_bits();
         let exp = ((bits >> 52) & 0x7ff) as u32;
         let frac = bits & ((1u64 << 52) - 1);
-        // x = ±m · 2^(p − 1074), p ≥ 0
+        // x = ±m · 2^(p − 1074), p ≥ 0 (frac < 2⁵², so `|` and `^` with the
+        // implicit bit are the same)
         let (m, p) = if exp == 0 {
             (frac, 0)
         } else {
@@ -86,6 +90,7 @@ impl ExactSum {
             return;
         }
         self.normalise();
+        // (a digit more reserved is a zero digit, dropped by `normalise`)
         let hi = o.low + o.digits.len() as u32 - 1;
         self.reserve(o.low, hi);
         let base = (o.low - self.low) as usize;
@@ -103,6 +108,7 @@ impl ExactSum {
         }
         let mut s = self.clone();
         s.normalise();
+        // (the top digit is never 0 after `normalise`: `<=` is `<` here)
         let neg = s.digits.last().is_some_and(|&d| d < 0);
         if neg {
             for d in &mut s.digits {
@@ -124,6 +130,7 @@ impl ExactSum {
         };
         let h = h as isize;
         let top = digit(h);
+        // (the three parts have no bit in common: `|` is `^` and `+` here)
         let mut v = (top << 64) | (digit(h - 1) << 32) | digit(h - 2);
         // a sticky bit for everything below: it lies at least 11 bits
         // below the rounding position, so the rounding is exact
@@ -135,7 +142,9 @@ impl ExactSum {
         if neg { -m } else { m }
     }
 
-    /// Make room for digits `lo..=hi`.
+    /// Make room for digits `lo..=hi`. (Room for more, or nothing added
+    /// when the bounds are equal, changes no value: the boundary and size
+    /// mutants here are equivalent.)
     fn reserve(&mut self, lo: u32, hi: u32) {
         if self.digits.is_empty() {
             self.low = lo;
@@ -183,7 +192,9 @@ impl ExactSum {
             self.digits.push(c);
         }
         // a top digit of 0 or −1 over a full digit below carries no
-        // information beyond the sign: fold it
+        // information beyond the sign: fold it (folding −1 over a zero digit
+        // too would leave a top digit of −2³², the same value: `below != 0`
+        // is a choice of representation, not of value)
         while self.digits.len() >= 2 {
             let n = self.digits.len();
             let (below, top) = (self.digits[n - 2], self.digits[n - 1]);
@@ -199,6 +210,9 @@ impl ExactSum {
         if self.digits.len() == 1 && self.digits[0] == 0 {
             self.digits.clear();
         }
+        // leading zero digits go to save room; keeping them changes no value,
+        // so the mutants of this condition are equivalent (all digits zero
+        // cannot happen here: the loops above leave a non-zero top digit)
         let lead = self.digits.iter().take_while(|&&d| d == 0).count();
         if lead > 0 && lead < self.digits.len() {
             self.digits.drain(..lead);
@@ -208,7 +222,8 @@ impl ExactSum {
 }
 
 /// x · 2^k, in steps that are exact until the last one (which rounds once
-/// if the result is subnormal).
+/// if the result is subnormal). (At k = ±1000 exactly a step more or less
+/// gives the same product: those boundary mutants are equivalent.)
 fn ldexp(mut x: f64, mut k: i32) -> f64 {
     while k > 1000 {
         x *= 2f64.powi(1000);
@@ -331,6 +346,75 @@ mod tests {
         b.add(2.5);
         assert_eq!(a.value().to_bits(), b.value().to_bits());
         assert_eq!(tiny.value(), f64::from_bits(4));
+    }
+
+    /// The sum of two values is their IEEE sum, which is the correctly
+    /// rounded exact sum: over the whole range of exponents, subnormal and
+    /// near the largest finite value included, and of either sign.
+    #[test]
+    fn two_values_sum_as_their_ieee_addition() {
+        let mut seed = 5u64;
+        let value = |seed: &mut u64| {
+            let bits = lcg(seed) << 11 | lcg(seed) & 0x7ff;
+            let x = f64::from_bits(bits);
+            if x.is_finite() { x } else { f64::MAX / 3.0 }
+        };
+        for i in 0..20_000 {
+            let a = value(&mut seed);
+            // the other one near it in exponent half of the time, so that
+            // the sum rounds, cancels or carries
+            let b = if i % 2 == 0 {
+                value(&mut seed)
+            } else {
+                let k = (lcg(&mut seed) % 120) as i32 - 60;
+                let s = if lcg(&mut seed).is_multiple_of(2) {
+                    1.0
+                } else {
+                    -1.0
+                };
+                s * a * 2f64.powi(k) * (1.0 + (lcg(&mut seed) % 1000) as f64 * f64::EPSILON)
+            };
+            if !(a + b).is_finite() {
+                continue;
+            }
+            assert_eq!(sum(&[a, b]).to_bits(), (a + b).to_bits(), "{a:e} + {b:e}");
+        }
+        // the largest values: the scale passes 2¹⁰⁰⁰
+        assert_eq!(sum(&[f64::MAX, -f64::MAX / 2.0]), f64::MAX / 2.0);
+        assert_eq!(sum(&[1e308, 5e307]), 1e308 + 5e307);
+        // one value alone, its lowest digit not zero
+        let x = 1.0 + f64::EPSILON;
+        assert_eq!(sum(&[x]), x);
+    }
+
+    /// Rounding reads every digit: a tie rounds to even, and a tie with
+    /// anything far below it (the sticky bit) rounds up.
+    #[test]
+    fn a_tie_rounds_to_even_unless_something_lies_below_it() {
+        let half_ulp = f64::EPSILON / 2.0;
+        assert_eq!(sum(&[1.0, half_ulp]), 1.0);
+        assert_eq!(sum(&[1.0, half_ulp, 2f64.powi(-200)]), 1.0 + f64::EPSILON);
+        assert_eq!(sum(&[1.0, half_ulp, -(2f64.powi(-200))]), 1.0);
+        // an odd neighbour rounds up to even
+        let odd = 1.0 + f64::EPSILON;
+        assert_eq!(sum(&[odd, half_ulp]), 1.0 + 2.0 * f64::EPSILON);
+    }
+
+    /// The non-finite part of a sum merged into another is kept.
+    #[test]
+    fn merging_keeps_the_non_finite_part() {
+        let mut inf = ExactSum::new();
+        inf.add(f64::INFINITY);
+        let mut a = ExactSum::new();
+        a.add(1.0);
+        a.merge(&inf);
+        assert_eq!(a.value(), f64::INFINITY);
+        let mut b = ExactSum::new();
+        b.add(2.0);
+        let mut ninf = ExactSum::new();
+        ninf.add(f64::NEG_INFINITY);
+        b.merge(&ninf);
+        assert_eq!(b.value(), f64::NEG_INFINITY);
     }
 
     #[test]

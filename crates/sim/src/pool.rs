@@ -374,5 +374,103 @@ mod tests {
         assert_eq!(a2.count(), all.count());
         assert_eq!(a2.buckets(), all.buckets());
         assert_eq!(a2.quantile(0.997).to_bits(), all.quantile(0.997).to_bits());
+        // the buckets: every value counted once, each bucket's value its
+        // highest, within the bound of the values in it
+        assert_eq!(all.count(), 4999);
+        let b = all.buckets();
+        assert_eq!(b.iter().map(|(_, n)| n).sum::<u64>(), 4999);
+        let (lo, hi) = (1.7e-7, 4999.0 * 1.7e-7);
+        assert!(b[0].0 >= lo && b[0].0 < lo * (1.0 + SKETCH_RELATIVE_ERROR) + SKETCH_UNIT);
+        let top = b.last().expect("a bucket").0;
+        assert!(top >= hi && top < hi * (1.0 + SKETCH_RELATIVE_ERROR) + SKETCH_UNIT);
+    }
+
+    /// The stated bound is the histogram's, not a looser one: over many
+    /// quantiles of log-uniform values the largest relative error seen is
+    /// within it and more than a quarter of it.
+    #[test]
+    fn the_sketch_error_bound_is_tight() {
+        let mut s = Sketch::default();
+        let xs: Vec<f64> = (0..20_000).map(|k| 1e-6 * 1.0001f64.powi(k)).collect();
+        xs.iter().for_each(|&x| s.record(x));
+        let worst = (1..1000)
+            .map(|j| {
+                let q = j as f64 / 1000.0;
+                let exact = xs[((q * xs.len() as f64).ceil() as usize) - 1];
+                s.quantile(q) / exact - 1.0
+            })
+            .fold(0.0, f64::max);
+        assert!(
+            worst <= SKETCH_RELATIVE_ERROR && worst > SKETCH_RELATIVE_ERROR / 4.0,
+            "worst relative error {worst}, bound {SKETCH_RELATIVE_ERROR}"
+        );
+    }
+
+    #[test]
+    fn max_min_and_earliest_do_not_depend_on_the_order() {
+        for (a, b) in [(1.0, 2.0), (2.0, 1.0), (-0.0, 0.0), (0.0, -0.0)] {
+            assert_eq!(max_f64(a, b).to_bits(), max_f64(b, a).to_bits());
+            assert_eq!(min_f64(a, b).to_bits(), min_f64(b, a).to_bits());
+        }
+        assert_eq!(max_f64(1.0, 2.0), 2.0);
+        assert_eq!(min_f64(1.0, 2.0), 1.0);
+        assert_eq!(max_f64(-3.0, -4.0), -3.0);
+        assert_eq!(min_f64(-3.0, -4.0), -4.0);
+        assert_eq!(earliest(Some(3.0), Some(1.5)), Some(1.5));
+        assert_eq!(earliest(None, Some(2.5)), Some(2.5));
+        assert_eq!(earliest(Some(4.5), None), Some(4.5));
+        assert_eq!(earliest(None, None), None);
+    }
+
+    /// Two runs, each added to a pool of its own and the pools merged, give
+    /// the summary of the two runs' accumulators merged (the exact pooled
+    /// summary): every figure the same (1e-9 relative), but the p99.7s,
+    /// which are the sketch's, within its bound of the exact ones.
+    #[test]
+    fn a_pool_gives_the_exact_pooled_summary_with_the_sketchs_percentiles() {
+        use crate::summary::tests::{accumulate, agree, synthetic};
+        let cfg = SummaryCfg {
+            steady_state_start_s: 500.0,
+            steady_state_end_s: Some(1100.0),
+            pointing_limit_deg: [0.05, 0.05, 0.01],
+            ..SummaryCfg::default()
+        };
+        let (a, b) = (
+            accumulate(&cfg, &synthetic(1)),
+            accumulate(&cfg, &synthetic(2)),
+        );
+        let mut exact = a.clone();
+        exact.merge(&b);
+        let want = exact.summary();
+        let (mut pa, mut pb) = (Pool::default(), Pool::default());
+        pa.add_run(&a, a.settling());
+        pb.add_run(&b, b.settling());
+        pa.merge(&pb);
+        assert_eq!(pa.runs(), 2);
+        let mut got = pa.summary(&cfg);
+        let within =
+            |r: f64, x: f64| r >= x && r < x * (1.0 + SKETCH_RELATIVE_ERROR) + SKETCH_UNIT / DEG;
+        for i in 0..3 {
+            assert!(
+                within(got.pointing_p997_deg[i], want.pointing_p997_deg[i]),
+                "pointing p99.7 {i}: {} vs {}",
+                got.pointing_p997_deg[i],
+                want.pointing_p997_deg[i]
+            );
+            assert!(
+                within(got.rate_p997_deg_s[i], want.rate_p997_deg_s[i]),
+                "rate p99.7 {i}: {} vs {}",
+                got.rate_p997_deg_s[i],
+                want.rate_p997_deg_s[i]
+            );
+        }
+        got.pointing_p997_deg = want.pointing_p997_deg;
+        got.rate_p997_deg_s = want.rate_p997_deg_s;
+        agree(&got, &want);
+        // a run that never settled: the pool is not settled either
+        let mut never = Pool::default();
+        never.add_run(&a, None);
+        never.merge(&pb);
+        assert_eq!(never.summary(&cfg).settling_s, None);
     }
 }

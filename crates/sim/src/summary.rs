@@ -260,6 +260,8 @@ impl Accumulator {
             rate_max_deg_s: rate_max,
             pointing_ok,
             rate_ok,
+            // (with no sample every p99.7 is NaN and `all_ok` false, so
+            // `samples >= 0` here would change nothing: an equivalent mutant)
             requirements_met: samples > 0 && all_ok,
             requirements: Verdict::of(samples > 0, all_ok),
             settling_threshold_deg: self.cfg.settling_threshold_deg,
@@ -303,6 +305,8 @@ impl Observer for Accumulator {
     fn on_step(&mut self, rec: &StepRecord<'_>) {
         let t = rec.truth;
         let t_s = atitude_model::ns_to_s(t.t_ns);
+        // the base step, from the first sample after t = 0 (`>=` would set 0
+        // at t = 0 and then the same at the next sample: equivalent)
         if self.step_s == 0.0 && t.t_ns > 0 {
             self.step_s = t_s;
         }
@@ -679,7 +683,7 @@ impl std::fmt::Display for Summary {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     #[test]
@@ -737,7 +741,7 @@ mod tests {
 
     /// One step of a synthetic run: the truth, the true drift, the
     /// estimate and the command (control instants only).
-    type Step = (Truth, GyroTruth, Estimate, Option<TorqueCmd>);
+    pub(crate) type Step = (Truth, GyroTruth, Estimate, Option<TorqueCmd>);
 
     /// A synthetic run of 1200 s at 10 Hz whose every value the summary
     /// reads varies from step to step (a deterministic hash of the step and
@@ -746,7 +750,7 @@ mod tests {
     /// update), updates with their NIS every 10 steps, rejected inputs,
     /// two integrity alarms, commands every 10 steps (some saturated, the
     /// first ones in safe mode).
-    fn synthetic(seed: u64) -> Vec<Step> {
+    pub(crate) fn synthetic(seed: u64) -> Vec<Step> {
         let u = |k: u64, j: u64| {
             let mut h = (k ^ (seed << 32)).wrapping_mul(0x9e37_79b9_7f4a_7c15)
                 ^ j.wrapping_mul(0xd1b5_4a32_d192_ed03);
@@ -798,14 +802,17 @@ mod tests {
                         st |= bit;
                     }
                 }
-                if k == 5000 + seed || k == 9000 {
+                // two alarms in the first run, three in the second
+                if k == 5000 + seed || k == 9000 || (seed == 2 && k == 11_000) {
                     st |= status::INTEGRITY_ALARM;
                 }
                 let e = Estimate {
                     k,
                     t_ns,
+                    // now and then an error beyond 3σ
                     angles_rad: std::array::from_fn(|i| {
-                        truth.angles_bo_rad[i] + 0.015 * DEG * u(k, 18 + i as u64)
+                        let big = if k % 37 == 0 { 8.0 } else { 1.0 };
+                        truth.angles_bo_rad[i] + big * 0.015 * DEG * u(k, 18 + i as u64)
                     }),
                     drift_b_rps: std::array::from_fn(|i| {
                         gt.drift_b_rps[i] + 0.3 * DEG_PER_H * u(k, 21 + i as u64)
@@ -828,7 +835,7 @@ mod tests {
             .collect()
     }
 
-    fn accumulate(cfg: &SummaryCfg, run: &[Step]) -> Accumulator {
+    pub(crate) fn accumulate(cfg: &SummaryCfg, run: &[Step]) -> Accumulator {
         let mut acc = Accumulator::new(cfg, run.len());
         let g = GyroSample::default();
         for (truth, gt, e, c) in run {
@@ -1004,7 +1011,7 @@ mod tests {
         let (mut nees, mut nis, mut dof, mut epochs) = (0.0, 0.0, 0u64, 0u64);
         for s in window().filter(|s| s.2.n_obs > 0) {
             let p = nalgebra::Matrix6::from_row_slice(&s.2.p_row_major);
-            if p.clone().cholesky().is_none() {
+            if p.cholesky().is_none() {
                 continue;
             }
             let x = nalgebra::Vector6::from_fn(|i, _| {
@@ -1028,7 +1035,7 @@ mod tests {
 
     /// Every figure `a` and `b` give agrees to 1e-9 relative (the NEES is
     /// summed by another factorisation), every count and flag exactly.
-    fn agree(a: &Summary, b: &Summary) {
+    pub(crate) fn agree(a: &Summary, b: &Summary) {
         let ja = serde_json::to_value(a).expect("json");
         let jb = serde_json::to_value(b).expect("json");
         fn walk(path: &str, x: &serde_json::Value, y: &serde_json::Value) {
@@ -1091,6 +1098,11 @@ mod tests {
         let pooled = pool.summary();
         agree(&pooled, &reference(&cfg, &[a.clone(), b]));
         assert_eq!(pooled.runs, 2);
+        assert_eq!(pooled.integrity_alarms, 5);
+        assert!(
+            one.within_3sigma_fraction.iter().all(|f| *f < 0.99),
+            "{one:?}"
+        );
         // and without an end to the window, judged to the end of the run
         let open = SummaryCfg {
             steady_state_end_s: None,
