@@ -223,7 +223,10 @@ impl ExactSum {
 
 /// x · 2^k, in steps that are exact until the last one (which rounds once
 /// if the result is subnormal). (At k = ±1000 exactly a step more or less
-/// gives the same product: those boundary mutants are equivalent.)
+/// gives the same product: those boundary mutants are equivalent. And a
+/// finite sum never has k > 1000: its 96-bit integer times 2^k is below
+/// 2¹⁰²⁴, so k < 1024 − 64; the first loop is a guard, and its mutants
+/// are equivalent too.)
 fn ldexp(mut x: f64, mut k: i32) -> f64 {
     while k > 1000 {
         x *= 2f64.powi(1000);
@@ -395,6 +398,9 @@ mod tests {
         assert_eq!(sum(&[1.0, half_ulp]), 1.0);
         assert_eq!(sum(&[1.0, half_ulp, 2f64.powi(-200)]), 1.0 + f64::EPSILON);
         assert_eq!(sum(&[1.0, half_ulp, -(2f64.powi(-200))]), 1.0);
+        // the same with the value below in the digit just under the three
+        // the rounding reads (no zero digit between)
+        assert_eq!(sum(&[1.0, half_ulp, 2f64.powi(-100)]), 1.0 + f64::EPSILON);
         // an odd neighbour rounds up to even
         let odd = 1.0 + f64::EPSILON;
         assert_eq!(sum(&[odd, half_ulp]), 1.0 + 2.0 * f64::EPSILON);

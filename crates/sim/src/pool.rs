@@ -467,10 +467,27 @@ mod tests {
         got.pointing_p997_deg = want.pointing_p997_deg;
         got.rate_p997_deg_s = want.rate_p997_deg_s;
         agree(&got, &want);
-        // a run that never settled: the pool is not settled either
+        // a run that never settled: the pool is not settled either, and
+        // counts it (as a shard's pool.json says)
         let mut never = Pool::default();
         never.add_run(&a, None);
+        let mut twice = never.clone();
         never.merge(&pb);
         assert_eq!(never.summary(&cfg).settling_s, None);
+        twice.merge(&never);
+        let json = serde_json::to_value(&twice).expect("json");
+        assert_eq!(json["unsettled_runs"], 2, "{}", json["unsettled_runs"]);
+    }
+
+    /// A pool of no run judges nothing and reports no settling time and
+    /// no drift error at 1000 s.
+    #[test]
+    fn an_empty_pool_judges_nothing() {
+        let s = Pool::default().summary(&SummaryCfg::default());
+        assert_eq!(s.requirements, Verdict::NotJudged);
+        assert!(!s.requirements_met);
+        assert_eq!(s.settling_s, None);
+        assert_eq!(s.drift_error_rms_1000s_deg_h, None);
+        assert_eq!(s.steady_state_samples, 0);
     }
 }
