@@ -263,8 +263,10 @@ fn the_c_estimator_flies_the_loop_bit_for_bit_and_rejoins_after_a_kill() {
 /// the loop: with seed 7 over 1000 s its `trajectory.csv` is byte for byte
 /// the Rust plant's; killed at 300 s and restarted, it rejoins from the log
 /// (the plant integrates again from step 0 on the logged commands) and the
-/// trajectory is still the same bytes; and in realtime (×50, 60 s) it ticks
-/// every base step of the run, each truth step once and in order.
+/// trajectory is still the same bytes; in realtime (×50, 60 s) it ticks 601
+/// times and the log holds each truth step once and in order (but what the
+/// recorder says it lost); and with eclipses and 4 RK4 sub-steps it is the
+/// Rust plant's bit for bit too.
 #[test]
 fn the_c_plant_flies_the_loop_bit_for_bit_rejoins_after_a_kill_and_ticks_in_realtime() {
     let _one = serial();
@@ -291,15 +293,21 @@ fn the_c_plant_flies_the_loop_bit_for_bit_rejoins_after_a_kill_and_ticks_in_real
         ),
     )
     .expect("scenario");
-    let Flown { trajectory, .. } = fly(
+    let Flown { log, .. } = fly(
         &realtime,
         &dir.join("realtime"),
         &["--seed", "7", "--duration", "60"],
         "plant",
         "realtime",
     );
-    // what the recorder says it lost (overwritten in its queues before it
-    // read them: possible in realtime on a busy machine), all streams
+    assert!(
+        log.contains("C plant: the truth dynamics of examples/c-plant")
+            && log.contains("realtime ticks ticks=601"),
+        "realtime: the C plant's 601 ticks:\n{log}"
+    );
+    // what the recorder logged of the truth stream, and what it says it
+    // lost (overwritten in its queues before it read them: possible in
+    // realtime on a busy machine; all streams)
     let recorder =
         std::fs::read_to_string(dir.join("realtime/logs/recorder.log")).expect("recorder.log");
     let lost: usize = recorder
@@ -309,26 +317,54 @@ fn the_c_plant_flies_the_loop_bit_for_bit_rejoins_after_a_kill_and_ticks_in_real
         .and_then(|v| v.split_whitespace().next())
         .and_then(|v| v.parse().ok())
         .unwrap_or_else(|| panic!("no `log complete ... lost=N` in recorder.log:\n{recorder}"));
-    let text = String::from_utf8_lossy(&trajectory);
-    let steps: Vec<u64> = text
-        .lines()
-        .skip(1)
-        .map(|l| {
-            l.split(',')
-                .next()
-                .and_then(|t| t.parse::<f64>().ok())
-                .expect("t_s")
-        })
-        .map(|t| (t * 10.0).round() as u64)
-        .collect();
+    let steps: Vec<u64> =
+        common::exported(&dir.join("realtime/flight.mcap"), "truth", &["header_step"])
+            .into_iter()
+            .map(|r| r[0])
+            .collect();
     assert!(
         steps.first() == Some(&0)
             && steps.last() == Some(&600)
             && steps.windows(2).all(|w| w[0] < w[1])
             && steps.len() + lost >= 601,
-        "realtime: the base steps 0..=600 of 60 s at δt = 0.1 s, each once and in order, \
-         all but the {lost} message(s) the recorder lost: {} rows",
+        "realtime: the truth of steps 0..=600 (60 s at δt = 0.1 s) logged each once and in \
+         order, all but the {lost} message(s) the recorder lost: {} logged",
         steps.len()
+    );
+    // the plant's other paths, bit for bit: eclipses (the Sun sensor's
+    // outage, launch/robustness/eclipse.toml: the shadow from about 2040 s)
+    // and four RK4 sub-steps per base step, over 2500 s
+    let eclipse = std::fs::read_to_string(root().join("launch/robustness/eclipse.toml"))
+        .expect("scenario")
+        + "\n[plant]\nsubsteps = 4\n";
+    let mut trajectories = Vec::new();
+    for (name, text) in [
+        ("eclipse-rust", eclipse.clone()),
+        (
+            "eclipse-c",
+            format!("{eclipse}\n[roles.plant]\nexec = \"{}\"\n", c.display()),
+        ),
+    ] {
+        let sc = dir.join(format!("{name}.toml"));
+        std::fs::write(&sc, text).expect("scenario");
+        let f = fly(
+            &sc,
+            &dir.join(name),
+            &["--seed", "7", "--duration", "2500"],
+            "plant",
+            name,
+        );
+        assert_eq!(
+            f.log.contains("C plant: the truth dynamics"),
+            name == "eclipse-c",
+            "{name}: {}",
+            f.log
+        );
+        trajectories.push(f.trajectory);
+    }
+    assert!(
+        trajectories[0] == trajectories[1],
+        "with eclipses and 4 sub-steps the C plant's trajectory differs from the Rust plant's"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -401,7 +401,7 @@ typedef struct atitude_estimator_params {
 
 /* The plant's numbers as the scenario resolves them, SI units, and its
  * initial state: a C plant integrates as the Rust one does, from the same
- * state (docs/c-api.md, "A plant in C"). */
+ * state (docs/c-api.md §3 and §5). */
 typedef struct atitude_plant_params {
     double w0_rps;            /* orbit rate w0, rad/s */
     uint64_t step_ns;         /* the base step, ns */
