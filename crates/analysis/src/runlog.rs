@@ -165,7 +165,9 @@ fn msg<T: Message>(r: &Record) -> anyhow::Result<T> {
 /// message missing is an error, unless `lenient` (realtime, where a role
 /// may have been down and restarted): then a step without its truth, gyro
 /// or estimate is left out, a missing horizon or Sun message counts as no
-/// observation, and the number of steps left out is returned.
+/// observation, the messages of steps beyond `n_steps` are left out too
+/// (a cut log's streams run ahead of its last truth by what was in
+/// flight), and the number of steps left out is returned.
 pub fn replay(
     records: &[Record],
     n_steps: u64,
@@ -195,6 +197,9 @@ pub fn replay(
     for r in records {
         let h = r.header();
         let k = h.step;
+        if lenient && k > n_steps {
+            continue;
+        }
         let empty = h.flags & FLAG_EMPTY != 0;
         match r.topic {
             TopicId::Truth => put(&mut truth, k, m::Truth::from_msg(&msg(r)?))?,
